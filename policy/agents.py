@@ -1,0 +1,53 @@
+"""Robot policies behind one interface, so every world and every command runs any of them.
+
+A policy sees the world-frame `CrowdState` and the (3, H, 13) feature stack made from it; reaction
+methods (ORCA) read the former, learned ones the latter.
+"""
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from policy.crowd.config import CrowdConfig
+from policy.crowd.orca import RobotORCA
+from policy.crowd.state import CrowdState
+
+
+class Policy(Protocol):
+    name: str
+    train_transitions: int | None  # for the paper's Efficiency metric; None for ORCA
+    uses_obs: bool                 # False lets runners skip building the feature stack
+
+    def reset(self) -> None: ...
+
+    def act(self, state: CrowdState, obs: np.ndarray) -> np.ndarray: ...
+
+
+class OrcaPolicy:
+    """CrowdNav's ORCA robot with a safety space (the paper uses 0.2, as in its dataset)."""
+
+    train_transitions = None
+    uses_obs = False
+
+    def __init__(self, cfg: CrowdConfig, safety_space: float = 0.2):
+        self.name = "orca"
+        self.cfg, self.safety_space = cfg, safety_space
+        self._orca = RobotORCA(cfg, np.full(cfg.human_num, cfg.radius), safety_space)
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, state: CrowdState, obs: np.ndarray) -> np.ndarray:
+        r, h = state.robot.tolist(), state.humans
+        return self._orca.act(r[0:2], r[2:4], r[5:7], h[:, 0:2].tolist(), h[:, 2:4].tolist())
+
+
+POLICY_NAMES = ("orca",)
+
+
+def make_policy(name: str, cfg: CrowdConfig, safety_space: float = 0.2) -> Policy:
+    if name == "orca":
+        return OrcaPolicy(cfg, safety_space)
+    raise ValueError(f"--policy: unknown {name!r}; choose one of {', '.join(POLICY_NAMES)} "
+                     "or give a checkpoint path")

@@ -1,0 +1,118 @@
+"""The `st2orl` command line. User mistakes end in one line on stderr and exit code 2.
+
+Set ST2ORL_DEBUG=1 to see the full traceback instead.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from policy.crowd.config import SCENARIOS, CrowdConfig
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line instead of argparse's usage block
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _scenario_config(args) -> CrowdConfig:
+    return CrowdConfig(scenario=args.scenario, time_limit=args.time_limit,
+                       robot_visible=args.robot_visible)
+
+
+def _add_world_args(p):
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple")
+    p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
+    p.add_argument("--robot-visible", action="store_true", help="humans react to the robot")
+    p.add_argument("--policy", default="orca", help="orca (more arrive with later commands)")
+    p.add_argument("--safety-space", type=float, default=0.2, help="ORCA robot's safety space (m)")
+
+
+def cmd_evaluate(args):
+    from policy.agents import make_policy
+    from policy.evaluate import evaluate
+    from policy.io import check_output, write_json
+    from policy.metrics import table_header, table_row
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes: must be >= 1, got {args.episodes}")
+    if args.json:
+        check_output(args.json, (".json",))
+    cfg = _scenario_config(args)
+    policy = make_policy(args.policy, cfg, args.safety_space)
+    metrics = evaluate(policy, cfg, args.episodes, extra_config={"safety_space": args.safety_space})
+    print(table_header())
+    print(table_row(metrics))
+    if args.json:
+        write_json(args.json, metrics)
+
+
+def cmd_render(args):
+    from policy.agents import make_policy
+    from policy.crowd.world import CrowdWorld
+    from policy.evaluate import run_episode
+    from policy.io import check_output
+    from policy.render import animation_frames, plot_trajectories
+
+    check_output(args.out, (".png", ".pdf", ".svg"))
+    if args.video:
+        from turtlebot_sim.recorder import check_writable
+        check_writable(args.video)
+    cfg = _scenario_config(args)
+    policy = make_policy(args.policy, cfg, args.safety_space)
+    ep = run_episode(CrowdWorld(cfg), policy, args.case, record=True)
+    title = f"{args.policy} | {cfg.scenario} | test case {args.case} | {ep.event} at {ep.steps * cfg.dt:.2f} s"
+    plot_trajectories(ep, cfg, args.out, title)
+    print(f"{ep.event} in {ep.steps * cfg.dt:.2f} s -> {args.out}")
+    if args.video:
+        from turtlebot_sim.recorder import VideoRecorder
+
+        frames = animation_frames(ep, cfg, title)
+        first = next(frames)
+        with VideoRecorder(args.video, fps=1 / cfg.dt * args.speed, size=first.shape[1::-1],
+                           h264=args.h264) as rec:
+            rec.add(first)
+            for frame in frames:
+                rec.add(frame)
+        print(f"{rec.frames} frames -> {args.video}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="st2orl", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("evaluate", help="run a policy on the fixed test cases of the 2D world")
+    _add_world_args(p)
+    p.add_argument("--episodes", type=int, default=500, help="test cases 0..N-1")
+    p.add_argument("--json", help="write the metrics here")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("render", help="trajectory figure (and MP4) of one test case in the 2D world")
+    _add_world_args(p)
+    p.add_argument("--case", type=int, default=0)
+    p.add_argument("--out", default="traj.png")
+    p.add_argument("--video", help="also write an MP4 animation here")
+    p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
+    p.set_defaults(func=cmd_render)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, OSError) as e:
+        if os.environ.get("ST2ORL_DEBUG"):
+            raise
+        print(f"st2orl {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"st2orl {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

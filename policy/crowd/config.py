@@ -1,0 +1,80 @@
+"""Configuration of the 2D crowd world (CrowdNav defaults, paper scenarios)."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+
+SCENARIOS = {"simple": 6, "complex": 9}  # scenario -> default number of humans (paper, Sec. IV-A)
+
+
+@dataclass(frozen=True)
+class CrowdConfig:
+    scenario: str = "simple"
+    human_num: int | None = None  # None: the scenario's paper value
+    dt: float = 0.25
+    time_limit: float = 50.0  # longer than CrowdNav's 25 s; see docs/deviations.md
+    radius: float = 0.3  # robot and humans
+    v_pref: float = 1.0
+    circle_radius: float = 4.0
+    square_width: float = 10.0
+    discomfort_dist: float = 0.2
+    robot_visible: bool = False  # invisible, as in every CrowdNav result and the paper
+    crowdnav_discomfort: bool = False  # scale the danger reward by 0.5 * dt as CrowdNav does
+    # Human ORCA, CrowdNav's orca.py defaults.
+    neighbor_dist: float = 10.0
+    max_neighbors: int = 10
+    time_horizon: float = 5.0
+    time_horizon_obst: float = 5.0
+
+    def __post_init__(self):
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"scenario: unknown {self.scenario!r}; choose one of {sorted(SCENARIOS)}")
+        if self.human_num is None:
+            object.__setattr__(self, "human_num", SCENARIOS[self.scenario])
+        if not isinstance(self.human_num, int) or self.human_num < 1:
+            raise ValueError(f"human_num: must be an integer >= 1, got {self.human_num!r}")
+        for name in ("dt", "time_limit", "radius", "v_pref", "circle_radius", "square_width",
+                     "neighbor_dist", "time_horizon", "time_horizon_obst"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.discomfort_dist) and self.discomfort_dist >= 0):
+            raise ValueError(f"discomfort_dist: must be >= 0, got {self.discomfort_dist!r}")
+        if self.max_neighbors < 1:
+            raise ValueError(f"max_neighbors: must be >= 1, got {self.max_neighbors!r}")
+
+    @property
+    def max_steps(self) -> int:
+        return int(round(self.time_limit / self.dt))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "CrowdConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"config: unknown fields {sorted(unknown)}")
+        return cls(**d)
+
+    def replace(self, **changes) -> "CrowdConfig":
+        return dataclasses.replace(self, **changes)
+
+
+# Seed ranges of CrowdNav's phases: test case i is seed 1000 + i forever.
+SEED_OFFSETS = {"val": 0, "test": 1000, "train": 2000}
+SEED_CAPACITY = {"val": 100, "test": 500, "train": 2**31}
+
+
+def case_seed(phase: str, index: int) -> int:
+    if phase not in SEED_OFFSETS:
+        raise ValueError(f"phase: unknown {phase!r}; choose one of {sorted(SEED_OFFSETS)}")
+    if not 0 <= index < SEED_CAPACITY[phase]:
+        raise ValueError(f"case index: {phase} has cases 0..{SEED_CAPACITY[phase] - 1}, got {index}")
+    return SEED_OFFSETS[phase] + index

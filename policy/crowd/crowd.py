@@ -1,0 +1,102 @@
+"""The crowd model: scenario spawning, ORCA humans that never stop, shared by both worlds.
+
+The PyBullet harness drives its pedestrian bodies from this same class with the same seeds, so
+case i there is case i here. The state is kept as plain lists of (x, y) tuples: at 6-9 agents
+numpy's per-call overhead costs more than the arithmetic, and pyrvo takes sequences anyway.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from policy.crowd.config import CrowdConfig
+from policy.crowd.orca import HumanORCA, preferred_velocity
+
+CIRCLE, SQUARE = 0, 1
+_MAX_TRIES = 1000  # rejection-sampling cap; never reached at the paper's densities
+
+
+class Crowd:
+    """Humans' positions, velocities, goals and crossing kinds, stepped by shared-simulator ORCA."""
+
+    def __init__(self, cfg: CrowdConfig):
+        self.cfg = cfg
+        n = cfg.human_num
+        self.radius = [cfg.radius] * n
+        self.v_pref = [cfg.v_pref] * n
+        self.orca = HumanORCA(cfg, self.radius, self.v_pref,
+                              robot_radius=cfg.radius if cfg.robot_visible else None)
+        self.pos, self.vel, self.goal, self.kind = [], [], [], []
+
+    # --- scenario rules (CrowdNav's generate_circle/square_crossing_human) -------------------
+    def reset(self, rng: np.random.Generator, robot_pos, robot_goal):
+        """Spawn humans one by one, each clear (r + r + discomfort) of the robot and earlier humans."""
+        cfg = self.cfg
+        self.rng, self.robot_pos, self.robot_goal = rng, tuple(robot_pos), tuple(robot_goal)
+        self.pos, self.goal, self.kind = [], [], []
+        w = cfg.square_width
+        for _ in range(cfg.human_num):
+            if cfg.scenario == "simple" or rng.random() < 0.5:
+                p = self._sample(self._circle_point, positions=True, goals=True)
+                self._add(CIRCLE, p, (-p[0], -p[1]))
+            else:
+                sign = -1.0 if rng.random() > 0.5 else 1.0
+                p = self._sample(lambda: (rng.random() * w * 0.5 * sign, (rng.random() - 0.5) * w),
+                                 positions=True, goals=False)
+                g = self._sample(lambda: (rng.random() * w * 0.5 * -sign, (rng.random() - 0.5) * w),
+                                 positions=False, goals=True)
+                self._add(SQUARE, p, g)
+        self.vel = [(0.0, 0.0)] * cfg.human_num
+        self.orca.reset(self.pos, self.vel)
+        # RVO2 stores float32: read the state back so that ours is exactly what ORCA sees.
+        self.pos = self.orca.positions()
+
+    def _add(self, kind, p, g):
+        self.kind.append(kind)
+        self.pos.append(p)
+        self.goal.append(g)
+
+    def _circle_point(self):
+        cfg, rng = self.cfg, self.rng
+        angle = rng.random() * np.pi * 2
+        noise = (rng.random() - 0.5) * cfg.v_pref, (rng.random() - 0.5) * cfg.v_pref
+        return (cfg.circle_radius * math.cos(angle) + noise[0], cfg.circle_radius * math.sin(angle) + noise[1])
+
+    def _sample(self, draw, positions: bool, goals: bool):
+        """Draw until the point is clear of the robot and every human so far (positions and/or goals)."""
+        min_dist = 2 * self.cfg.radius + self.cfg.discomfort_dist
+        others = ([self.robot_pos] + self.pos if positions else []) + \
+                 ([self.robot_goal] + self.goal if goals else [])
+        others = np.asarray(others)
+        for _ in range(_MAX_TRIES):
+            p = draw()
+            if not np.any(np.hypot(others[:, 0] - p[0], others[:, 1] - p[1]) < min_dist):
+                break
+        return p
+
+    def _new_goal(self, i):
+        """Humans never stop (paper, Sec. IV-A): a human at its goal gets a fresh one by its rule."""
+        if self.kind[i] == CIRCLE:
+            draw = self._circle_point
+        else:  # cross to the other half of the square
+            rng, w = self.rng, self.cfg.square_width
+            sign = 1.0 if self.pos[i][0] >= 0 else -1.0
+            draw = lambda: (rng.random() * w * 0.5 * -sign, (rng.random() - 0.5) * w)  # noqa: E731
+        self.goal[i] = self._sample(draw, positions=True, goals=True)
+
+    # --- dynamics ---------------------------------------------------------------------------
+    def step(self, robot_pos, robot_vel) -> list:
+        """Advance every human one dt by ORCA (they see the robot only when it is visible), renew
+        the goals of those that arrived, and return the velocities they moved with."""
+        pref = [preferred_velocity(p, g, v) for p, g, v in zip(self.pos, self.goal, self.v_pref)]
+        self.robot_pos = robot_pos
+        self.pos, self.vel = self.orca.step(pref, robot_pos, robot_vel)
+        for i, ((px, py), (gx, gy), r) in enumerate(zip(self.pos, self.goal, self.radius)):
+            if (px - gx) ** 2 + (py - gy) ** 2 < r * r:  # CrowdNav's reached_destination
+                self._new_goal(i)
+        return self.vel
+
+    def observable(self) -> np.ndarray:
+        """(H, 5) [px, py, vx, vy, r] in the world frame."""
+        return np.array([(p[0], p[1], v[0], v[1], r) for p, v, r in zip(self.pos, self.vel, self.radius)])

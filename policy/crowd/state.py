@@ -1,0 +1,78 @@
+"""The observation seam: `CrowdState` and the paper's state features (eqs. 1-3, 14).
+
+Both worlds (the 2D crowd world and the PyBullet harness) produce a `CrowdState`; the policy
+only ever sees what these pure functions make of it.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+ROBOT_DIM, HUMAN_DIM = 6, 7
+JOINT_DIM = ROBOT_DIM + HUMAN_DIM  # 13
+FRAMES = 3
+
+
+class CrowdState(NamedTuple):
+    """One instant of the world as the robot knows it, in the world frame.
+
+    robot:  (9,)   [px, py, vx, vy, radius, gx, gy, v_pref, theta]  full state
+    humans: (H, 5) [px, py, vx, vy, radius]                          observable states
+    """
+    robot: np.ndarray
+    humans: np.ndarray
+
+
+def joint_state(state: CrowdState) -> np.ndarray:
+    """(H, 13) robot-centric joint rows, CADRL's rotation (x axis towards the goal).
+
+    Robot part [d_g, v_pref, theta, r, vx, vy]; human part [px, py, vx, vy, r, d, r + r_n].
+    theta is 0 for the holonomic robot, as in CrowdNav's rotate().
+    """
+    px, py, vx, vy, r, gx, gy, v_pref, _ = state.robot
+    h = state.humans
+    dx, dy = gx - px, gy - py
+    rot = np.arctan2(dy, dx)
+    c, s = np.cos(rot), np.sin(rot)
+    out = np.empty((h.shape[0], JOINT_DIM))
+    out[:, 0] = np.hypot(dx, dy)
+    out[:, 1] = v_pref
+    out[:, 2] = 0.0
+    out[:, 3] = r
+    out[:, 4] = vx * c + vy * s
+    out[:, 5] = vy * c - vx * s
+    rx, ry = h[:, 0] - px, h[:, 1] - py
+    out[:, 6] = rx * c + ry * s
+    out[:, 7] = ry * c - rx * s
+    out[:, 8] = h[:, 2] * c + h[:, 3] * s
+    out[:, 9] = h[:, 3] * c - h[:, 2] * s
+    out[:, 10] = h[:, 4]
+    out[:, 11] = np.hypot(rx, ry)
+    out[:, 12] = r + h[:, 4]
+    return out
+
+
+def stack_frames(history: list[np.ndarray]) -> np.ndarray:
+    """Eq. 14: [s0,s0,s0] at t=0, [s0,s0,s1] at t=1, then [s(t-2), s(t-1), s(t)].
+
+    `history` holds the joint states s0..st of the episode so far (only the last 3 are read).
+    """
+    last = history[-FRAMES:]
+    frames = [last[0]] * (FRAMES - len(last)) + last
+    return np.stack(frames).astype(np.float32)
+
+
+class FrameStack:
+    """Keeps the last 3 joint states of an episode and returns the (3, H, 13) stack."""
+
+    def __init__(self):
+        self._history: list[np.ndarray] = []
+
+    def reset(self, joint: np.ndarray) -> np.ndarray:
+        self._history = [joint]
+        return stack_frames(self._history)
+
+    def push(self, joint: np.ndarray) -> np.ndarray:
+        self._history = (self._history + [joint])[-FRAMES:]
+        return stack_frames(self._history)

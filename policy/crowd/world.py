@@ -1,0 +1,99 @@
+"""The 2D crowd world: a holonomic robot among the ORCA crowd, with the paper's reward and events."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from policy.crowd.config import CrowdConfig
+from policy.crowd.crowd import Crowd
+from policy.crowd.reward import (COLLISION, RUNNING, SUCCESS, TIMEOUT, crowdnav_reward,
+                                 paper_reward, swept_surface_distance)
+from policy.crowd.state import CrowdState
+
+
+@dataclass
+class StepResult:
+    reward: float           # the paper's eq. 5
+    event: str              # success | collision | timeout | running
+    d_min: float            # closest robot-human surface distance over the step
+    reward_crowdnav: float  # CrowdNav's env reward for the same step (for evaluation)
+
+    @property
+    def done(self) -> bool:
+        return self.event != RUNNING
+
+
+def clip_action(action, v_pref: float) -> tuple[float, float]:
+    """Holonomic (vx, vy) with its norm clipped to v_pref; NaN or inf is a caller bug, so it raises."""
+    try:
+        ax, ay = action
+        ax, ay = float(ax), float(ay)
+    except (ValueError, TypeError):
+        raise ValueError(f"action: expected (vx, vy), got {action!r}") from None
+    if not (math.isfinite(ax) and math.isfinite(ay)):
+        raise ValueError(f"action: must be finite, got ({ax}, {ay})")
+    speed = math.hypot(ax, ay)
+    if speed > v_pref:
+        return ax * v_pref / speed, ay * v_pref / speed
+    return ax, ay
+
+
+class CrowdWorld:
+    """Robot state as plain floats, crowd state in `Crowd`; `state()` assembles the CrowdState."""
+
+    def __init__(self, cfg: CrowdConfig | None = None):
+        self.cfg = cfg or CrowdConfig()
+        self.crowd = Crowd(self.cfg)
+        self._radii_sum = [r + self.cfg.radius for r in self.crowd.radius]
+        self._discomfort_scale = 0.5 * self.cfg.dt if self.cfg.crowdnav_discomfort else 1.0
+
+    def reset(self, seed: int) -> CrowdState:
+        """Episode `seed` is the same episode forever: all its randomness comes from this seed."""
+        cfg = self.cfg
+        self.seed = int(seed)
+        self.robot_pos = (0.0, -cfg.circle_radius)
+        self.robot_goal = (0.0, cfg.circle_radius)
+        self.robot_vel = (0.0, 0.0)
+        self.crowd.reset(np.random.default_rng(self.seed), self.robot_pos, self.robot_goal)
+        self.steps = 0
+        return self.state()
+
+    @property
+    def time(self) -> float:
+        return self.steps * self.cfg.dt
+
+    def goal_distance(self) -> float:
+        return math.hypot(self.robot_goal[0] - self.robot_pos[0], self.robot_goal[1] - self.robot_pos[1])
+
+    def state(self) -> CrowdState:
+        cfg = self.cfg
+        robot = np.array([*self.robot_pos, *self.robot_vel, cfg.radius, *self.robot_goal, cfg.v_pref, 0.0])
+        return CrowdState(robot, self.crowd.observable())
+
+    def step(self, action) -> StepResult:
+        cfg, crowd, dt = self.cfg, self.crowd, self.cfg.dt
+        ax, ay = clip_action(action, cfg.v_pref)
+        rx, ry = self.robot_pos
+        rel_pos = [(px - rx, py - ry) for px, py in crowd.pos]
+        human_vel = crowd.step(self.robot_pos, self.robot_vel)
+        rel_vel = [(vx - ax, vy - ay) for vx, vy in human_vel]
+        d_min = min(swept_surface_distance(rel_pos, rel_vel, dt, self._radii_sum))
+
+        dg_prev = self.goal_distance()
+        self.robot_pos = (rx + ax * dt, ry + ay * dt)
+        self.robot_vel = (ax, ay)
+        self.steps += 1
+        dg = self.goal_distance()
+
+        if d_min <= 0:
+            event = COLLISION
+        elif dg <= cfg.radius:
+            event = SUCCESS
+        elif self.steps >= cfg.max_steps:
+            event = TIMEOUT
+        else:
+            event = RUNNING
+        reward = paper_reward(d_min, dg_prev, dg, cfg.radius, cfg.discomfort_dist, self._discomfort_scale)
+        return StepResult(reward, event, d_min, crowdnav_reward(event, d_min, dt, cfg.discomfort_dist))

@@ -1,0 +1,143 @@
+"""Headless RGB cameras for the PyBullet crowd scene.
+
+Two views: ``topdown`` (fixed, looks straight down on the whole arena, +x right and
++y up in the image) and ``chase`` (follows the robot from behind). Rendering uses
+PyBullet's CPU TinyRenderer, so it works without a display or GPU.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pybullet as p
+
+CAMERA_NAMES = ("topdown", "chase")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Camera intrinsics and placement. Lengths in metres, angles in radians."""
+
+    name: str = "topdown"
+    width: int = 320  # pixels
+    height: int = 240  # pixels
+    fov: float = math.radians(60.0)  # vertical field of view
+    near: float = 0.05
+    far: float = 30.0
+    # Topdown: 12 m above the arena centre, a 60 deg vertical fov sees 13.9 m x 18.5 m,
+    # which holds the 12 m x 12 m crowd square with a margin.
+    topdown_centre: tuple[float, float] = (0.0, 0.0)
+    topdown_height: float = 12.0
+    # Chase: eye this far behind and above the robot, looking at a point ahead of it.
+    chase_distance: float = 1.5
+    chase_height: float = 1.0
+    chase_lookahead: float = 1.0  # the look-at point is this far in front of the robot
+    chase_target_height: float = 0.1
+
+    def __post_init__(self):
+        if self.name not in CAMERA_NAMES:
+            raise ValueError(
+                f"CameraConfig.name: unknown camera {self.name!r}; valid names: {', '.join(CAMERA_NAMES)}"
+            )
+        for field in ("width", "height"):
+            value = getattr(self, field)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+                raise ValueError(f"CameraConfig.{field} must be a positive int (pixels), got {value!r}")
+        if not 0.0 < self.fov < math.pi:
+            raise ValueError(f"CameraConfig.fov must be in (0, pi) radians, got {self.fov!r}")
+        if not 0.0 < self.near < self.far:
+            raise ValueError(
+                f"CameraConfig.near/far must satisfy 0 < near < far, got near={self.near!r} far={self.far!r}"
+            )
+        if len(self.topdown_centre) != 2:
+            raise ValueError(f"CameraConfig.topdown_centre must be (x, y), got {self.topdown_centre!r}")
+        if not self.near < self.topdown_height < self.far:
+            raise ValueError(
+                f"CameraConfig.topdown_height must lie between near and far, got {self.topdown_height!r}"
+            )
+        if self.chase_distance <= 0.0:
+            raise ValueError(f"CameraConfig.chase_distance must be > 0, got {self.chase_distance!r}")
+        if self.chase_height <= 0.0:
+            raise ValueError(f"CameraConfig.chase_height must be > 0, got {self.chase_height!r}")
+        if self.chase_lookahead < 0.0:
+            raise ValueError(f"CameraConfig.chase_lookahead must be >= 0, got {self.chase_lookahead!r}")
+
+
+class Camera:
+    """Renders one view of the scene held by ``client_id``."""
+
+    def __init__(self, client_id: int, config: CameraConfig = CameraConfig()):
+        self.client_id = client_id
+        self.config = c = config
+        # Matrices are plain math; computing them once keeps render() to one PyBullet call.
+        self._proj = p.computeProjectionMatrixFOV(
+            fov=math.degrees(c.fov),  # PyBullet takes degrees
+            aspect=c.width / c.height,
+            nearVal=c.near,
+            farVal=c.far,
+            physicsClientId=client_id,
+        )
+        self._topdown_view = None
+        if c.name == "topdown":
+            cx, cy = c.topdown_centre
+            # Up vector +y: looking down -z, this puts world +x to the image right and +y to the top.
+            self._topdown_view = p.computeViewMatrix(
+                cameraEyePosition=[cx, cy, c.topdown_height],
+                cameraTargetPosition=[cx, cy, 0.0],
+                cameraUpVector=[0.0, 1.0, 0.0],
+                physicsClientId=client_id,
+            )
+
+    def view_matrix(self, robot_pose=None):
+        """The 16-float view matrix; ``robot_pose`` (x, y, yaw) is needed for ``chase``."""
+        if self._topdown_view is not None:
+            return self._topdown_view
+        if robot_pose is None:
+            raise ValueError("Camera 'chase' needs robot_pose=(x, y, yaw) in render()")
+        c = self.config
+        x, y, yaw = (float(v) for v in robot_pose)
+        cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+        return p.computeViewMatrix(
+            cameraEyePosition=[x - c.chase_distance * cos_yaw, y - c.chase_distance * sin_yaw, c.chase_height],
+            cameraTargetPosition=[
+                x + c.chase_lookahead * cos_yaw,
+                y + c.chase_lookahead * sin_yaw,
+                c.chase_target_height,
+            ],
+            cameraUpVector=[0.0, 0.0, 1.0],
+            physicsClientId=self.client_id,
+        )
+
+    def render(self, robot_pose=None) -> np.ndarray:
+        """One RGB frame, shape (height, width, 3), dtype uint8."""
+        c = self.config
+        _, _, rgba, _, _ = p.getCameraImage(
+            c.width,
+            c.height,
+            viewMatrix=self.view_matrix(robot_pose),
+            projectionMatrix=self._proj,
+            renderer=p.ER_TINY_RENDERER,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self.client_id,
+        )
+        # rgba is a flat list or an (H, W, 4) array depending on the PyBullet build; both reshape.
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)
+        return np.ascontiguousarray(rgba[:, :, :3])  # contiguous so cv2 can draw on it
+
+
+def overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
+    """A copy of ``frame`` with ``lines`` written top-left, white on a black outline."""
+    out = np.array(frame, dtype=np.uint8, copy=True, order="C")
+    height = out.shape[0]
+    scale = 0.4 * height / 240.0  # 0.4 is legible at 240 px; scale with frame height
+    thickness = max(1, round(height / 240.0))
+    line_step = max(8, round(16 * height / 240.0))
+    for i, text in enumerate(lines):
+        org = (4, line_step * (i + 1) - 4)
+        # A thick dark stroke under the white text keeps it readable on any floor colour.
+        cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), thickness + 2, cv2.LINE_AA)
+        cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), thickness, cv2.LINE_AA)
+    return out
