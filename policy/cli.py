@@ -96,6 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
     p.set_defaults(func=cmd_render)
+
+    from turtlebot_sim.commands import add_commands
+    add_commands(sub)
     return parser
 
 

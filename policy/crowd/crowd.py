@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from policy.crowd.config import CrowdConfig
-from policy.crowd.orca import HumanORCA, preferred_velocity
+from policy.crowd.orca import HumanORCA, preferred_velocity, private_orca_step
 
 CIRCLE, SQUARE = 0, 1
 _MAX_TRIES = 1000  # rejection-sampling cap; never reached at the paper's densities
@@ -92,11 +92,31 @@ class Crowd:
         pref = [preferred_velocity(p, g, v) for p, g, v in zip(self.pos, self.goal, self.v_pref)]
         self.robot_pos = robot_pos
         self.pos, self.vel = self.orca.step(pref, robot_pos, robot_vel)
+        self._renew_goals()
+        return self.vel
+
+    def _renew_goals(self):
         for i, ((px, py), (gx, gy), r) in enumerate(zip(self.pos, self.goal, self.radius)):
             if (px - gx) ** 2 + (py - gy) ** 2 < r * r:  # CrowdNav's reached_destination
                 self._new_goal(i)
-        return self.vel
 
     def observable(self) -> np.ndarray:
         """(H, 5) [px, py, vx, vy, r] in the world frame."""
         return np.array([(p[0], p[1], v[0], v[1], r) for p, v, r in zip(self.pos, self.vel, self.radius)])
+
+
+class PrivateSimCrowd(Crowd):
+    """CrowdNav's structure, kept as the reference: a fresh private simulator per human per step.
+
+    Same scenario code and same answers as `Crowd` (tests/crowd/test_orca.py), about H times the work.
+    """
+
+    def step(self, robot_pos, robot_vel) -> list:
+        cfg = self.cfg
+        self.robot_pos = robot_pos
+        extra = [(robot_pos, robot_vel, cfg.radius)] if cfg.robot_visible else []
+        moved = [private_orca_step(cfg, i, self.pos, self.vel, self.goal, self.radius, self.v_pref, extra=extra)
+                 for i in range(cfg.human_num)]
+        self.pos, self.vel = [m[0] for m in moved], [m[1] for m in moved]
+        self._renew_goals()
+        return self.vel

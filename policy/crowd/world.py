@@ -43,9 +43,9 @@ def clip_action(action, v_pref: float) -> tuple[float, float]:
 class CrowdWorld:
     """Robot state as plain floats, crowd state in `Crowd`; `state()` assembles the CrowdState."""
 
-    def __init__(self, cfg: CrowdConfig | None = None):
+    def __init__(self, cfg: CrowdConfig | None = None, crowd_cls=Crowd):
         self.cfg = cfg or CrowdConfig()
-        self.crowd = Crowd(self.cfg)
+        self.crowd = crowd_cls(self.cfg)
         self._radii_sum = [r + self.cfg.radius for r in self.crowd.radius]
         self._discomfort_scale = 0.5 * self.cfg.dt if self.cfg.crowdnav_discomfort else 1.0
 

@@ -1,0 +1,65 @@
+"""Env steps/s of the 2D world with the ORCA robot, shared vs private (CrowdNav-style) simulators.
+
+    python scripts/bench_env.py [--cases 100]
+
+One process, one core, the same test cases for every row. "world" is CrowdWorld.step plus the
+ORCA robot's decision (what `st2orl evaluate --policy orca` runs); "gym env" adds the (3, H, 13)
+observation features of CrowdNavEnv; "private sims" is the same world with CrowdNav's structure,
+a fresh RVO2 simulator per human per step (policy.crowd.crowd.PrivateSimCrowd).
+"""
+import argparse
+import platform
+import time
+
+from policy.agents import OrcaPolicy
+from policy.crowd.config import CrowdConfig, case_seed
+from policy.crowd.crowd import Crowd, PrivateSimCrowd
+from policy.crowd.env import CrowdNavEnv
+from policy.crowd.world import CrowdWorld
+
+
+def world_rate(cfg, crowd_cls, cases):
+    world, robot, steps = CrowdWorld(cfg, crowd_cls), OrcaPolicy(cfg, 0.2), 0
+    t0 = time.perf_counter()
+    for case in range(cases):
+        state = world.reset(case_seed("test", case))
+        while True:
+            res = world.step(robot.act(state, None))
+            state = world.state()
+            steps += 1
+            if res.done:
+                break
+    return steps / (time.perf_counter() - t0)
+
+
+def env_rate(cfg, cases):
+    env, robot, steps = CrowdNavEnv(cfg), OrcaPolicy(cfg, 0.2), 0
+    t0 = time.perf_counter()
+    for case in range(cases):
+        obs, info = env.reset(options={"case": case})
+        done = False
+        while not done:
+            obs, r, term, trunc, info = env.step(robot.act(info["state"], obs))
+            done, steps = term or trunc, steps + 1
+    return steps / (time.perf_counter() - t0)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cases", type=int, default=100)
+    args = ap.parse_args()
+    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, "
+          f"{args.cases} test cases per row, ORCA robot (safety space 0.2)")
+    print(f"{'scenario':<8} {'H':>2} {'world steps/s':>14} {'gym env steps/s':>16} "
+          f"{'private sims steps/s':>21} {'shared/private':>15}")
+    for scenario in ("simple", "complex"):
+        cfg = CrowdConfig(scenario=scenario)
+        shared = world_rate(cfg, Crowd, args.cases)
+        env = env_rate(cfg, args.cases)
+        private = world_rate(cfg, PrivateSimCrowd, args.cases)
+        print(f"{scenario:<8} {cfg.human_num:>2} {shared:>14,.0f} {env:>16,.0f} {private:>21,.0f} "
+              f"{shared / private:>14.2f}x")
+
+
+if __name__ == "__main__":
+    main()

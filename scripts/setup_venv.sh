@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Create ./.venv and install st2orl with its test extra. Idempotent: a second run only checks.
+# TORCH_SPEC picks the torch build; the default is the CPU wheel this project's machines carry
+# (a plain `torch` from PyPI is a multi-GB CUDA build).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3}
+[ -x .venv/bin/python ] || "$PY" -m venv .venv
+.venv/bin/python -m pip install -q --disable-pip-version-check "${TORCH_SPEC:-torch==2.13.0}"
+.venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev]"

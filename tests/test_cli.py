@@ -1,0 +1,51 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from policy.cli import main
+
+
+def test_evaluate_writes_metrics_json(tmp_path, capsys):
+    out = tmp_path / "m.json"
+    assert main(["evaluate", "--policy", "orca", "--scenario", "simple", "--episodes", "5",
+                 "--safety-space", "0.2", "--json", str(out)]) == 0
+    m = json.loads(out.read_text())
+    for key in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s", "reward_crowdnav_g0.9",
+                "reward_crowdnav_g0.99", "reward_paper", "efficiency", "min_separation_m",
+                "discomfort_frequency", "episodes", "scenario", "policy", "config"):
+        assert key in m
+    assert m["episodes"] == 5 and m["efficiency"] is None and m["config"]["safety_space"] == 0.2
+    assert m["success_rate"] + m["collision_rate"] + m["timeout_rate"] == pytest.approx(1.0)
+    assert "orca" in capsys.readouterr().out
+
+
+def test_cli_typo_is_one_line_exit_2():
+    r = subprocess.run([sys.executable, "-m", "policy", "evaluate", "--scenario", "simpel"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "simpel" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "policy", "evaluat"], capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["evaluate", "--episodes", "0"], "--episodes"),
+    (["evaluate", "--policy", "nope", "--episodes", "1"], "--policy"),
+    (["evaluate", "--json", "/no/such/dir/m.json", "--episodes", "1"], "does not exist"),
+    (["evaluate", "--safety-space", "-1", "--episodes", "1"], "safety_space"),
+    (["render", "--out", "x.txt"], ".png"),
+])
+def test_user_errors_are_one_line(argv, needle, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_render_png_and_video(tmp_path):
+    from turtlebot_sim.recorder import read_frame_count
+
+    png, mp4 = tmp_path / "t.png", tmp_path / "e.mp4"
+    assert main(["render", "--case", "1", "--out", str(png), "--video", str(mp4), "--time-limit", "3"]) == 0
+    assert png.stat().st_size > 10_000
+    assert read_frame_count(mp4) == 13  # start + 12 steps of the 3 s limit (or fewer on an early end)
