@@ -43,6 +43,28 @@ class OrcaPolicy:
         return self._orca.act(r[0:2], r[2:4], r[5:7], h[:, 0:2].tolist(), h[:, 2:4].tolist())
 
 
+class NoisyPolicy:
+    """Algorithm 1's behaviour policy: the wrapped action plus N(0, std) on each component.
+
+    The world clips the norm to v_pref, so the executed (stored) action is the clipped one.
+    """
+
+    def __init__(self, policy: Policy, std: float, rng: np.random.Generator):
+        if not (np.isfinite(std) and std >= 0):
+            raise ValueError(f"noise std: must be >= 0, got {std!r}")
+        self.policy, self.std, self.rng = policy, std, rng
+        self.name, self.uses_obs = f"{policy.name}+noise", policy.uses_obs
+        self.train_transitions = policy.train_transitions
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def act(self, state: CrowdState, obs: np.ndarray) -> np.ndarray:
+        vx, vy = self.policy.act(state, obs)
+        nx, ny = self.rng.normal(0.0, self.std, 2)
+        return vx + nx, vy + ny
+
+
 POLICY_NAMES = ("orca",)
 
 

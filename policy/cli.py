@@ -78,6 +78,28 @@ def cmd_render(args):
         print(f"{rec.frames} frames -> {args.video}")
 
 
+def cmd_collect(args):
+    from policy.data.collect import collect
+
+    cfg = CrowdConfig(scenario=args.scenario, time_limit=args.time_limit)
+    attrs = collect(cfg, args.transitions, args.out, workers=args.workers, seed=args.seed,
+                    resume=args.resume, force=args.force)
+    print(f"{attrs['transitions']:,} transitions in {attrs['episodes']:,} episodes -> {args.out}")
+
+
+def cmd_stats(args):
+    from policy.data.dataset import load_dataset
+    from policy.data.stats import dataset_stats, table1_rows
+    from policy.io import check_output, write_json
+
+    if args.json:
+        check_output(args.json, (".json",))
+    m = dataset_stats(load_dataset(args.file))
+    print("\n".join(table1_rows(m)))
+    if args.json:
+        write_json(args.json, m)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="st2orl", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -96,6 +118,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("collect", help="Algorithm 1: ORCA + N(0, 0.1) noise transitions to HDF5")
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple")
+    p.add_argument("--transitions", type=int, default=500_000, help="capacity N (the paper: 5e5)")
+    p.add_argument("--out", required=True, help="FILE.h5")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--resume", action="store_true", help="continue an interrupted collection")
+    g.add_argument("--force", action="store_true", help="overwrite FILE and any interrupted collection")
+    p.set_defaults(func=cmd_collect)
+
+    p = sub.add_parser("stats", help="Table 1 row of a dataset beside the paper's")
+    p.add_argument("file")
+    p.add_argument("--json", help="write the statistics here")
+    p.set_defaults(func=cmd_stats)
 
     from turtlebot_sim.commands import add_commands
     add_commands(sub)

@@ -11,26 +11,31 @@ from policy.metrics import Episode, summarize
 
 
 def run_episode(world: CrowdWorld, policy: Policy, case: int, phase: str = "test",
-                record: bool = False) -> Episode:
-    seed = case_seed(phase, case)
+                record: bool = False, seed: int | None = None) -> Episode:
+    """Play test case `case` (or episode `seed`); `record` keeps every state and action."""
+    seed = case_seed(phase, case) if seed is None else seed
     state = world.reset(seed)
     frames = FrameStack()
     obs = frames.reset(joint_state(state)) if policy.uses_obs else None
     policy.reset()
-    ep = Episode(case, seed, robot_xy=[tuple(world.robot_pos)])
-    if record:
-        ep.humans_xy.append(list(world.crowd.pos))
+    ep = Episode(case, seed, robot_xy=[world.robot_pos])
     while True:
+        if record:
+            ep.robot_states.append(state.robot)
+            ep.human_states.append(state.humans)
         res = world.step(policy.act(state, obs))
         state = world.state()
         ep.rewards.append(res.reward)
         ep.rewards_crowdnav.append(res.reward_crowdnav)
         ep.d_min.append(res.d_min)
-        ep.robot_xy.append(tuple(world.robot_pos))
+        ep.robot_xy.append(world.robot_pos)
         if record:
-            ep.humans_xy.append(list(world.crowd.pos))
+            ep.actions.append(world.robot_vel)
         if res.done:
             ep.event = res.event
+            if record:
+                ep.robot_states.append(state.robot)
+                ep.human_states.append(state.humans)
             return ep
         if policy.uses_obs:
             obs = frames.push(joint_state(state))

@@ -20,11 +20,18 @@ class Episode:
     rewards_crowdnav: list = field(default_factory=list)  # CrowdNav's env reward
     d_min: list = field(default_factory=list)
     robot_xy: list = field(default_factory=list)          # (x, y) at every step, start included
-    humans_xy: list = field(default_factory=list)         # (H, 2) at every step, when recorded
+    # Recorded on request: the CrowdState at every step (start included) and the executed actions.
+    robot_states: list = field(default_factory=list)      # (9,) each
+    human_states: list = field(default_factory=list)      # (H, 5) each
+    actions: list = field(default_factory=list)           # (vx, vy) each
 
     @property
     def steps(self) -> int:
         return len(self.rewards)
+
+    @property
+    def humans_xy(self) -> np.ndarray:
+        return np.asarray(self.human_states)[:, :, :2]
 
     def path_length(self) -> float:
         xy = np.asarray(self.robot_xy)

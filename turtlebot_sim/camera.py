@@ -141,3 +141,19 @@ def overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
         cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), thickness + 2, cv2.LINE_AA)
         cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), thickness, cv2.LINE_AA)
     return out
+
+
+def project(camera: Camera, points_xyz, robot_pose=None) -> np.ndarray:
+    """Pixel coordinates (N, 2) [u right, v down] of world points (N, 3) in ``camera``'s image.
+
+    Points behind the camera get NaN. Used to draw marks (the robot's disc, its goal) on frames.
+    """
+    c = camera.config
+    # PyBullet matrices are flat column-major 4x4 (OpenGL): reshape then transpose.
+    view = np.asarray(camera.view_matrix(robot_pose), dtype=float).reshape(4, 4).T
+    proj = np.asarray(camera._proj, dtype=float).reshape(4, 4).T
+    pts = np.asarray(points_xyz, dtype=float).reshape(-1, 3)
+    clip = np.hstack([pts, np.ones((len(pts), 1))]) @ (proj @ view).T
+    w = clip[:, 3:4]
+    ndc = np.where(w > 1e-9, clip[:, :2] / np.where(w > 1e-9, w, 1.0), np.nan)
+    return np.column_stack([(ndc[:, 0] + 1.0) * 0.5 * c.width, (1.0 - ndc[:, 1]) * 0.5 * c.height])

@@ -25,31 +25,32 @@ class CrowdState(NamedTuple):
 
 
 def joint_state(state: CrowdState) -> np.ndarray:
-    """(H, 13) robot-centric joint rows, CADRL's rotation (x axis towards the goal).
+    """(..., H, 13) robot-centric joint rows, CADRL's rotation (x axis towards the goal).
 
     Robot part [d_g, v_pref, theta, r, vx, vy]; human part [px, py, vx, vy, r, d, r + r_n].
-    theta is 0 for the holonomic robot, as in CrowdNav's rotate().
+    theta is 0 for the holonomic robot, as in CrowdNav's rotate(). Works on one state
+    (robot (9,), humans (H, 5)) or a batch (robot (T, 9), humans (T, H, 5)).
     """
-    px, py, vx, vy, r, gx, gy, v_pref, _ = state.robot
-    h = state.humans
+    robot, h = np.asarray(state.robot, float), np.asarray(state.humans, float)
+    px, py, vx, vy, r, gx, gy, v_pref = np.moveaxis(robot[..., :8], -1, 0)[..., None]  # each (..., 1)
     dx, dy = gx - px, gy - py
     rot = np.arctan2(dy, dx)
     c, s = np.cos(rot), np.sin(rot)
-    out = np.empty((h.shape[0], JOINT_DIM))
-    out[:, 0] = np.hypot(dx, dy)
-    out[:, 1] = v_pref
-    out[:, 2] = 0.0
-    out[:, 3] = r
-    out[:, 4] = vx * c + vy * s
-    out[:, 5] = vy * c - vx * s
-    rx, ry = h[:, 0] - px, h[:, 1] - py
-    out[:, 6] = rx * c + ry * s
-    out[:, 7] = ry * c - rx * s
-    out[:, 8] = h[:, 2] * c + h[:, 3] * s
-    out[:, 9] = h[:, 3] * c - h[:, 2] * s
-    out[:, 10] = h[:, 4]
-    out[:, 11] = np.hypot(rx, ry)
-    out[:, 12] = r + h[:, 4]
+    rx, ry = h[..., 0] - px, h[..., 1] - py
+    out = np.empty(h.shape[:-1] + (JOINT_DIM,))
+    out[..., 0] = np.hypot(dx, dy)
+    out[..., 1] = v_pref
+    out[..., 2] = 0.0
+    out[..., 3] = r
+    out[..., 4] = vx * c + vy * s
+    out[..., 5] = vy * c - vx * s
+    out[..., 6] = rx * c + ry * s
+    out[..., 7] = ry * c - rx * s
+    out[..., 8] = h[..., 2] * c + h[..., 3] * s
+    out[..., 9] = h[..., 3] * c - h[..., 2] * s
+    out[..., 10] = h[..., 4]
+    out[..., 11] = np.hypot(rx, ry)
+    out[..., 12] = r + h[..., 4]
     return out
 
 

@@ -1,0 +1,151 @@
+"""The offline dataset: D4RL's flat HDF5 keys, validated loading, fast batch sampling.
+
+Layout (N transitions, H humans):
+
+    observations, next_observations   (N, 3, H, 13) float32   the paper's 3-frame joint states
+    actions (N, 2) float32, rewards (N,) float32               executed (noisy, clipped) action; eq. 5
+    terminals (N,) bool                                        collision or success only
+    timeouts (N,) bool                                         the time limit (not terminal)
+    infos/episode_id, infos/step (N,) int32
+    infos/event (N,) int8                                      EVENT_CODES; 0 (running) except at an end
+    infos/robot_state (N, 9) float32                           s_t's robot [px, py, vx, vy, r, gx, gy, v_pref, theta]
+    infos/d_min (N,) float32                                   closest surface distance over the step
+
+The last episode may be cut by the capacity (Algorithm 1 stops when D is full): it then ends with
+event 0 and neither flag. Loading reads h5py arrays and JSON attributes only; no pickle, no code.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT
+from policy.crowd.state import FRAMES, JOINT_DIM
+
+SCHEMA_VERSION = 1
+EVENT_CODES = {RUNNING: 0, SUCCESS: 1, COLLISION: 2, TIMEOUT: 3}
+EVENT_NAMES = {v: k for k, v in EVENT_CODES.items()}
+REQUIRED_ATTRS = ("schema_version", "env_config", "scenario", "noise_std", "seed")
+
+
+class DatasetError(ValueError):
+    """A dataset file that cannot be used; the message names the file and the problem."""
+
+
+def _keys(h: int):
+    """Every dataset with its per-row shape and dtype."""
+    return {
+        "observations": ((FRAMES, h, JOINT_DIM), np.float32),
+        "next_observations": ((FRAMES, h, JOINT_DIM), np.float32),
+        "actions": ((2,), np.float32),
+        "rewards": ((), np.float32),
+        "terminals": ((), np.bool_),
+        "timeouts": ((), np.bool_),
+        "infos/episode_id": ((), np.int32),
+        "infos/step": ((), np.int32),
+        "infos/event": ((), np.int8),
+        "infos/robot_state": ((9,), np.float32),
+        "infos/d_min": ((), np.float32),
+    }
+
+
+def write_hdf5(path: Path, arrays: dict, attrs: dict):
+    """Write the arrays (already in the schema's dtypes) and attributes to a new HDF5 file.
+
+    gzip level 1 with shuffle: every HDF5 reader has it, and it beat lzf here on both size and
+    read speed (scripts/bench_collect.py reports the figures).
+    """
+    with h5py.File(path, "w") as f:
+        for key, data in arrays.items():
+            rows = max(1, min(len(data), 2**20 // max(1, data[:1].nbytes)))  # ~1 MiB chunks
+            f.create_dataset(key, data=data, chunks=(rows, *data.shape[1:]), compression="gzip",
+                             compression_opts=1, shuffle=True)
+        f["infos/event"].attrs["codes"] = json.dumps(EVENT_CODES)
+        for k, v in attrs.items():
+            f.attrs[k] = v
+
+
+@dataclass
+class OfflineDataset:
+    observations: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    next_observations: np.ndarray
+    terminals: np.ndarray
+    infos: dict
+    attrs: dict
+
+    def __len__(self) -> int:
+        return len(self.rewards)
+
+    @property
+    def env_config(self) -> dict:
+        return json.loads(self.attrs["env_config"])
+
+    def sample(self, batch_size: int, rng: np.random.Generator):
+        """A uniform random batch as torch tensors: (s, a, r, s', done)."""
+        import torch
+
+        idx = rng.integers(0, len(self), batch_size)
+        return tuple(torch.from_numpy(x[idx]) for x in
+                     (self.observations, self.actions, self.rewards, self.next_observations, self.terminals))
+
+
+def _fail(path, problem: str, fix: str = ""):
+    raise DatasetError(f"{path}: {problem}" + (f"; {fix}" if fix else ""))
+
+
+def load_dataset(path, scenario: str | None = None, human_num: int | None = None) -> OfflineDataset:
+    """Open and validate a dataset: schema version, keys, shapes, dtypes, finite values, and (when
+    given) that its scenario and number of humans match the model's. One-line DatasetError otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        _fail(path, "no such file", "collect one with `st2orl collect`")
+    if not h5py.is_hdf5(path):
+        _fail(path, "not an HDF5 file (or truncated before its header)")
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+            missing = [k for k in REQUIRED_ATTRS if k not in attrs]
+            if missing:
+                _fail(path, f"missing attribute(s) {missing}", "not an st2orl dataset")
+            if int(attrs["schema_version"]) != SCHEMA_VERSION:
+                _fail(path, f"schema version {attrs['schema_version']}, this st2orl reads {SCHEMA_VERSION}",
+                      "re-collect it with this version")
+            try:
+                cfg = json.loads(attrs["env_config"])
+            except json.JSONDecodeError:
+                _fail(path, "env_config attribute is not valid JSON")
+            h = int(cfg.get("human_num", -1))
+            arrays = {}
+            for key, (row_shape, dtype) in _keys(h).items():
+                if key not in f:
+                    _fail(path, f"missing dataset '{key}'")
+                ds = f[key]
+                if ds.shape[1:] != row_shape:
+                    _fail(path, f"'{key}' has rows of shape {ds.shape[1:]}, expected {row_shape}")
+                if ds.dtype != dtype:
+                    _fail(path, f"'{key}' has dtype {ds.dtype}, expected {np.dtype(dtype)}")
+                arrays[key] = ds[()]
+    except DatasetError:
+        raise
+    except (OSError, KeyError, RuntimeError) as e:
+        _fail(path, f"corrupt or truncated HDF5 ({str(e).splitlines()[0]})", "re-collect it")
+
+    n = len(arrays["rewards"])
+    for key, a in arrays.items():
+        if len(a) != n:
+            _fail(path, f"'{key}' has {len(a)} rows, 'rewards' has {n}")
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            _fail(path, f"'{key}' contains NaN or infinite values")
+    if scenario is not None and attrs["scenario"] != scenario:
+        _fail(path, f"dataset is for scenario '{attrs['scenario']}', the model is for '{scenario}'")
+    if human_num is not None and h != human_num:
+        _fail(path, f"dataset has {h} humans per state, the model expects {human_num}")
+    infos = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("infos/")}
+    return OfflineDataset(arrays["observations"], arrays["actions"], arrays["rewards"],
+                          arrays["next_observations"], arrays["terminals"].astype(np.float32), infos, attrs)

@@ -1,0 +1,53 @@
+"""Table 1 of the paper from a dataset file, with the same metric code as `st2orl evaluate`."""
+from __future__ import annotations
+
+import numpy as np
+
+from policy.crowd.config import CrowdConfig
+from policy.data.dataset import EVENT_NAMES, OfflineDataset
+from policy.metrics import Episode, summarize
+from policy.crowd.reward import RUNNING, crowdnav_reward
+
+# Table 1 of the paper: Success, Collision, Time (s), Reward, Capacity.
+PAPER_TABLE1 = {"simple": (0.927, 0.073, 14.0, 0.779, 500_000),
+                "complex": (0.916, 0.083, 16.2, 0.640, 500_000)}
+
+
+def episodes_of(ds: OfflineDataset, cfg: CrowdConfig) -> list[Episode]:
+    """The complete episodes in the file (a last one cut by the capacity is left out)."""
+    ids, events = ds.infos["episode_id"], ds.infos["event"]
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    ends = np.r_[starts[1:], len(ids)]
+    out = []
+    for a, b in zip(starts, ends):
+        event = EVENT_NAMES[int(events[b - 1])]
+        if event == RUNNING:
+            continue
+        d_min = ds.infos["d_min"][a:b].astype(float).tolist()
+        step_events = [EVENT_NAMES[int(e)] for e in events[a:b]]
+        ep = Episode(int(ids[a]), -1, event, rewards=ds.rewards[a:b].astype(float).tolist(),
+                     rewards_crowdnav=[crowdnav_reward(e, d, cfg.dt, cfg.discomfort_dist)
+                                       for e, d in zip(step_events, d_min)],
+                     d_min=d_min, robot_xy=[tuple(p) for p in ds.infos["robot_state"][a:b, :2].astype(float)])
+        out.append(ep)
+    return out
+
+
+def dataset_stats(ds: OfflineDataset) -> dict:
+    cfg = CrowdConfig.from_dict(ds.env_config)
+    m = summarize(episodes_of(ds, cfg), cfg, policy=f"dataset (ORCA + N(0, {ds.attrs['noise_std']}))")
+    m.pop("cases")
+    m["capacity"] = len(ds)
+    m["complete_episodes"] = m.pop("episodes")
+    return m
+
+
+def table1_rows(m: dict) -> list[str]:
+    paper = PAPER_TABLE1.get(m["scenario"])
+    head = f"{'':<9} {'Success':>8} {'Collision':>9} {'Time':>7} {'Reward':>7} {'Capacity':>10}"
+    ours = (f"{'measured':<9} {m['success_rate']:>8.1%} {m['collision_rate']:>9.1%} "
+            f"{(m['nav_time_s'] or float('nan')):>6.1f}s {m['reward_crowdnav_g0.99']:>7.3f} {m['capacity']:>10,}")
+    rows = [f"dataset {m['scenario']}: {m['complete_episodes']} complete episodes", head, ours]
+    if paper:
+        rows.append(f"{'paper':<9} {paper[0]:>8.1%} {paper[1]:>9.1%} {paper[2]:>6.1f}s {paper[3]:>7.3f} {paper[4]:>10,}")
+    return rows

@@ -1,0 +1,186 @@
+"""Deploy episodes: a `Policy` in the PyBullet world, measured like `st2orl evaluate` measures 2D.
+
+`run_episode` returns the 2D world's `policy.metrics.Episode` record (so `summarize` gives the same
+metrics JSON) plus a `DeployStats` with what only a deployment has: simulated real seconds, wall
+time and its split, tracker errors. `evaluate_deploy` runs the test cases and merges both.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from policy.agents import Policy
+from policy.crowd.config import CrowdConfig, case_seed
+from policy.crowd.reward import RUNNING
+from policy.crowd.state import FrameStack, joint_state
+from policy.metrics import Episode, summarize
+from turtlebot_sim.camera import overlay, project
+from turtlebot_sim.recorder import VideoRecorder
+from turtlebot_sim.world import TIMERS, BulletWorld, DeployConfig
+
+
+@dataclass
+class DeployStats:
+    sim_time_s: float             # PyBullet seconds simulated (model time / k)
+    wall_time_s: float
+    timers: dict                  # wall seconds per part: physics, crowd, tracking, policy, rendering
+    path_length_m: float
+    track_sq_pos: float = 0.0     # sums over matched (live, true) tracks and model steps
+    track_sq_vel: float = 0.0
+    track_n: int = 0
+    false_tracks: int = 0         # live tracks left without a pedestrian, summed over steps
+    model_overlap: bool = False   # d_min <= 0 at some step: the 2D world's collision test
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+
+_MARK = (40, 200, 60)  # RGB: the robot's model disc and its goal, drawn over the render
+
+
+def _annotate(frame: np.ndarray, world: BulletWorld, t_model: float, event: str, d_min: float | None,
+              pose) -> np.ndarray:
+    """Text (time, event, min distance so far) and marks: the robot's 0.3 m model disc with a heading
+    tick (the Waffle is only a few pixels wide in the top-down view) and a cross on its goal."""
+    lines = [f"t {t_model:5.2f} s model, {t_model / world.cfg.dt * world.control_period:5.1f} s real",
+             f"{event}", "min dist -" if d_min is None else f"min dist {d_min:+.2f} m"]
+    out = overlay(frame, lines)
+    x, y, yaw = pose
+    r = world.cfg.radius
+    a = np.linspace(0.0, 2 * np.pi, 25)
+    ring = np.column_stack([x + r * np.cos(a), y + r * np.sin(a), np.full_like(a, 0.01)])
+    gx, gy = world.robot_goal
+    marks = np.vstack([ring, [[x, y, 0.01], [x + r * np.cos(yaw), y + r * np.sin(yaw), 0.01],
+                              [gx - 0.2, gy, 0.01], [gx + 0.2, gy, 0.01],
+                              [gx, gy - 0.2, 0.01], [gx, gy + 0.2, 0.01]]])
+    uv = project(world.camera, marks, pose)
+    if np.isfinite(uv).all():
+        px = np.round(uv).astype(np.int32)
+        thick = max(1, frame.shape[0] // 240)
+        cv2.polylines(out, [px[:25]], True, _MARK, thick, cv2.LINE_AA)
+        for i in (25, 27, 29):
+            cv2.line(out, tuple(px[i]), tuple(px[i + 1]), _MARK, thick, cv2.LINE_AA)
+    return out
+
+
+def run_episode(world: BulletWorld, policy: Policy, case: int, phase: str = "test",
+                recorder: VideoRecorder | None = None) -> tuple[Episode, DeployStats]:
+    """One test case; frames are rendered only when a recorder is given (one at reset, then
+    deploy.frames_per_step per model step)."""
+    t_start = time.perf_counter()
+    seed = case_seed(phase, case)
+    state = world.reset(seed)
+    policy_s, video_s = 0.0, 0.0
+    t0 = time.perf_counter()
+    frames = FrameStack()
+    obs = frames.reset(joint_state(state)) if policy.uses_obs else None
+    policy.reset()
+    policy_s += time.perf_counter() - t0
+    ep = Episode(case, seed, robot_xy=[tuple(world.robot_pos)])
+    annotate = world.deploy.overlay
+    if recorder is not None:
+        frame, pose = world.render()
+        t0 = time.perf_counter()
+        recorder.add(_annotate(frame, world, 0.0, RUNNING, None, pose) if annotate else frame)
+        video_s += time.perf_counter() - t0
+    d_so_far = math.inf
+    while True:
+        t0 = time.perf_counter()
+        action = policy.act(state, obs)
+        policy_s += time.perf_counter() - t0
+        res = world.step(action, capture=recorder is not None)
+        ep.rewards.append(res.reward)
+        ep.rewards_crowdnav.append(res.reward_crowdnav)
+        ep.d_min.append(res.d_min)
+        ep.robot_xy.append(tuple(world.robot_pos))
+        d_so_far = min(d_so_far, res.d_min)
+        if recorder is not None:
+            t0 = time.perf_counter()
+            for i, (t_model, frame, pose) in enumerate(world.frames):
+                event = res.event if i == len(world.frames) - 1 else RUNNING
+                recorder.add(_annotate(frame, world, t_model, event, d_so_far, pose) if annotate else frame)
+            video_s += time.perf_counter() - t0
+        if res.done:
+            ep.event = res.event
+            break
+        state = world.state()
+        if policy.uses_obs:
+            t0 = time.perf_counter()
+            obs = frames.push(joint_state(state))
+            policy_s += time.perf_counter() - t0
+    timers = dict(world.timers)
+    timers["policy"] += policy_s
+    timers["rendering"] += video_s  # overlay and encoding belong to the video's cost
+    sq_pos, sq_vel, n = world.track_sq
+    stats = DeployStats(sim_time_s=world.real_time, wall_time_s=time.perf_counter() - t_start, timers=timers,
+                        path_length_m=ep.path_length(), track_sq_pos=sq_pos, track_sq_vel=sq_vel, track_n=n,
+                        false_tracks=world.false_tracks,
+                        model_overlap=min(ep.d_min) <= 0)
+    return ep, stats
+
+
+def deploy_metrics(stats: list[DeployStats], world: BulletWorld) -> dict:
+    """The deployment-only figures over many episodes (see DeployStats)."""
+    sim = sum(s.sim_time_s for s in stats)
+    wall = sum(s.wall_time_s for s in stats)
+    parts = {name: sum(s.timers[name] for s in stats) for name in TIMERS}
+    parts["other"] = max(0.0, wall - sum(parts.values()))
+    n_track = sum(s.track_n for s in stats)
+    tracked = world.tracker is not None and n_track > 0
+    return {
+        "perception": world.deploy.perception,
+        "speed_mode": world.deploy.speed_mode,
+        "k": world.k,
+        "control_period_s": world.control_period,
+        "physics_steps_per_control": world.steps_per_control,
+        "path_length_all_m": float(np.mean([s.path_length_m for s in stats])),
+        "tracker_rmse_pos_m": math.sqrt(sum(s.track_sq_pos for s in stats) / n_track) if tracked else None,
+        # Velocity errors are in model units (what the policy sees); real-world errors are k times these.
+        "tracker_rmse_vel_mps": math.sqrt(sum(s.track_sq_vel for s in stats) / n_track) if tracked else None,
+        "tracker_false_track_rate": (sum(s.false_tracks for s in stats) / (n_track + sum(s.false_tracks for s in stats))
+                                     if tracked else None),
+        # Episodes whose model discs overlapped (2D's collision test); collision_rate counts body contact.
+        "model_overlap_rate": float(np.mean([s.model_overlap for s in stats])),
+        "sim_time_s": sim,
+        "wall_time_s": wall,
+        "real_time_factor": sim / wall if wall > 0 else None,
+        "time_split_s": parts,
+        "time_split": {name: (t / wall if wall > 0 else None) for name, t in parts.items()},
+    }
+
+
+def evaluate_deploy(policy: Policy, cfg: CrowdConfig, deploy: DeployConfig, episodes: int,
+                    video: str | None = None, h264: bool = False, progress: bool = True,
+                    extra_config: dict | None = None) -> dict:
+    """Test cases 0..episodes-1 in PyBullet; `summarize()`'s metrics plus a "deploy" block.
+
+    The video (if any) records the first episode only: one case is what a reader watches, and
+    rendering every episode would dominate the run time.
+    """
+    eps, stats = [], []
+    with BulletWorld(cfg, deploy) as world:
+        bar = tqdm(range(episodes), desc=f"{policy.name} {cfg.scenario} pybullet+{deploy.perception}",
+                   unit="ep", disable=not progress, leave=False)
+        for i in bar:
+            if i == 0 and video is not None:
+                with VideoRecorder(video, fps=deploy.frames_per_step / cfg.dt,
+                                   size=(deploy.camera.width, deploy.camera.height), h264=h264) as rec:
+                    ep, st = run_episode(world, policy, i, recorder=rec)
+            else:
+                ep, st = run_episode(world, policy, i)
+            eps.append(ep)
+            stats.append(st)
+            bar.set_postfix_str(f"{ep.event}, {st.real_time_factor:.0f}x real time")
+        extra = {**(extra_config or {}), "deploy": deploy.to_dict()}
+        out = summarize(eps, cfg, policy.name, policy.train_transitions, extra)
+        out["deploy"] = deploy_metrics(stats, world)
+    if video is not None:
+        out["deploy"]["video"] = {"path": str(video), "frames": rec.frames, "fps": rec.fps, "case": 0}
+    return out

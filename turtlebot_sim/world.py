@@ -1,0 +1,394 @@
+"""The PyBullet deployment world: a TurtleBot3 Waffle among the 2D world's crowd.
+
+One PyBullet DIRECT client per world; every call passes its ``physicsClientId``. The crowd is
+`policy.crowd.world.CrowdWorld`'s own: `reset(seed)` resets a CrowdWorld with the same seed, so
+test case i here is test case i in 2D (same spawns, same goals, same ORCA steps). The pedestrian
+bodies only replay that model; the robot is the only thing PyBullet really simulates.
+
+One control step is one model step (dt = 0.25 s of model time): the policy acts once, the crowd
+model advances once, and the physics runs `steps_per_control` steps at 240 Hz.
+
+Speed modes
+-----------
+The policy was trained at v_pref = 1 m/s among 1 m/s humans; the Waffle tops out at 0.26 m/s.
+
+* ``similarity`` (default): dynamic similarity. k = robot max speed / v_pref. The crowd model runs
+  unchanged in model time; PyBullet plays it back with every velocity scaled by k, so one model
+  step lasts dt / k real seconds. That period is rounded up to an integer number of physics steps
+  and k is recomputed from it (k = 0.2597 <= 0.26 at 240 Hz: 231 steps = 0.9625 s). Observed
+  velocities are divided by k before the policy sees them and its action is multiplied by k before
+  the adapter, so the geometry, and every state the policy sees, is as in training (up to the
+  unicycle's own motion). Times in the metrics are model time, comparable with 2D; real time is
+  model time / k.
+* ``real``: humans at their real 1 m/s, control period dt = 0.25 s, and the policy's action goes
+  through the robot's limits (0.26 m/s, 1.82 rad/s, 8.06 rad/s per wheel). This shows the gap.
+
+Either way the frame stack holds states one model step (the training dt) apart.
+
+The robot's position is base_footprint (the axle midpoint, what odometry reports); its velocity
+in the state is its mean velocity over the last step in model units. Distances for the reward and
+the metrics are the 2D world's swept surface distances with the model radius (0.3 m) for robot and
+humans, evaluated piecewise between the adapter updates on the robot's true positions. Collision
+is PyBullet contact between the robot's and a pedestrian's bodies (ground truth). The model disc
+covers the Waffle (its covering radius about the axle midpoint is 0.238 m), so a contact always
+has d_min <= 0, but d_min <= 0 without contact is possible; such a step is rewarded as the
+deepest discomfort, not as a collision (see `_reward_distance`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import dataclasses
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+from policy.crowd.config import CrowdConfig
+from policy.crowd.reward import (COLLISION, RUNNING, SUCCESS, TIMEOUT, crowdnav_reward, paper_reward,
+                                 swept_surface_distance)
+from policy.crowd.state import CrowdState
+from policy.crowd.world import CrowdWorld, StepResult, clip_action
+from turtlebot_sim import adapter, bodies
+from turtlebot_sim.adapter import AdapterConfig
+from turtlebot_sim.camera import Camera, CameraConfig
+from turtlebot_sim.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
+
+PERCEPTIONS = ("truth", "tracker")
+SPEED_MODES = ("similarity", "real")
+TIMERS = ("physics", "crowd", "tracking", "policy", "rendering")
+GRAVITY = 9.81
+# Radius about base_footprint that holds the whole Waffle (its box corner is 0.238 m away), plus
+# 12 mm: a pedestrian centre farther than radius + this cannot touch the robot, so contact is only
+# queried when one is nearer.
+ROBOT_REACH = 0.25
+_PERCEPTION_STREAM = 1  # the detector's rng is seeded by (case seed, this), apart from the crowd's
+
+
+def _positive_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, bool) and x >= 1
+
+
+@dataclass(frozen=True)
+class DeployConfig:
+    """How the PyBullet world runs a policy; the scenario itself is a `CrowdConfig`."""
+
+    perception: str = "truth"          # truth | tracker
+    speed_mode: str = "similarity"     # similarity | real (see the module docstring)
+    physics_hz: int = 240
+    control_steps: int | None = None   # physics steps per model step; None: from the speed mode
+    adapter_steps: int = 8             # physics steps between adapter updates (30 Hz at 240 Hz)
+    wheel_ramp: bool = True            # limit wheel acceleration so the tyres do not slip
+    adapter: AdapterConfig = AdapterConfig()
+    detector: DetectorConfig = DetectorConfig()
+    tracker: TrackerConfig = TrackerConfig()
+    camera: CameraConfig = CameraConfig()
+    frames_per_step: int = 1           # video frames per model step, when recording
+    overlay: bool = True               # time, event and min distance on video frames
+    urdf_path: str | None = None       # None: urdf/turtlebot3_waffle.urdf
+    pedestrian_height: float = 1.7     # m
+
+    def __post_init__(self):
+        if self.perception not in PERCEPTIONS:
+            raise ValueError(f"DeployConfig.perception: unknown {self.perception!r}; "
+                             f"choose one of {', '.join(PERCEPTIONS)}")
+        if self.speed_mode not in SPEED_MODES:
+            raise ValueError(f"DeployConfig.speed_mode: unknown {self.speed_mode!r}; "
+                             f"choose one of {', '.join(SPEED_MODES)}")
+        for name in ("physics_hz", "adapter_steps", "frames_per_step"):
+            if not _positive_int(getattr(self, name)):
+                raise ValueError(f"DeployConfig.{name} must be an int >= 1, got {getattr(self, name)!r}")
+        if self.control_steps is not None and not _positive_int(self.control_steps):
+            raise ValueError(f"DeployConfig.control_steps must be None or an int >= 1, got {self.control_steps!r}")
+        for name, cls in (("adapter", AdapterConfig), ("detector", DetectorConfig),
+                          ("tracker", TrackerConfig), ("camera", CameraConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"DeployConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+        h = self.pedestrian_height
+        if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+            raise ValueError(f"DeployConfig.pedestrian_height must be a finite number > 0, got {h!r}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def replace(self, **changes) -> "DeployConfig":
+        return dataclasses.replace(self, **changes)
+
+
+def control_timing(dt: float, v_pref: float, max_speed: float, speed_mode: str, physics_hz: int,
+                   control_steps: int | None = None) -> tuple[int, float]:
+    """(physics steps per model step, speed scale k) for a model step of dt seconds.
+
+    similarity: k = max_speed / v_pref, period dt / k rounded up to whole physics steps, then k
+    recomputed as dt / period so that k <= max_speed / v_pref. real: k = 1, period dt, which must
+    be a whole number of physics steps. An explicit `control_steps` must satisfy the same rules.
+    """
+    exact = dt * physics_hz
+    if speed_mode == "real":
+        n = round(exact)
+        if abs(exact - n) > 1e-9 or n < 1:
+            raise ValueError(f"CrowdConfig.dt ({dt} s) must be a whole number of physics steps at "
+                             f"DeployConfig.physics_hz={physics_hz} in real speed mode")
+        if control_steps is not None and control_steps != n:
+            raise ValueError(f"DeployConfig.control_steps must be {n} (dt * physics_hz) in real speed mode, "
+                             f"got {control_steps}")
+        return n, 1.0
+    if speed_mode != "similarity":
+        raise ValueError(f"speed_mode: unknown {speed_mode!r}; choose one of {', '.join(SPEED_MODES)}")
+    k_max = max_speed / v_pref
+    if control_steps is None:
+        n = math.ceil(exact / min(k_max, 1.0) - 1e-9)  # k <= 1: never play the crowd faster than real
+    else:
+        n = int(control_steps)
+        if exact / n > k_max + 1e-12:
+            raise ValueError(f"DeployConfig.control_steps={n} makes k = {exact / n:.4f} > robot max speed / "
+                             f"v_pref = {k_max:.4f}; use at least {math.ceil(exact / k_max - 1e-9)}")
+    return n, exact / n
+
+
+class BulletWorld:
+    """The Waffle and kinematic pedestrians in one PyBullet client; API like `CrowdWorld`.
+
+    reset(seed) -> CrowdState; step(action) -> StepResult; state() -> CrowdState as perceived
+    (truth or tracker), in model units. Use as a context manager, or call close().
+    """
+
+    def __init__(self, cfg: CrowdConfig | None = None, deploy: DeployConfig | None = None):
+        self.cfg = cfg = cfg or CrowdConfig()
+        self.deploy = deploy = deploy or DeployConfig()
+        self.steps_per_control, self.k = control_timing(cfg.dt, cfg.v_pref, deploy.adapter.max_v,
+                                                        deploy.speed_mode, deploy.physics_hz,
+                                                        deploy.control_steps)
+        if deploy.perception == "tracker" and not math.isclose(deploy.tracker.dt, cfg.dt):
+            # The tracker runs in model time: positions are geometry-identical to training, so its
+            # velocity estimates come out in model units without rescaling.
+            raise ValueError(f"DeployConfig.tracker.dt ({deploy.tracker.dt}) must equal CrowdConfig.dt "
+                             f"({cfg.dt}): the tracker runs once per model step")
+        self.urdf = bodies.check_urdf(bodies.WAFFLE_URDF if deploy.urdf_path is None else deploy.urdf_path)
+        self.model = CrowdWorld(cfg)  # the 2D world: its reset spawns the crowd; its Crowd steps it
+        self.crowd = self.model.crowd
+        self.tracker = (Tracker(cfg.human_num, cfg.radius, deploy.tracker)
+                        if deploy.perception == "tracker" else None)
+        self._radii_sum = [r + cfg.radius for r in self.crowd.radius]
+        self._discomfort_scale = 0.5 * cfg.dt if cfg.crowdnav_discomfort else 1.0
+        self._reach = [r + ROBOT_REACH for r in self.crowd.radius]
+        self.client = p.connect(p.DIRECT)
+        self.camera: Camera | None = None  # made on the first render: frames only when asked for
+        self.timers = dict.fromkeys(TIMERS, 0.0)
+        self.robot = None
+
+    # --- lifecycle ------------------------------------------------------------------------------
+    def close(self) -> None:
+        if self.client is not None:
+            p.disconnect(physicsClientId=self.client)
+            self.client = None
+
+    def __enter__(self) -> "BulletWorld":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    @property
+    def physics_dt(self) -> float:
+        return 1.0 / self.deploy.physics_hz
+
+    @property
+    def control_period(self) -> float:
+        """Real seconds per model step (dt / k)."""
+        return self.steps_per_control * self.physics_dt
+
+    @property
+    def time(self) -> float:
+        """Model time since reset (what the metrics count)."""
+        return self.steps * self.cfg.dt
+
+    @property
+    def real_time(self) -> float:
+        """Simulated PyBullet seconds since reset."""
+        return self.steps * self.control_period
+
+    def reset(self, seed: int) -> CrowdState:
+        """Episode `seed`: the 2D world's case with that seed, rebuilt from a fresh simulation."""
+        cfg, c = self.cfg, self.client
+        self.timers = dict.fromkeys(TIMERS, 0.0)
+        t0 = time.perf_counter()
+        # resetSimulation then the same set-up each episode: the same commands then give
+        # bitwise-identical rollouts (deterministicOverlappingPairs fixes the pair order).
+        p.resetSimulation(physicsClientId=c)
+        p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
+        p.setTimeStep(self.physics_dt, physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        self.plane = p.loadURDF(f"{pybullet_data.getDataPath()}/plane.urdf", physicsClientId=c)
+
+        self.model.reset(seed)
+        self.seed = int(seed)
+        self.robot_goal = self.model.robot_goal
+        self.robot_pos = self.model.robot_pos
+        self.robot_vel = (0.0, 0.0)
+        gx, gy = self.robot_goal
+        yaw = math.atan2(gy - self.robot_pos[1], gx - self.robot_pos[0])  # start facing the goal
+        self.robot = bodies.load_waffle(c, self.robot_pos, yaw, urdf_path=self.urdf)
+        self.yaw = yaw
+        self.peds = [bodies.add_pedestrian(c, xy, radius=r, height=self.deploy.pedestrian_height)
+                     for xy, r in zip(self.crowd.pos, self.crowd.radius)]
+        self.steps = 0
+        self.contact = False
+        self.frames: list[tuple] = []  # (model time, RGB, robot pose) rendered during the last step
+        self.track_sq = [0.0, 0.0, 0]  # sum of squared position / velocity errors, matched tracks
+        self.false_tracks = 0
+        self.timers["physics"] += time.perf_counter() - t0
+        if self.tracker is not None:
+            self.rng = np.random.default_rng([self.seed, _PERCEPTION_STREAM])
+            self.tracker.reset()
+        self._perceive()
+        return self.state()
+
+    # --- perception -----------------------------------------------------------------------------
+    def true_humans(self) -> np.ndarray:
+        """(H, 4) [px, py, vx, vy] of the pedestrian bodies, velocities in model units."""
+        c, inv_k = self.client, 1.0 / self.k
+        out = np.empty((len(self.peds), 4))
+        for i, b in enumerate(self.peds):
+            pos = p.getBasePositionAndOrientation(b, physicsClientId=c)[0]
+            vel = p.getBaseVelocity(b, physicsClientId=c)[0]
+            out[i] = pos[0], pos[1], vel[0] * inv_k, vel[1] * inv_k
+        return out
+
+    def _perceive(self) -> None:
+        t0 = time.perf_counter()
+        truth = self.true_humans()
+        radius = np.asarray(self.crowd.radius)[:, None]
+        if self.tracker is None:
+            self.humans = np.hstack([truth, radius])
+        else:
+            z = detect(truth[:, :2], self.robot_pos, self.deploy.detector, self.rng)
+            self.humans = self.tracker.update(z, self.robot_pos, self.robot_goal)
+            pos_err, vel_err = tracking_errors(self.humans, truth, self.tracker.live)
+            ok = ~np.isnan(pos_err)
+            self.track_sq[0] += float(np.sum(pos_err[ok] ** 2))
+            self.track_sq[1] += float(np.sum(vel_err[ok] ** 2))
+            self.track_sq[2] += int(ok.sum())
+            self.false_tracks += int((~ok).sum())
+        self.timers["tracking"] += time.perf_counter() - t0
+
+    def state(self) -> CrowdState:
+        cfg = self.cfg
+        robot = np.array([*self.robot_pos, *self.robot_vel, cfg.radius, *self.robot_goal, cfg.v_pref, self.yaw])
+        return CrowdState(robot, self.humans.copy())
+
+    def goal_distance(self) -> float:
+        return math.hypot(self.robot_goal[0] - self.robot_pos[0], self.robot_goal[1] - self.robot_pos[1])
+
+    # --- rendering ------------------------------------------------------------------------------
+    def render(self) -> tuple[np.ndarray, tuple[float, float, float]]:
+        """One RGB frame of the deploy camera, (height, width, 3) uint8, and the robot's pose in it."""
+        t0 = time.perf_counter()
+        if self.camera is None:
+            self.camera = Camera(self.client, self.deploy.camera)
+        pose = self.robot.pose()
+        frame = self.camera.render(pose)
+        self.timers["rendering"] += time.perf_counter() - t0
+        return frame, pose
+
+    # --- dynamics -------------------------------------------------------------------------------
+    def step(self, action, capture: bool = False) -> StepResult:
+        """One model step. With `capture`, `self.frames` gets deploy.frames_per_step frames."""
+        cfg, c, k = self.cfg, self.client, self.k
+        ax, ay = clip_action(action, cfg.v_pref)
+        cmd_x, cmd_y = ax * k, ay * k  # real m/s; the adapter applies the robot's limits
+
+        t0 = time.perf_counter()
+        start = self.crowd.pos
+        human_vel = self.crowd.step(self.robot_pos, self.robot_vel)
+        t1 = time.perf_counter()
+        self.timers["crowd"] += t1 - t0
+
+        for b, xy, (vx, vy) in zip(self.peds, start, human_vel):
+            bodies.set_pedestrian_velocity(c, b, xy, (vx * k, vy * k))
+        disp = [(vx * cfg.dt, vy * cfg.dt) for vx, vy in human_vel]  # model-step displacement
+
+        n, m, acfg = self.steps_per_control, self.deploy.adapter_steps, self.deploy.adapter
+        ramp_dt = m * self.physics_dt if self.deploy.wheel_ramp else None
+        render_at = ({round(n * (i + 1) / self.deploy.frames_per_step) for i in range(self.deploy.frames_per_step)}
+                     if capture else set())
+        self.frames = []
+        robot, rid = self.robot, self.robot.body_id
+        x0, y0 = self.robot_pos
+        samples = [(0.0, x0, y0)]  # (fraction of the step, robot x, y) at each adapter update
+        yaw = self.yaw
+        render_s = 0.0
+        # Slack for the contact gate: how far robot and pedestrian can close in during one block.
+        closing = (acfg.max_v * 1.5 + max(math.hypot(*v) for v in human_vel) * k) * m * self.physics_dt
+        for j0 in range(0, n, m):
+            if j0:
+                x, y, yaw = robot.pose()
+                samples.append((j0 / n, x, y))
+            else:
+                x, y = x0, y0
+            robot.set_wheel_speeds(*adapter.command(acfg, cmd_x, cmd_y, yaw), dt=ramp_dt)
+            # Only pedestrians that can reach the robot within this block get a contact query.
+            f = j0 / n
+            near = [b for b, (sx, sy), (dx, dy), reach in zip(self.peds, start, disp, self._reach)
+                    if math.hypot(sx + f * dx - x, sy + f * dy - y) <= reach + closing]
+            for j in range(j0, min(j0 + m, n)):
+                p.stepSimulation(physicsClientId=c)
+                if near and not self.contact:
+                    self.contact = any(bodies.in_contact(c, rid, b) for b in near)
+                if j + 1 in render_at:
+                    tr = time.perf_counter()
+                    self.frames.append((self.time + (j + 1) / n * cfg.dt, *self.render()))
+                    render_s += time.perf_counter() - tr
+        x, y, yaw = robot.pose()
+        samples.append((1.0, x, y))
+        self.timers["physics"] += time.perf_counter() - t1 - render_s
+
+        d_min = _swept_distance(start, disp, samples, self._radii_sum)
+        dg_prev = self.goal_distance()
+        self.robot_pos, self.yaw = (x, y), yaw
+        self.robot_vel = ((x - x0) / cfg.dt, (y - y0) / cfg.dt)  # mean velocity, model units
+        self.steps += 1
+        dg = self.goal_distance()
+        if self.contact:
+            event = COLLISION
+        elif dg <= cfg.radius:
+            event = SUCCESS
+        elif self.steps >= cfg.max_steps:
+            event = TIMEOUT
+        else:
+            event = RUNNING
+        d_r = _reward_distance(d_min, self.contact)
+        reward = paper_reward(d_r, dg_prev, dg, cfg.radius, cfg.discomfort_dist, self._discomfort_scale)
+        self._perceive()
+        return StepResult(reward, event, d_min, crowdnav_reward(event, d_r, cfg.dt, cfg.discomfort_dist))
+
+
+def _swept_distance(start, disp, samples, radii_sum) -> float:
+    """Closest robot-human surface distance over the step, as the 2D world measures it.
+
+    Humans move on straight lines start -> start + disp (as their bodies do); the robot is taken
+    straight between its true positions at `samples` (fraction of the step, x, y).
+    """
+    best = math.inf
+    for (f0, x0, y0), (f1, x1, y1) in zip(samples, samples[1:]):
+        rel_pos = [(sx + f0 * dx - x0, sy + f0 * dy - y0) for (sx, sy), (dx, dy) in zip(start, disp)]
+        rel_disp = [((f1 - f0) * dx - (x1 - x0), (f1 - f0) * dy - (y1 - y0)) for dx, dy in disp]
+        best = min(best, min(swept_surface_distance(rel_pos, rel_disp, 1.0, radii_sum)))
+    return best
+
+
+def _reward_distance(d_min: float, contact: bool) -> float:
+    """The distance the 2D reward functions get. Collision is PyBullet contact: with contact the
+    step is a collision whatever the model discs say; model discs that overlap without contact
+    (the 0.3 m disc is larger than the Waffle) count as the deepest discomfort, not a collision."""
+    if contact:
+        return min(d_min, 0.0)
+    return max(d_min, 1e-9)
