@@ -1,0 +1,124 @@
+"""Real-time factor of a 30 s deploy episode (no video, 320x240, 640x480) and where the time goes.
+
+    python scripts/bench_deploy.py [--scenario complex] [--perception tracker] [--repeats 3]
+
+The baseline, measured in the same run, is a bare loop of the same scene: plane, Waffle and H
+pedestrians stepped at 240 Hz with fixed wheel commands and nothing else. Each row is the median
+of --repeats episodes (test case 0, ORCA policy); the time split is that of the median run.
+"""
+
+import argparse
+import math
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+
+import pybullet as p
+import pybullet_data
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from anywhere
+from policy.agents import make_policy  # noqa: E402
+from policy.crowd.config import CrowdConfig  # noqa: E402
+from turtlebot_sim import bodies  # noqa: E402
+from turtlebot_sim.camera import CameraConfig  # noqa: E402
+from turtlebot_sim.episode import run_episode  # noqa: E402
+from turtlebot_sim.recorder import VideoRecorder  # noqa: E402
+from turtlebot_sim.world import TIMERS, BulletWorld, DeployConfig  # noqa: E402
+
+EPISODE_S = 30.0  # simulated seconds
+
+
+def cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown cpu"
+
+
+def bare_rtf(human_num: int, seconds: float) -> float:
+    """The same bodies, stepped with nothing around them."""
+    c = p.connect(p.DIRECT)
+    try:
+        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        p.setTimeStep(1 / 240, physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        p.loadURDF(f"{pybullet_data.getDataPath()}/plane.urdf", physicsClientId=c)
+        robot = bodies.load_waffle(c, (0.0, -4.0), math.pi / 2)
+        for i in range(human_num):
+            a = 2 * math.pi * i / human_num
+            b = bodies.add_pedestrian(c, (4 * math.cos(a), 4 * math.sin(a)))
+            bodies.set_pedestrian_velocity(c, b, (4 * math.cos(a), 4 * math.sin(a)), (-0.2 * math.cos(a), 0.0))
+        robot.set_wheel_speeds(7.0, 7.5)
+        n = round(seconds * 240)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            p.stepSimulation(physicsClientId=c)
+        return seconds / (time.perf_counter() - t0)
+    finally:
+        p.disconnect(physicsClientId=c)
+
+
+def run(cfg, deploy, policy, size, tmp):
+    """One episode of test case 0; returns its DeployStats."""
+    with BulletWorld(cfg, deploy) as world:
+        if size is None:
+            return run_episode(world, policy, 0)[1]
+        path = os.path.join(tmp, "bench.mp4")
+        with VideoRecorder(path, fps=deploy.frames_per_step / cfg.dt, size=size) as rec:
+            stats = run_episode(world, policy, 0, recorder=rec)[1]
+        return stats
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="complex", help="simple (6 humans) or complex (9)")
+    ap.add_argument("--perception", default="tracker", help="truth or tracker")
+    ap.add_argument("--speed-mode", default="similarity", help="similarity or real")
+    ap.add_argument("--frames-per-step", type=int, default=1, help="video frames per model step")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+
+    base = CrowdConfig(scenario=args.scenario)
+    deploy = DeployConfig(perception=args.perception, speed_mode=args.speed_mode,
+                          frames_per_step=args.frames_per_step)
+    probe = BulletWorld(base, deploy)
+    steps = round(EPISODE_S / probe.control_period)  # model steps in 30 simulated seconds
+    probe.close()
+    # Time limit = the 30 s, so every run simulates the same span (ORCA needs longer to arrive).
+    cfg = base.replace(time_limit=steps * base.dt)
+    policy = make_policy("orca", cfg)
+
+    print(f"machine: {platform.platform()}, {cpu_name()}, {os.cpu_count()} cpus, python {platform.python_version()}")
+    print(f"scene: {args.scenario} ({cfg.human_num} humans), perception {args.perception}, "
+          f"speed mode {args.speed_mode}, {steps} model steps = {steps * probe.control_period:.2f} s simulated, "
+          f"{args.frames_per_step} frame(s) per model step when recording")
+    bare = statistics.median(bare_rtf(cfg.human_num, EPISODE_S) for _ in range(args.repeats))
+    print(f"baseline: bare stepSimulation of the same bodies: {bare:.1f}x real time\n")
+
+    header = f"{'video':<10} {'frames':>6} {'RTF':>7} {'vs bare':>7}  " + " ".join(f"{t:>9}" for t in (*TIMERS, "other"))
+    print(header)
+    print("-" * len(header))
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, size in (("none", None), ("320x240", (320, 240)), ("640x480", (640, 480))):
+            d = deploy if size is None else deploy.replace(camera=CameraConfig(width=size[0], height=size[1]))
+            runs = sorted((run(cfg, d, policy, size, tmp) for _ in range(args.repeats)),
+                          key=lambda s: s.real_time_factor)
+            mid = runs[len(runs) // 2]
+            parts = dict(mid.timers)
+            parts["other"] = max(0.0, mid.wall_time_s - sum(parts.values()))
+            frames = 0 if size is None else 1 + steps * args.frames_per_step
+            print(f"{label:<10} {frames:>6} {mid.real_time_factor:>6.1f}x {mid.real_time_factor / bare:>7.2f}  "
+                  + " ".join(f"{parts[t] / mid.wall_time_s:>9.1%}" for t in (*TIMERS, "other")))
+    print(f"\nRTF = simulated seconds / wall seconds (median of {args.repeats}); "
+          f"targets: >= 20x without video, >= 3x at 320x240")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,112 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from policy.crowd.config import CrowdConfig, SEED_OFFSETS
+from policy.data.collect import collect, episode_seeds, parts_dir
+from policy.data.dataset import EVENT_CODES, load_dataset
+from policy.data.stats import dataset_stats
+
+N = 1500
+KEYS = ("observations", "actions", "rewards", "next_observations", "terminals")
+
+
+def same(a, b):
+    return all(np.array_equal(getattr(a, k), getattr(b, k)) for k in KEYS) and \
+        all(np.array_equal(a.infos[k], b.infos[k]) for k in a.infos)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    path = tmp_path_factory.mktemp("ref") / "ref.h5"
+    collect(CrowdConfig(), N, path, workers=1, seed=3, progress=False, episodes_per_part=7)
+    return load_dataset(path)
+
+
+def test_same_content_whatever_the_worker_count(reference, tmp_path):
+    collect(CrowdConfig(), N, tmp_path / "w2.h5", workers=2, seed=3, progress=False, episodes_per_part=11)
+    assert same(load_dataset(tmp_path / "w2.h5"), reference)
+    collect(CrowdConfig(), N, tmp_path / "s4.h5", workers=1, seed=4, progress=False)
+    assert not np.array_equal(load_dataset(tmp_path / "s4.h5").actions, reference.actions)
+
+
+def test_kill_9_then_resume_equals_uninterrupted(reference, tmp_path):
+    out = tmp_path / "k.h5"
+    code = ("from policy.crowd.config import CrowdConfig; from policy.data.collect import collect; "
+            f"collect(CrowdConfig(), {N}, {str(out)!r}, workers=1, seed=3, progress=False, episodes_per_part=7)")
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    parts = parts_dir(out)
+    deadline = time.time() + 60
+    while len(list(parts.glob("part-*.npz"))) < 2 and time.time() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not out.exists() and parts.is_dir()
+    with pytest.raises(ValueError, match="--resume"):
+        collect(CrowdConfig(), N, out, seed=3, progress=False, episodes_per_part=7)
+    with pytest.raises(ValueError, match="seed"):
+        collect(CrowdConfig(), N, out, seed=9, resume=True, progress=False, episodes_per_part=7)
+    collect(CrowdConfig(), N, out, seed=3, resume=True, progress=False, episodes_per_part=7)
+    assert same(load_dataset(out), reference) and not parts.exists()
+
+
+def test_existing_file_needs_force(tmp_path):
+    out = tmp_path / "d.h5"
+    collect(CrowdConfig(), 200, out, seed=0, progress=False)
+    before = out.read_bytes()
+    with pytest.raises(ValueError, match="--force"):
+        collect(CrowdConfig(), 200, out, seed=1, progress=False)
+    assert out.read_bytes() == before  # nothing already written is lost
+    collect(CrowdConfig(), 200, out, seed=1, force=True, progress=False)
+    assert out.read_bytes() != before
+
+
+def test_schema_semantics(reference):
+    d, ev = reference, reference.infos["event"]
+    assert len(d) == N and d.observations.shape == (N, 3, 6, 13) and d.observations.dtype == np.float32
+    terminal = np.isin(ev, [EVENT_CODES["success"], EVENT_CODES["collision"]])
+    assert np.array_equal(d.terminals.astype(bool), terminal)
+    assert not np.any(d.terminals[ev == EVENT_CODES["timeout"]])
+    # transitions chain within an episode: s' of step t is s of step t+1
+    same_ep = d.infos["episode_id"][1:] == d.infos["episode_id"][:-1]
+    assert np.array_equal(d.next_observations[:-1][same_ep], d.observations[1:][same_ep])
+    # eq. 14 padding at t = 0 and t = 1
+    first = np.flatnonzero(d.infos["step"] == 0)
+    o = d.observations[first]
+    assert np.array_equal(o[:, 0], o[:, 2]) and np.array_equal(o[:, 1], o[:, 2])
+    assert np.array_equal(d.next_observations[first][:, 0], o[:, 2])
+    # the executed (clipped) action is stored and rewards follow eq. 5 at the ends
+    assert np.all(np.hypot(*d.actions.T) <= 1.0 + 1e-6)
+    assert np.all(d.rewards[ev == EVENT_CODES["collision"]] == np.float32(-0.25))
+    # only the last episode may be cut by the capacity
+    ends = np.r_[np.flatnonzero(~same_ep), len(d) - 1]
+    assert np.all(ev[ends[:-1]] != EVENT_CODES["running"])
+
+
+def test_timeouts_are_flagged_not_terminal(tmp_path):
+    out = tmp_path / "t.h5"
+    collect(CrowdConfig(time_limit=3.0), 300, out, seed=0, progress=False)
+    d = load_dataset(out)
+    timeouts = h5py.File(out)["timeouts"][()]
+    assert timeouts.any() and not d.terminals[timeouts].any()
+    assert np.all(d.infos["step"][timeouts] == 11)
+
+
+def test_collection_uses_train_seeds_only():
+    seeds = [episode_seeds(s, e)[0] for s in range(3) for e in range(200)]
+    assert min(seeds) >= SEED_OFFSETS["train"]
+
+
+def test_attributes_and_stats(reference):
+    a = reference.attrs
+    assert a["scenario"] == "simple" and a["noise_std"] == 0.1 and a["seed"] == 3 and "created" in a
+    assert json.loads(a["env_config"])["human_num"] == 6 and a["package_version"]
+    m = dataset_stats(reference)
+    assert m["capacity"] == N and 0.5 < m["success_rate"] <= 1.0 and m["nav_time_s"] > 8
