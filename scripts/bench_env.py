@@ -44,6 +44,20 @@ def env_rate(cfg, cases):
     return steps / (time.perf_counter() - t0)
 
 
+def rvo2_floor_us(cfg, reps=5000):
+    """Microseconds per step spent in pyrvo alone (the shared human simulator + the ORCA robot's)."""
+    world, robot = CrowdWorld(cfg), OrcaPolicy(cfg, 0.2)
+    state = world.reset(case_seed("test", 0))
+    crowd = world.crowd
+    pref = [(0.5, 0.5)] * cfg.human_num
+    r = state.robot.tolist()
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        crowd.orca.step(pref)
+        robot._orca.act(r[0:2], r[2:4], r[5:7], crowd.pos, crowd.vel)
+    return (time.perf_counter() - t0) / reps * 1e6
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", type=int, default=100)
@@ -59,6 +73,8 @@ def main():
         private = world_rate(cfg, PrivateSimCrowd, args.cases)
         print(f"{scenario:<8} {cfg.human_num:>2} {shared:>14,.0f} {env:>16,.0f} {private:>21,.0f} "
               f"{shared / private:>14.2f}x")
+        floor = rvo2_floor_us(cfg)
+        print(f"{'':<11} pyrvo calls alone: {floor:.0f} us/step, a ceiling of {1e6 / floor:,.0f} steps/s")
 
 
 if __name__ == "__main__":
