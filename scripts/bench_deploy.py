@@ -102,7 +102,8 @@ def main():
     bare = statistics.median(bare_rtf(cfg.human_num, EPISODE_S) for _ in range(args.repeats))
     print(f"baseline: bare stepSimulation of the same bodies: {bare:.1f}x real time\n")
 
-    header = f"{'video':<10} {'frames':>6} {'RTF':>7} {'vs bare':>7}  " + " ".join(f"{t:>9}" for t in (*TIMERS, "other"))
+    header = (f"{'video':<10} {'frames':>6} {'RTF':>7} {'vs bare':>7}  "
+              + " ".join(f"{t:>9}" for t in (*TIMERS, "other")))
     print(header)
     print("-" * len(header))
     with tempfile.TemporaryDirectory() as tmp:

@@ -94,13 +94,20 @@ SIM2SIM_ROWS = (("2D", None), ("PyBullet + truth", "truth"), ("PyBullet + tracke
 
 
 def sim2sim_table(results: dict) -> str:
-    """Markdown table: one row per world, the paper's columns."""
-    lines = ["| world | Success | Collision | Timeout | Time (s) | Reward |", "|---|---|---|---|---|---|"]
+    """Markdown table: one row per world, the paper's columns plus Disc overlap.
+
+    Collision in 2D is the 0.3 m model discs overlapping; in PyBullet it is body contact, and the
+    Waffle is smaller than its disc. Disc overlap applies the 2D test in every world (in 2D it
+    equals Collision), so the two definitions can be compared.
+    """
+    lines = ["| world | Success | Collision | Timeout | Time (s) | Reward | Disc overlap |",
+             "|---|---|---|---|---|---|---|"]
     for label, _ in SIM2SIM_ROWS:
         m = results[label]
         t = "-" if m["nav_time_s"] is None else f"{m['nav_time_s']:.2f}"
+        overlap = m["deploy"]["model_overlap_rate"] if "deploy" in m else m["collision_rate"]
         lines.append(f"| {label} | {m['success_rate']:.2f} | {m['collision_rate']:.2f} | {m['timeout_rate']:.2f} "
-                     f"| {t} | {m['reward_crowdnav_g0.99']:.3f} |")
+                     f"| {t} | {m['reward_crowdnav_g0.99']:.3f} | {overlap:.2f} |")
     return "\n".join(lines)
 
 

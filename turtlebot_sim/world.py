@@ -25,6 +25,11 @@ The policy was trained at v_pref = 1 m/s among 1 m/s humans; the Waffle tops out
 
 Either way the frame stack holds states one model step (the training dt) apart.
 
+Tracker perception runs the detector and `Tracker` once per model step, in model time (tracker dt
+= the crowd dt; positions are geometry-identical, so its velocities come out in model units). At
+reset it first sees the still crowd `tracker_warmup` times (default confirm - 1), so the tracks
+are confirmed at t = 0.
+
 The robot's position is base_footprint (the axle midpoint, what odometry reports); its velocity
 in the state is its mean velocity over the last step in model units. Distances for the reward and
 the metrics are the 2D world's swept surface distances with the model radius (0.3 m) for robot and
@@ -83,10 +88,14 @@ class DeployConfig:
     wheel_ramp: bool = True            # limit wheel acceleration so the tyres do not slip
     adapter: AdapterConfig = AdapterConfig()
     detector: DetectorConfig = DetectorConfig()
-    tracker: TrackerConfig = TrackerConfig()
+    # ORCA humans change velocity at once every model step; TrackerConfig's 0.1 (tuned on smooth
+    # synthetic walkers) lags them. ORCA robot, test cases 0-29, success truth / q 0.1 / 0.3 / 1 / 3:
+    # simple 0.93 / - / 0.87 / 0.97 / 0.93, complex 0.87 / 0.63 / 0.73 / 0.77 / 0.70.
+    tracker: TrackerConfig = TrackerConfig(process_noise=1.0)
     camera: CameraConfig = CameraConfig()
     frames_per_step: int = 1           # video frames per model step, when recording
     overlay: bool = True               # time, event and min distance on video frames
+    tracker_warmup: int | None = None  # tracker updates on the still crowd before t = 0; None: confirm - 1
     urdf_path: str | None = None       # None: urdf/turtlebot3_waffle.urdf
     pedestrian_height: float = 1.7     # m
 
@@ -100,6 +109,9 @@ class DeployConfig:
         for name in ("physics_hz", "adapter_steps", "frames_per_step"):
             if not _positive_int(getattr(self, name)):
                 raise ValueError(f"DeployConfig.{name} must be an int >= 1, got {getattr(self, name)!r}")
+        w = self.tracker_warmup
+        if w is not None and not (isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 0):
+            raise ValueError(f"DeployConfig.tracker_warmup must be None or an int >= 0, got {w!r}")
         if self.control_steps is not None and not _positive_int(self.control_steps):
             raise ValueError(f"DeployConfig.control_steps must be None or an int >= 1, got {self.control_steps!r}")
         for name, cls in (("adapter", AdapterConfig), ("detector", DetectorConfig),
@@ -249,6 +261,16 @@ class BulletWorld:
         if self.tracker is not None:
             self.rng = np.random.default_rng([self.seed, _PERCEPTION_STREAM])
             self.tracker.reset()
+            # The tracker watches the crowd, which stands still before t = 0, for a few periods,
+            # as a robot's tracker runs before it is sent off: without this every human is a
+            # placeholder for the first confirm - 1 steps and the robot drives blind into the
+            # circle crossing (ORCA, simple, process noise 0.1: 31% success on cases 0-99 without
+            # the warm-up, 65% on cases 0-19 with it; truth: 93%).
+            warmup = self.deploy.tracker_warmup
+            for _ in range(self.deploy.tracker.confirm - 1 if warmup is None else warmup):
+                truth = self.true_humans()
+                self.tracker.update(detect(truth[:, :2], self.robot_pos, self.deploy.detector, self.rng),
+                                    self.robot_pos, self.robot_goal)
         self._perceive()
         return self.state()
 

@@ -225,3 +225,20 @@ def test_no_frames_writes_nothing(tmp_path):
         with VideoRecorder(tmp_path / "ep.mp4", fps=10, size=(64, 48)):
             pass
     assert os.listdir(tmp_path) == []
+
+
+def test_project_matches_the_render(scene):
+    """project() puts world points where the renderer draws them (used for the overlay marks)."""
+    from turtlebot_sim.camera import project
+
+    cam = Camera(scene, CameraConfig(name="topdown", width=64, height=48))
+    uv = project(cam, [[0.0, 0.0, 0.0], [4.0, 0.0, 1.0], [0.0, 4.0, 0.0]])
+    assert np.allclose(uv[0], (32, 24), atol=0.5)  # the arena centre is the image centre
+    assert uv[1][0] > 40 and abs(uv[1][1] - 24) < 1  # +x is image right
+    assert uv[2][1] < 12  # +y is image up
+    frame = cam.render()
+    u, v = np.round(uv[1]).astype(int)
+    assert frame[v, u, 2] > 150 and frame[v, u, 0] < 100  # the blue cylinder's top is there
+    chase = Camera(scene, CameraConfig(name="chase", width=64, height=48))
+    behind = project(chase, [[-5.0, 0.0, 0.1]], robot_pose=(0.0, 0.0, 0.0))
+    assert np.isnan(behind).all()  # behind the camera

@@ -53,7 +53,8 @@ def test_real_mode_needs_whole_steps():
 
 @pytest.mark.parametrize("field,value", [("perception", "lidar"), ("speed_mode", "fast"), ("physics_hz", 0),
                                          ("adapter_steps", 0), ("control_steps", 2.5), ("frames_per_step", 0),
-                                         ("pedestrian_height", -1.0), ("camera", "topdown")])
+                                         ("pedestrian_height", -1.0), ("camera", "topdown"),
+                                         ("tracker_warmup", -1)])
 def test_deploy_config_validation_names_field(field, value):
     with pytest.raises(ValueError, match=f"DeployConfig.{field}"):
         DeployConfig(**{field: value})
@@ -160,7 +161,7 @@ def test_truth_and_tracker_perception(orca):
     with BulletWorld(SHORT, DeployConfig(perception="tracker")) as world:
         state = world.reset(case_seed("test", 0))
         assert state.humans.shape == (SHORT.human_num, 5)
-        assert not world.tracker.live.any()  # tracks need `confirm` hits: placeholders first
+        assert world.tracker.live.all()  # the warm-up confirmed every track before t = 0
         for _ in range(4):
             world.step(orca.act(state, None))
             state = world.state()
@@ -170,6 +171,11 @@ def test_truth_and_tracker_perception(orca):
         nearest = np.linalg.norm(state.humans[:, None, :2] - truth[None, :, :2], axis=2).min(axis=1)
         assert nearest.max() < 0.25
         assert world.track_sq[2] > 0
+    # Without the warm-up a track needs `confirm` hits: placeholders first, behind the robot.
+    with BulletWorld(SHORT, DeployConfig(perception="tracker", tracker_warmup=0)) as world:
+        state = world.reset(case_seed("test", 0))
+        assert not world.tracker.live.any()
+        assert np.all(state.humans[:, 1] < world.robot_pos[1] - 9.0)
 
 
 class Chaser:
