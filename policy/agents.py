@@ -39,8 +39,8 @@ class OrcaPolicy:
         pass
 
     def act(self, state: CrowdState, obs: np.ndarray) -> np.ndarray:
-        r, h = state.robot.tolist(), state.humans
-        return self._orca.act(r[0:2], r[2:4], r[5:7], h[:, 0:2].tolist(), h[:, 2:4].tolist())
+        r, h = state.robot.tolist(), state.humans.tolist()
+        return self._orca.act(r[0:2], r[2:4], r[5:7], [q[0:2] for q in h], [q[2:4] for q in h])
 
 
 class NoisyPolicy:
@@ -71,5 +71,5 @@ POLICY_NAMES = ("orca",)
 def make_policy(name: str, cfg: CrowdConfig, safety_space: float = 0.2) -> Policy:
     if name == "orca":
         return OrcaPolicy(cfg, safety_space)
-    raise ValueError(f"--policy: unknown {name!r}; choose one of {', '.join(POLICY_NAMES)} "
-                     "or give a checkpoint path")
+    raise ValueError(f"--policy: unknown {name!r}; this version has {', '.join(POLICY_NAMES)} "
+                     "(learned checkpoints come with training)")

@@ -25,7 +25,7 @@ def _add_world_args(p):
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple")
     p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
     p.add_argument("--robot-visible", action="store_true", help="humans react to the robot")
-    p.add_argument("--policy", default="orca", help="orca (more arrive with later commands)")
+    p.add_argument("--policy", default="orca", help="orca (learned checkpoints come with training)")
     p.add_argument("--safety-space", type=float, default=0.2, help="ORCA robot's safety space (m)")
 
 

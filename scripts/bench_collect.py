@@ -44,6 +44,7 @@ def main():
             ds = load_dataset(path, scenario=scenario)
             load_s = time.perf_counter() - t0
             rng, k = np.random.default_rng(0), 2000
+            ds.sample(128, rng)  # imports torch outside the timing
             t0 = time.perf_counter()
             for _ in range(k):
                 ds.sample(128, rng)

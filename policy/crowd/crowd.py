@@ -65,15 +65,14 @@ class Crowd:
 
     def _sample(self, draw, positions: bool, goals: bool):
         """Draw until the point is clear of the robot and every human so far (positions and/or goals)."""
-        min_dist = 2 * self.cfg.radius + self.cfg.discomfort_dist
+        min_sq = (2 * self.cfg.radius + self.cfg.discomfort_dist) ** 2
         others = ([self.robot_pos] + self.pos if positions else []) + \
                  ([self.robot_goal] + self.goal if goals else [])
-        others = np.asarray(others)
         for _ in range(_MAX_TRIES):
-            p = draw()
-            if not np.any(np.hypot(others[:, 0] - p[0], others[:, 1] - p[1]) < min_dist):
+            x, y = draw()
+            if all((ox - x) ** 2 + (oy - y) ** 2 >= min_sq for ox, oy in others):
                 break
-        return p
+        return x, y
 
     def _new_goal(self, i):
         """Humans never stop (paper, Sec. IV-A): a human at its goal gets a fresh one by its rule."""
@@ -89,7 +88,7 @@ class Crowd:
     def step(self, robot_pos, robot_vel) -> list:
         """Advance every human one dt by ORCA (they see the robot only when it is visible), renew
         the goals of those that arrived, and return the velocities they moved with."""
-        pref = [preferred_velocity(p, g, v) for p, g, v in zip(self.pos, self.goal, self.v_pref)]
+        pref = list(map(preferred_velocity, self.pos, self.goal, self.v_pref))
         self.robot_pos = robot_pos
         self.pos, self.vel = self.orca.step(pref, robot_pos, robot_vel)
         self._renew_goals()

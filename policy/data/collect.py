@@ -6,7 +6,8 @@ Deterministic and resumable:
 - completed episodes go to `OUT.parts/part-XXXXXXX.npz` files, each written atomically, so a
   `kill -9` at any moment loses at most the episodes in flight; `--resume` continues after the last
   complete part;
-- the final file is assembled from the parts into a temp file and renamed onto OUT.
+- transitions stream into a temp HDF5 file beside OUT as parts complete (a resume rebuilds it
+  from the parts), which is renamed onto OUT when the capacity is reached.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import json
 import multiprocessing as mp
 import os
 import shutil
-import time
+from collections import deque
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -26,12 +27,13 @@ from policy.agents import NoisyPolicy, OrcaPolicy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
-from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, write_hdf5
+from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
 from policy.evaluate import run_episode
 from policy.io import atomic_write
 
 NOISE_STD, SAFETY_SPACE = 0.1, 0.2  # the paper's Algorithm 1 and "Creating Datasets"
 EPISODES_PER_PART = 200
+IN_FLIGHT_PER_WORKER = 64
 
 
 def episode_seeds(seed: int, episode: int) -> tuple[int, np.random.Generator]:
@@ -64,10 +66,6 @@ def collect_episode(cfg: CrowdConfig, seed: int, episode: int, noise_std: float 
         "robot_state": robot[:-1].astype(np.float32),
         "d_min": np.asarray(ep.d_min, np.float32),
     }
-
-
-def _collect_star(args):
-    return collect_episode(*args)
 
 
 # --- parts on disk -------------------------------------------------------------------------
@@ -108,8 +106,8 @@ def _stack_indices(n_steps: int, offset: int):
     return obs + offset, nxt + offset
 
 
-def assemble(episodes: list[dict], capacity: int) -> dict:
-    """Concatenate episodes into the flat schema, cutting the last one at `capacity` transitions."""
+def assemble(episodes: list[dict], first: int, capacity: int) -> dict:
+    """Episodes first, first+1, ... in the flat schema, cut after `capacity` transitions."""
     lengths = np.array([len(e["rewards"]) for e in episodes])
     frames = np.concatenate([e["frames"] for e in episodes])
     obs_idx, next_idx, ids, steps = [], [], [], []
@@ -118,7 +116,7 @@ def assemble(episodes: list[dict], capacity: int) -> dict:
         o, nx = _stack_indices(n, f)
         obs_idx.append(o)
         next_idx.append(nx)
-        ids.append(np.full(n, i, np.int32))
+        ids.append(np.full(n, first + i, np.int32))
         steps.append(np.arange(n, dtype=np.int32))
         f += n + 1
     cat = lambda k: np.concatenate([e[k] for e in episodes])[:capacity]  # noqa: E731
@@ -160,8 +158,7 @@ def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int
     folder = parts_dir(out)
     manifest = _manifest(cfg, transitions, seed, noise_std, safety_space)
     if force:
-        shutil.rmtree(folder, ignore_errors=True)
-        out.unlink(missing_ok=True)
+        shutil.rmtree(folder, ignore_errors=True)  # OUT itself is replaced only when the new one is whole
     elif out.exists() and not folder.exists():
         raise ValueError(f"{out} exists; pass --force to overwrite it" +
                          (" (--resume found nothing left to do)" if resume else ""))
@@ -176,49 +173,58 @@ def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int
                              "pass the same ones to --resume, or --force to start over")
     folder.mkdir(exist_ok=True)
     atomic_write(folder / "manifest.json", lambda tmp: tmp.write_text(json.dumps(manifest)))
-    for stale in folder.glob(".*.tmp"):
-        stale.unlink()  # a part whose write was interrupted
+    for stale in [*folder.glob(".*.tmp"), *out.parent.glob(f".{out.name}.*.tmp")]:
+        stale.unlink()  # files whose writing a kill interrupted
 
-    # Resume after the last complete part.
-    episodes_done, done_steps = 0, 0
-    for first, path in _read_parts(folder):
+    attrs = {**manifest, "package_version": __version__,
+             "created": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    atomic_write(out, lambda tmp: _collect_into(tmp, folder, cfg, transitions, workers, seed, noise_std,
+                                                safety_space, progress, episodes_per_part, attrs))
+    shutil.rmtree(folder)
+    return attrs
+
+
+def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, workers: int, seed: int,
+                  noise_std: float, safety_space: float, progress: bool, episodes_per_part: int, attrs: dict):
+    writer = DatasetWriter(path, cfg.human_num)
+    episodes_done = 0
+
+    def publish(first: int, episodes: list[dict]):
+        nonlocal episodes_done
+        writer.append(assemble(episodes, first, transitions - writer.n))
+        episodes_done = first + len(episodes)
+
+    for first, part in _read_parts(folder):  # resume: what the parts already hold
         if first != episodes_done:
-            raise ValueError(f"{path}: parts are not contiguous (expected episode {episodes_done}); "
+            raise ValueError(f"{part}: parts are not contiguous (expected episode {episodes_done}); "
                              "pass --force to start over")
-        with np.load(path, allow_pickle=False) as z:
-            lengths = z["lengths"]
-        episodes_done += len(lengths)
-        done_steps += int(lengths.sum())
+        publish(first, _load_part(part))
 
-    bar = tqdm(total=transitions, initial=min(done_steps, transitions), unit="tr", unit_scale=True,
+    bar = tqdm(total=transitions, initial=min(writer.n, transitions), unit="tr", unit_scale=True,
                desc=f"collect {cfg.scenario}", disable=not progress, smoothing=0.05)
     pool = mp.get_context("fork").Pool(workers) if workers > 1 else None
+    # Episodes are handed out a window ahead, so workers keep going while this process writes;
+    # results are taken in episode order, so the file does not depend on scheduling.
+    inflight, next_ep = deque(), episodes_done
     try:
-        pending, next_ep = [], episodes_done
-        while done_steps < transitions:
-            batch = [(cfg, seed, e, noise_std, safety_space) for e in range(next_ep, next_ep + episodes_per_part)]
-            results = pool.imap(_collect_star, batch, chunksize=4) if pool else map(_collect_star, batch)
-            for ep in results:
-                pending.append(ep)
-                n = len(ep["rewards"])
-                done_steps += n
-                bar.update(min(n, max(0, transitions - bar.n)))
-                if done_steps >= transitions:
-                    break
-            _write_part(folder, next_ep, pending)
-            next_ep += len(pending)
-            pending = []
+        steps, pending = writer.n, []
+        while steps < transitions:
+            while pool and len(inflight) < IN_FLIGHT_PER_WORKER * workers:
+                inflight.append(pool.apply_async(collect_episode, (cfg, seed, next_ep, noise_std, safety_space)))
+                next_ep += 1
+            ep = inflight.popleft().get() if pool else collect_episode(cfg, seed, next_ep, noise_std, safety_space)
+            next_ep += pool is None
+            pending.append(ep)
+            n = len(ep["rewards"])
+            bar.update(min(n, transitions - steps))
+            steps += n
+            if len(pending) == episodes_per_part or steps >= transitions:
+                _write_part(folder, episodes_done, pending)
+                publish(episodes_done, pending)
+                pending = []
     finally:
         if pool:
             pool.terminate()
         bar.close()
-
-    episodes = [ep for _, path in _read_parts(folder) for ep in _load_part(path)]
-    arrays = assemble(episodes, transitions)
-    attrs = {**manifest, "package_version": __version__, "episodes": len(episodes),
-             "created": datetime.now(timezone.utc).isoformat(timespec="seconds")}
-    t0 = time.perf_counter()
-    atomic_write(out, lambda tmp: write_hdf5(tmp, arrays, attrs))
-    attrs["write_s"] = time.perf_counter() - t0
-    shutil.rmtree(folder)
-    return attrs
+    attrs["episodes"] = episodes_done
+    writer.close(attrs)

@@ -53,20 +53,36 @@ def _keys(h: int):
     }
 
 
-def write_hdf5(path: Path, arrays: dict, attrs: dict):
-    """Write the arrays (already in the schema's dtypes) and attributes to a new HDF5 file.
+class DatasetWriter:
+    """Appends transitions to a new HDF5 file in the schema above, chunked and compressed.
 
     gzip level 1 with shuffle: every HDF5 reader has it, and it beat lzf here on both size and
-    read speed (scripts/bench_collect.py reports the figures).
+    read speed. Appending as episodes arrive overlaps compression with collection.
     """
-    with h5py.File(path, "w") as f:
+
+    def __init__(self, path: Path, human_num: int):
+        # A chunk cache that holds the partly filled chunk of every dataset between appends.
+        self.file = h5py.File(path, "w", rdcc_nbytes=64 * 2**20)
+        self.n = 0
+        for key, (row, dtype) in _keys(human_num).items():
+            rows = max(1, 2**20 // (int(np.prod(row)) * np.dtype(dtype).itemsize))  # ~1 MiB chunks
+            self.file.create_dataset(key, shape=(0, *row), maxshape=(None, *row), dtype=dtype,
+                                     chunks=(rows, *row), compression="gzip", compression_opts=1,
+                                     shuffle=True)
+        self.file["infos/event"].attrs["codes"] = json.dumps(EVENT_CODES)
+
+    def append(self, arrays: dict):
+        m = len(arrays["rewards"])
         for key, data in arrays.items():
-            rows = max(1, min(len(data), 2**20 // max(1, data[:1].nbytes)))  # ~1 MiB chunks
-            f.create_dataset(key, data=data, chunks=(rows, *data.shape[1:]), compression="gzip",
-                             compression_opts=1, shuffle=True)
-        f["infos/event"].attrs["codes"] = json.dumps(EVENT_CODES)
+            ds = self.file[key]
+            ds.resize(self.n + m, axis=0)
+            ds[self.n:] = data
+        self.n += m
+
+    def close(self, attrs: dict):
         for k, v in attrs.items():
-            f.attrs[k] = v
+            self.file.attrs[k] = v
+        self.file.close()
 
 
 @dataclass
