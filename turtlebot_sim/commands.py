@@ -10,6 +10,22 @@ from __future__ import annotations
 # stay cheap for every other command. DeployConfig validates --perception and --speed-mode.
 
 
+def _import_pybullet_quietly():
+    """pybullet prints its build time to stdout on import; keep stdout for the results."""
+    import os
+    import sys
+
+    sys.stdout.flush()
+    saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    try:
+        import pybullet  # noqa: F401
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(null)
+
+
 def _add_deploy_args(p):
     from policy.cli import _add_world_args
 
@@ -66,6 +82,7 @@ def _deploy_line(d: dict) -> str:
 
 
 def cmd_deploy(args):
+    _import_pybullet_quietly()
     from policy.io import write_json
     from policy.metrics import table_header, table_row
     from turtlebot_sim.episode import evaluate_deploy
@@ -112,6 +129,7 @@ def sim2sim_table(results: dict) -> str:
 
 
 def cmd_sim2sim(args):
+    _import_pybullet_quietly()
     from policy.evaluate import evaluate
     from policy.io import write_json
     from turtlebot_sim.episode import evaluate_deploy
