@@ -52,8 +52,7 @@ import pybullet as p
 import pybullet_data
 
 from policy.crowd.config import CrowdConfig
-from policy.crowd.reward import (COLLISION, RUNNING, SUCCESS, TIMEOUT, crowdnav_reward, paper_reward,
-                                 swept_surface_distance)
+from policy.crowd.reward import crowdnav_reward, paper_reward, step_event, swept_surface_distance
 from policy.crowd.state import CrowdState
 from policy.crowd.world import CrowdWorld, StepResult, clip_action
 from turtlebot_sim import adapter, bodies
@@ -379,14 +378,7 @@ class BulletWorld:
         self.robot_vel = ((x - x0) / cfg.dt, (y - y0) / cfg.dt)  # mean velocity, model units
         self.steps += 1
         dg = self.goal_distance()
-        if self.contact:
-            event = COLLISION
-        elif dg <= cfg.radius:
-            event = SUCCESS
-        elif self.steps >= cfg.max_steps:
-            event = TIMEOUT
-        else:
-            event = RUNNING
+        event = step_event(self.contact, dg, cfg.radius, self.steps, cfg.max_steps)
         d_r = _reward_distance(d_min, self.contact)
         reward = paper_reward(d_r, dg_prev, dg, cfg.radius, cfg.discomfort_dist, self._discomfort_scale)
         self._perceive()

@@ -26,6 +26,17 @@ def swept_surface_distance(rel_pos, rel_vel, dt: float, radii_sum) -> list:
     return out
 
 
+def step_event(collided: bool, dg: float, robot_radius: float, steps: int, max_steps: int) -> str:
+    """How a step ends the episode: a collision first, then reaching the goal, then the time limit."""
+    if collided:
+        return COLLISION
+    if dg <= robot_radius:
+        return SUCCESS
+    if steps >= max_steps:
+        return TIMEOUT
+    return RUNNING
+
+
 def paper_reward(d_min: float, dg_prev: float, dg: float, robot_radius: float,
                  discomfort_dist: float = 0.2, discomfort_scale: float = 1.0) -> float:
     """Eq. 5 of the paper, in its order: collision, danger zone, goal, progress towards the goal.

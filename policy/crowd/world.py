@@ -8,8 +8,8 @@ import numpy as np
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.crowd import Crowd
-from policy.crowd.reward import (COLLISION, RUNNING, SUCCESS, TIMEOUT, crowdnav_reward,
-                                 paper_reward, swept_surface_distance)
+from policy.crowd.reward import (RUNNING, crowdnav_reward, paper_reward, step_event,
+                                 swept_surface_distance)
 from policy.crowd.state import CrowdState
 
 
@@ -87,13 +87,6 @@ class CrowdWorld:
         self.steps += 1
         dg = self.goal_distance()
 
-        if d_min <= 0:
-            event = COLLISION
-        elif dg <= cfg.radius:
-            event = SUCCESS
-        elif self.steps >= cfg.max_steps:
-            event = TIMEOUT
-        else:
-            event = RUNNING
+        event = step_event(d_min <= 0, dg, cfg.radius, self.steps, cfg.max_steps)
         reward = paper_reward(d_min, dg_prev, dg, cfg.radius, cfg.discomfort_dist, self._discomfort_scale)
         return StepResult(reward, event, d_min, crowdnav_reward(event, d_min, dt, cfg.discomfort_dist))

@@ -51,3 +51,11 @@ def test_swept_distance_cases():
 def test_discounted_return():
     assert discounted_return([0.0, 0.0, 1.0], 0.9, 0.25, 1.0) == pytest.approx(0.9 ** 0.5)
     assert discounted_return([], 0.9, 0.25, 1.0) == 0.0
+
+
+def test_step_event_order():
+    from policy.crowd.reward import step_event
+    assert step_event(True, 0.1, 0.3, 200, 200) == COLLISION   # a collision at the goal, at the limit
+    assert step_event(False, 0.3, 0.3, 200, 200) == SUCCESS    # reaching the goal beats the clock
+    assert step_event(False, 0.31, 0.3, 200, 200) == TIMEOUT
+    assert step_event(False, 0.31, 0.3, 199, 200) == RUNNING
