@@ -11,18 +11,22 @@ from __future__ import annotations
 
 
 def _import_pybullet_quietly():
-    """pybullet prints its build time to stdout on import; keep stdout for the results."""
+    """pybullet prints its build time on import; keep the output for results and one-line errors."""
     import os
     import sys
 
     sys.stdout.flush()
-    saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    sys.stderr.flush()
+    null = os.open(os.devnull, os.O_WRONLY)
+    saved = [os.dup(1), os.dup(2)]
     os.dup2(null, 1)
+    os.dup2(null, 2)
     try:
         import pybullet  # noqa: F401
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)
         os.close(null)
 
 

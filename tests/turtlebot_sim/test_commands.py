@@ -70,3 +70,14 @@ def test_sim2sim_table(tmp_path, capsys):
     assert res["table"] == sim2sim_table(res["results"])
     table = capsys.readouterr().out
     assert "| PyBullet + tracker |" in table and "| 2D |" in table
+
+
+def test_deploy_error_is_one_line_in_a_fresh_process():
+    # pybullet prints a banner on import; the user must still see only the error line.
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "policy", "deploy", "--camera", "side", "--episodes", "1"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.strip().splitlines() == [r.stderr.strip()] and "side" in r.stderr
