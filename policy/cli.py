@@ -82,8 +82,11 @@ def cmd_collect(args):
     from policy.data.collect import collect
 
     cfg = CrowdConfig(scenario=args.scenario, time_limit=args.time_limit)
-    attrs = collect(cfg, args.transitions, args.out, workers=args.workers, seed=args.seed,
-                    resume=args.resume, force=args.force)
+    try:
+        attrs = collect(cfg, args.transitions, args.out, workers=args.workers, seed=args.seed,
+                        resume=args.resume, force=args.force)
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt("completed episodes are kept; run the same command with --resume") from None
     print(f"{attrs['transitions']:,} transitions in {attrs['episodes']:,} episodes -> {args.out}")
 
 
@@ -166,8 +169,8 @@ def main(argv=None) -> int:
             raise
         print(f"st2orl {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"st2orl {args.command}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as e:
+        print(f"st2orl {args.command}: interrupted" + (f"; {e}" if str(e) else ""), file=sys.stderr)
         return 130
     return 0
 
