@@ -7,7 +7,10 @@ matplotlib.use("Agg")  # headless: no display here or on CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from pathlib import Path  # noqa: E402
+
 from policy.crowd.config import CrowdConfig  # noqa: E402
+from policy.io import atomic_write  # noqa: E402
 from policy.metrics import Episode  # noqa: E402
 
 ROBOT_COLOR = "black"
@@ -50,7 +53,8 @@ def plot_trajectories(ep: Episode, cfg: CrowdConfig, path, title: str = ""):
     ax.plot(*robot[-1], marker="o", color=ROBOT_COLOR)
     ax.plot(0, cfg.circle_radius, marker="*", color="red", markersize=14, label="goal")
     ax.legend(loc="upper right", fontsize=8)
-    fig.savefig(path, bbox_inches="tight")
+    fmt = Path(path).suffix.lstrip(".")
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, bbox_inches="tight"))
     plt.close(fig)
 
 
