@@ -76,7 +76,12 @@ def parts_dir(out: Path) -> Path:
 def _write_part(folder: Path, first: int, episodes: list[dict]):
     arrays = {k: np.concatenate([e[k] for e in episodes]) for k in episodes[0]}
     arrays["lengths"] = np.array([len(e["rewards"]) for e in episodes], np.int64)
-    atomic_write(folder / f"part-{first:07d}.npz", lambda tmp: np.savez(open(tmp, "wb"), **arrays))
+
+    def write(tmp: Path):
+        with open(tmp, "wb") as f:  # a file object: np.savez would append ".npz" to a path
+            np.savez(f, **arrays)
+
+    atomic_write(folder / f"part-{first:07d}.npz", write)
 
 
 def _read_parts(folder: Path) -> list[tuple[int, Path]]:
