@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import os
 import shutil
 from collections import deque
 from datetime import datetime, timezone
@@ -29,7 +28,7 @@ from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
 from policy.evaluate import run_episode
-from policy.io import atomic_write
+from policy.io import atomic_write, check_output
 
 NOISE_STD, SAFETY_SPACE = 0.1, 0.2  # the paper's Algorithm 1 and "Creating Datasets"
 EPISODES_PER_PART = 200
@@ -156,10 +155,7 @@ def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int
         raise ValueError(f"--transitions: must be >= 1, got {transitions}")
     if workers < 1:
         raise ValueError(f"--workers: must be >= 1, got {workers}")
-    if out.suffix not in (".h5", ".hdf5"):
-        raise ValueError(f"{out}: the dataset file must end in .h5 or .hdf5")
-    if not out.parent.is_dir() or not os.access(out.parent, os.W_OK):
-        raise ValueError(f"{out}: folder {out.parent} does not exist or is not writable")
+    check_output(out, (".h5", ".hdf5"))
     folder = parts_dir(out)
     manifest = _manifest(cfg, transitions, seed, noise_std, safety_space)
     if force:

@@ -102,6 +102,14 @@ class OfflineDataset:
     def env_config(self) -> dict:
         return json.loads(self.attrs["env_config"])
 
+    def complete_episodes(self) -> list[tuple[int, int]]:
+        """(start, stop) rows of every episode that ended (a last one cut by the capacity has not)."""
+        ids = self.infos["episode_id"]
+        starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+        stops = np.r_[starts[1:], len(ids)]
+        ended = self.infos["event"][stops - 1] != EVENT_CODES[RUNNING]
+        return [(int(a), int(b)) for a, b in zip(starts[ended], stops[ended])]
+
     def sample(self, batch_size: int, rng: np.random.Generator):
         """A uniform random batch as torch tensors: (s, a, r, s', done)."""
         import torch

@@ -7,21 +7,17 @@ import warnings
 import gymnasium as gym
 import numpy as np
 
-from policy.data.dataset import OfflineDataset
+from policy.crowd.reward import TIMEOUT
+from policy.data.dataset import EVENT_CODES, OfflineDataset
 
 
 def episode_buffers(ds: OfflineDataset) -> list[dict]:
     """Minari episodes: T+1 observations, T actions/rewards/terminations/truncations.
 
     The last episode is dropped when the capacity cut it (it has no end)."""
-    ids = ds.infos["episode_id"]
-    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
-    ends = np.r_[starts[1:], len(ids)]
-    timeouts = ds.infos["event"] == 3
+    timeouts = ds.infos["event"] == EVENT_CODES[TIMEOUT]
     out = []
-    for a, b in zip(starts, ends):
-        if not (ds.terminals[b - 1] or timeouts[b - 1]):
-            continue
+    for a, b in ds.complete_episodes():
         out.append(dict(id=len(out), observations=np.concatenate([ds.observations[a:b], ds.next_observations[b - 1:b]]),
                         actions=ds.actions[a:b], rewards=list(ds.rewards[a:b]),
                         terminations=list(ds.terminals[a:b].astype(bool)), truncations=list(timeouts[a:b])))

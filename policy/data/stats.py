@@ -1,12 +1,10 @@
 """Table 1 of the paper from a dataset file, with the same metric code as `st2orl evaluate`."""
 from __future__ import annotations
 
-import numpy as np
-
 from policy.crowd.config import CrowdConfig
 from policy.data.dataset import EVENT_NAMES, OfflineDataset
 from policy.metrics import Episode, summarize
-from policy.crowd.reward import RUNNING, crowdnav_reward
+from policy.crowd.reward import crowdnav_reward
 
 # Table 1 of the paper: Success, Collision, Time (s), Reward, Capacity.
 PAPER_TABLE1 = {"simple": (0.927, 0.073, 14.0, 0.779, 500_000),
@@ -16,13 +14,9 @@ PAPER_TABLE1 = {"simple": (0.927, 0.073, 14.0, 0.779, 500_000),
 def episodes_of(ds: OfflineDataset, cfg: CrowdConfig) -> list[Episode]:
     """The complete episodes in the file (a last one cut by the capacity is left out)."""
     ids, events = ds.infos["episode_id"], ds.infos["event"]
-    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
-    ends = np.r_[starts[1:], len(ids)]
     out = []
-    for a, b in zip(starts, ends):
+    for a, b in ds.complete_episodes():
         event = EVENT_NAMES[int(events[b - 1])]
-        if event == RUNNING:
-            continue
         d_min = ds.infos["d_min"][a:b].astype(float).tolist()
         step_events = [EVENT_NAMES[int(e)] for e in events[a:b]]
         ep = Episode(int(ids[a]), -1, event, rewards=ds.rewards[a:b].astype(float).tolist(),
