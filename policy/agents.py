@@ -1,75 +1,116 @@
-"""Robot policies behind one interface, so every world and every command runs any of them.
+"""Robot policies behind one batched interface, so every world and every command runs any of them.
 
-A policy sees the world-frame `CrowdState` and the (3, H, 13) feature stack made from it; reaction
-methods (ORCA) read the former, learned ones the latter.
+A policy acts for N episodes at once. `act(state, obs)` gets the world-frame `CrowdState` of the
+running episodes with a leading batch dimension (robot (N, 9), humans (N, H, 5)) and, if it
+`uses_obs`, their (N, 3, H, 13) feature stack; it returns (N, 2) world-frame (vx, vy). `reset(n)`
+starts n episodes; `keep(mask)` drops the rows whose episodes ended (a recurrent policy drops
+their hidden state). Reaction methods (ORCA) read the state, learned ones the stack.
 """
 from __future__ import annotations
 
-from typing import Protocol
+from pathlib import Path
 
 import numpy as np
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.orca import RobotORCA
 from policy.crowd.state import CrowdState
+from policy.errors import UserError
 
 
-class Policy(Protocol):
-    name: str
-    train_transitions: int | None  # for the paper's Efficiency metric; None for ORCA
-    uses_obs: bool                 # False lets runners skip building the feature stack
+class Policy:
+    """Base class: a stateless policy needs only `name`, `uses_obs` and `act`."""
 
-    def reset(self) -> None: ...
+    name = "policy"
+    uses_obs = True                # False lets the runner skip building the feature stack
+    train_transitions = None       # for the paper's Efficiency metric; None for ORCA
 
-    def act(self, state: CrowdState, obs: np.ndarray) -> np.ndarray: ...
+    def reset(self, n: int) -> None:
+        pass
+
+    def keep(self, mask: np.ndarray) -> None:
+        pass
+
+    def act(self, state: CrowdState, obs: np.ndarray | None) -> np.ndarray:
+        raise NotImplementedError
 
 
-class OrcaPolicy:
+class OrcaPolicy(Policy):
     """CrowdNav's ORCA robot with a safety space (the paper uses 0.2, as in its dataset)."""
 
-    train_transitions = None
+    name = "orca"
     uses_obs = False
 
     def __init__(self, cfg: CrowdConfig, safety_space: float = 0.2):
-        self.name = "orca"
         self.cfg, self.safety_space = cfg, safety_space
+        # RVO2 gets every agent's position and velocity on each call, so one simulator serves all rows.
         self._orca = RobotORCA(cfg, np.full(cfg.human_num, cfg.radius), safety_space)
 
-    def reset(self) -> None:
-        pass
+    def act(self, state: CrowdState, obs=None) -> np.ndarray:
+        out = np.empty((len(state.robot), 2))
+        for i, (r, h) in enumerate(zip(state.robot.tolist(), state.humans.tolist())):
+            out[i] = self._orca.act(r[0:2], r[2:4], r[5:7], [q[0:2] for q in h], [q[2:4] for q in h])
+        return out
 
-    def act(self, state: CrowdState, obs: np.ndarray) -> np.ndarray:
-        r, h = state.robot.tolist(), state.humans.tolist()
-        return self._orca.act(r[0:2], r[2:4], r[5:7], [q[0:2] for q in h], [q[2:4] for q in h])
 
-
-class NoisyPolicy:
+class NoisyPolicy(Policy):
     """Algorithm 1's behaviour policy: the wrapped action plus N(0, std) on each component.
 
-    The world clips the norm to v_pref, so the executed (stored) action is the clipped one.
+    Each row (episode) draws from its own generator, so an episode's noise does not depend on
+    which other episodes share its batch. The world clips the norm to v_pref, so the executed
+    (stored) action is the clipped one.
     """
 
-    def __init__(self, policy: Policy, std: float, rng: np.random.Generator):
+    def __init__(self, policy: Policy, std: float, rngs: list[np.random.Generator]):
         if not (np.isfinite(std) and std >= 0):
-            raise ValueError(f"noise std: must be >= 0, got {std!r}")
-        self.policy, self.std, self.rng = policy, std, rng
+            raise UserError(f"noise std: must be >= 0, got {std!r}")
+        self.policy, self.std, self.rngs = policy, std, list(rngs)
         self.name, self.uses_obs = f"{policy.name}+noise", policy.uses_obs
         self.train_transitions = policy.train_transitions
 
-    def reset(self) -> None:
-        self.policy.reset()
+    def reset(self, n: int) -> None:
+        if n != len(self.rngs):
+            raise ValueError(f"NoisyPolicy has {len(self.rngs)} generators, reset asked for {n} episodes")
+        self.policy.reset(n)
 
-    def act(self, state: CrowdState, obs: np.ndarray) -> np.ndarray:
-        vx, vy = self.policy.act(state, obs)
-        nx, ny = self.rng.normal(0.0, self.std, 2)
-        return vx + nx, vy + ny
+    def keep(self, mask: np.ndarray) -> None:
+        self.rngs = [g for g, k in zip(self.rngs, mask) if k]
+        self.policy.keep(mask)
+
+    def act(self, state: CrowdState, obs) -> np.ndarray:
+        a = self.policy.act(state, obs)
+        return a + np.array([g.normal(0.0, self.std, 2) for g in self.rngs])
 
 
-POLICY_NAMES = ("orca",)
+SHIPPED_DIR = Path(__file__).with_name("checkpoints")
+LEARNED = ("st2orl", "iql", "bc")  # shipped names; each resolves to checkpoints/NAME_SCENARIO.pt
 
 
-def make_policy(name: str, cfg: CrowdConfig, safety_space: float = 0.2) -> Policy:
-    if name == "orca":
+def policy_scenario(spec: str) -> str | None:
+    """The scenario a checkpoint path was trained on (None for ORCA and shipped names), so that
+    `--scenario` can default to it."""
+    if spec == "orca" or spec in LEARNED or not Path(spec).is_file():
+        return None  # make_policy names the problem
+    from policy.checkpoint import read_checkpoint
+    return read_checkpoint(spec)["env_config"]["scenario"]
+
+
+def make_policy(spec: str, cfg: CrowdConfig, safety_space: float = 0.2, device: str = "cpu") -> Policy:
+    """`orca`, a shipped name (policy/checkpoints/NAME_SCENARIO.pt) or a checkpoint path, checked
+    against the world it will act in."""
+    if spec == "orca":
         return OrcaPolicy(cfg, safety_space)
-    raise ValueError(f"--policy: unknown {name!r}; this version has {', '.join(POLICY_NAMES)} "
-                     "(learned checkpoints come with training)")
+    from policy.checkpoint import load_policy
+    if spec in LEARNED:
+        path = SHIPPED_DIR / f"{spec}_{cfg.scenario}.pt"
+        if not path.is_file():
+            raise UserError(f"--policy {spec}: no shipped checkpoint for scenario {cfg.scenario} ({path}); "
+                            f"train one with `st2orl train --algo {spec}` and pass its path")
+    elif Path(spec).suffix == ".pt" or Path(spec).exists():
+        path = Path(spec)
+        if not path.is_file():
+            raise UserError(f"--policy {spec}: no such checkpoint file")
+    else:
+        raise UserError(f"--policy: unknown {spec!r}; give orca, one of {', '.join(LEARNED)}, "
+                        "or a checkpoint path (.pt)")
+    return load_policy(path, cfg, device)

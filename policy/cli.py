@@ -8,7 +8,9 @@ import argparse
 import os
 import sys
 
-from policy.crowd.config import SCENARIOS, CrowdConfig
+from policy.cli_args import add_world_args, check_count, make_run_policy, scenario_config
+from policy.crowd.config import SCENARIOS, CrowdConfig, SEED_CAPACITY
+from policy.errors import UserError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -16,58 +18,44 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _scenario_config(args) -> CrowdConfig:
-    return CrowdConfig(scenario=args.scenario, time_limit=args.time_limit,
-                       robot_visible=args.robot_visible)
-
-
-def _add_world_args(p):
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple")
-    p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
-    p.add_argument("--robot-visible", action="store_true", help="humans react to the robot")
-    p.add_argument("--policy", default="orca", help="orca (learned checkpoints come with training)")
-    p.add_argument("--safety-space", type=float, default=0.2, help="ORCA robot's safety space (m)")
-
-
 def cmd_evaluate(args):
-    from policy.agents import make_policy
-    from policy.evaluate import evaluate
     from policy.io import check_output, write_json
     from policy.metrics import table_header, table_row
+    from policy.rollout import evaluate
 
-    if args.episodes < 1:
-        raise ValueError(f"--episodes: must be >= 1, got {args.episodes}")
+    check_count("--episodes", args.episodes, 1, SEED_CAPACITY[args.phase])
     if args.json:
         check_output(args.json, (".json",))
-    cfg = _scenario_config(args)
-    policy = make_policy(args.policy, cfg, args.safety_space)
-    metrics = evaluate(policy, cfg, args.episodes, extra_config={"safety_space": args.safety_space})
+    cfg = scenario_config(args)
+    policy, extra = make_run_policy(args, cfg)
+    metrics = evaluate(policy, cfg, args.episodes, phase=args.phase, extra_config=extra)
     print(table_header())
     print(table_row(metrics))
     if args.json:
         write_json(args.json, metrics)
+        print(f"metrics -> {args.json}")
 
 
 def cmd_render(args):
-    from policy.agents import make_policy
     from policy.crowd.world import CrowdWorld
-    from policy.evaluate import run_episode
     from policy.io import check_output
     from policy.render import animation_frames, plot_trajectories
+    from policy.rollout import run_episode
+    from policy.video import VideoRecorder, check_writable
 
+    check_count("--case", args.case, 0, SEED_CAPACITY["test"] - 1)
+    if not args.speed > 0:
+        raise UserError(f"--speed: must be > 0, got {args.speed}")
     check_output(args.out, (".png", ".pdf", ".svg"))
     if args.video:
-        from turtlebot_sim.recorder import check_writable
         check_writable(args.video)
-    cfg = _scenario_config(args)
-    policy = make_policy(args.policy, cfg, args.safety_space)
+    cfg = scenario_config(args)
+    policy, _ = make_run_policy(args, cfg)
     ep = run_episode(CrowdWorld(cfg), policy, args.case, record=True)
-    title = f"{args.policy} | {cfg.scenario} | test case {args.case} | {ep.event} at {ep.steps * cfg.dt:.2f} s"
+    title = f"{policy.name} | {cfg.scenario} | test case {args.case} | {ep.event} at {ep.steps * cfg.dt:.2f} s"
     plot_trajectories(ep, cfg, args.out, title)
     print(f"{ep.event} in {ep.steps * cfg.dt:.2f} s -> {args.out}")
     if args.video:
-        from turtlebot_sim.recorder import VideoRecorder
-
         frames = animation_frames(ep, cfg, title)
         first = next(frames)
         with VideoRecorder(args.video, fps=1 / cfg.dt * args.speed, size=first.shape[1::-1],
@@ -88,6 +76,20 @@ def cmd_collect(args):
     except KeyboardInterrupt:
         raise KeyboardInterrupt("completed episodes are kept; run the same command with --resume") from None
     print(f"{attrs['transitions']:,} transitions in {attrs['episodes']:,} episodes -> {args.out}")
+
+
+def cmd_train(args):
+    from policy.features import ObsSpec
+    from policy.train import TrainConfig, train
+
+    obs = ObsSpec(frames=args.frames, robot_velocity=args.robot_velocity, ego_history=not args.raw_history)
+    cfg = TrainConfig(algo=args.algo, updates=args.updates, seed=args.seed, eval_every=args.eval_every,
+                      obs=obs.to_dict())
+    try:
+        path = train(cfg, args.dataset, args.out, resume=args.resume, force=args.force, device=args.device)
+    except KeyboardInterrupt as e:
+        raise KeyboardInterrupt(str(e)) from None
+    print(f"best validation checkpoint -> {path}")
 
 
 def cmd_stats(args):
@@ -118,13 +120,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("evaluate", help="run a policy on the fixed test cases of the 2D world")
-    _add_world_args(p)
-    p.add_argument("--episodes", type=int, default=500, help="test cases 0..N-1")
+    add_world_args(p)
+    p.add_argument("--episodes", type=int, default=500, help="cases 0..N-1")
+    p.add_argument("--phase", choices=("test", "val"), default="test",
+                   help="test cases (seeds 1000+) or validation cases (seeds 0-99, for model selection)")
     p.add_argument("--json", help="write the metrics here")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("render", help="trajectory figure (and MP4) of one test case in the 2D world")
-    _add_world_args(p)
+    add_world_args(p)
     p.add_argument("--case", type=int, default=0)
     p.add_argument("--out", default="traj.png")
     p.add_argument("--video", help="also write an MP4 animation here")
@@ -143,6 +147,24 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--resume", action="store_true", help="continue an interrupted collection")
     g.add_argument("--force", action="store_true", help="overwrite FILE and any interrupted collection")
     p.set_defaults(func=cmd_collect)
+
+    p = sub.add_parser("train", help="offline training (ST2-ORL, IQL or BC) on a dataset, selected on validation cases")
+    p.add_argument("--algo", choices=("st2orl", "iql", "bc"), default="st2orl")
+    p.add_argument("--dataset", required=True, help="FILE.h5 from `st2orl collect`")
+    p.add_argument("--out", required=True, help="run folder: log.jsonl, policy.pt (best on validation), resume.pt")
+    p.add_argument("--updates", type=int, default=60_000, help="gradient updates (batch 128)")
+    p.add_argument("--seed", type=int, default=0, help="network initialisation and batch sampling")
+    p.add_argument("--eval-every", type=int, default=5_000, help="updates between validation runs (100 cases)")
+    p.add_argument("--frames", type=int, choices=(1, 2, 3), default=3, help="frames of the stack the policy sees")
+    p.add_argument("--robot-velocity", action="store_true", help="let the policy see the robot's own velocity "
+                   "(it then copies its previous action; see docs/learning_notes.md)")
+    p.add_argument("--raw-history", action="store_true", help="past frames relative to the past robot "
+                   "positions (the paper's stack) instead of the current one")
+    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    g.add_argument("--force", action="store_true", help="start over in a non-empty --out")
+    p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("stats", help="Table 1 row of a dataset beside the paper's")
     p.add_argument("file")
@@ -164,7 +186,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         args.func(args)
-    except (ValueError, OSError) as e:
+    except UserError as e:
         if os.environ.get("ST2ORL_DEBUG"):
             raise
         print(f"st2orl {args.command}: error: {e}", file=sys.stderr)

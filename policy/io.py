@@ -6,19 +6,21 @@ import os
 import tempfile
 from pathlib import Path
 
+from policy.errors import UserError
+
 
 def check_output(path, suffixes: tuple[str, ...]) -> Path:
-    """One-line ValueError unless `path` has a right suffix and lies in an existing, writable folder."""
+    """One-line UserError unless `path` has a right suffix and lies in an existing, writable folder."""
     path = Path(path)
     if path.suffix.lower() not in suffixes:
-        raise ValueError(f"{path}: output must end in {' or '.join(suffixes)}")
+        raise UserError(f"{path}: output must end in {' or '.join(suffixes)}")
     if path.is_dir():
-        raise ValueError(f"{path}: is a folder; give a file name")
+        raise UserError(f"{path}: is a folder; give a file name")
     folder = path.parent
     if not folder.is_dir():
-        raise ValueError(f"{path}: folder {folder} does not exist; create it first (mkdir -p {folder})")
+        raise UserError(f"{path}: folder {folder} does not exist; create it first (mkdir -p {folder})")
     if not os.access(folder, os.W_OK | os.X_OK):
-        raise ValueError(f"{path}: folder {folder} is not writable; pick another output path")
+        raise UserError(f"{path}: folder {folder} is not writable; pick another output path")
     return path
 
 
@@ -31,6 +33,9 @@ def atomic_write(path, write) -> Path:
         write(Path(tmp))
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
+    except OSError as e:  # a full disk or a vanished folder: the user's to fix; the old file stays
+        Path(tmp).unlink(missing_ok=True)
+        raise UserError(f"{path}: could not be written ({e.strerror or e}); the previous file is untouched") from e
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

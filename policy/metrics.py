@@ -24,6 +24,7 @@ class Episode:
     robot_states: list = field(default_factory=list)      # (9,) each
     human_states: list = field(default_factory=list)      # (H, 5) each
     actions: list = field(default_factory=list)           # (vx, vy) each
+    policy_s: float = 0.0                                 # wall time of act and features (its share)
 
     @property
     def steps(self) -> int:

@@ -22,10 +22,10 @@ import pybullet_data
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from anywhere
 from policy.agents import make_policy  # noqa: E402
 from policy.crowd.config import CrowdConfig  # noqa: E402
+from policy.video import VideoRecorder  # noqa: E402
 from turtlebot_sim import bodies  # noqa: E402
 from turtlebot_sim.camera import CameraConfig  # noqa: E402
 from turtlebot_sim.episode import run_episode  # noqa: E402
-from turtlebot_sim.recorder import VideoRecorder  # noqa: E402
 from turtlebot_sim.world import TIMERS, BulletWorld, DeployConfig  # noqa: E402
 
 EPISODE_S = 30.0  # simulated seconds

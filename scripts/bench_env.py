@@ -16,20 +16,23 @@ from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.crowd import Crowd, PrivateSimCrowd
 from policy.crowd.env import CrowdNavEnv
 from policy.crowd.world import CrowdWorld
+from policy.rollout import batch_states, run_episode, run_episodes
 
 
 def world_rate(cfg, crowd_cls, cases):
-    world, robot, steps = CrowdWorld(cfg, crowd_cls), OrcaPolicy(cfg, 0.2), 0
+    """One world, one case after another, through the common runner."""
+    world, robot = CrowdWorld(cfg, crowd_cls), OrcaPolicy(cfg, 0.2)
     t0 = time.perf_counter()
-    for case in range(cases):
-        state = world.reset(case_seed("test", case))
-        while True:
-            res = world.step(robot.act(state, None))
-            state = world.state()
-            steps += 1
-            if res.done:
-                break
+    steps = sum(run_episode(world, robot, case).steps for case in range(cases))
     return steps / (time.perf_counter() - t0)
+
+
+def lockstep_rate(cfg, cases):
+    """All cases in lock-step (what `st2orl evaluate` runs)."""
+    worlds, robot = [CrowdWorld(cfg) for _ in range(cases)], OrcaPolicy(cfg, 0.2)
+    t0 = time.perf_counter()
+    eps = run_episodes(worlds, robot, [case_seed("test", i) for i in range(cases)])
+    return sum(e.steps for e in eps) / (time.perf_counter() - t0)
 
 
 def env_rate(cfg, cases):
@@ -39,7 +42,7 @@ def env_rate(cfg, cases):
         obs, info = env.reset(options={"case": case})
         done = False
         while not done:
-            obs, r, term, trunc, info = env.step(robot.act(info["state"], obs))
+            obs, r, term, trunc, info = env.step(robot.act(batch_states([info["state"]]), obs)[0])
             done, steps = term or trunc, steps + 1
     return steps / (time.perf_counter() - t0)
 
@@ -64,14 +67,15 @@ def main():
     args = ap.parse_args()
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, "
           f"{args.cases} test cases per row, ORCA robot (safety space 0.2)")
-    print(f"{'scenario':<8} {'H':>2} {'world steps/s':>14} {'gym env steps/s':>16} "
+    print(f"{'scenario':<8} {'H':>2} {'world steps/s':>14} {'lock-step':>10} {'gym env steps/s':>16} "
           f"{'private sims steps/s':>21} {'shared/private':>15}")
     for scenario in ("simple", "complex"):
         cfg = CrowdConfig(scenario=scenario)
         shared = world_rate(cfg, Crowd, args.cases)
+        lockstep = lockstep_rate(cfg, args.cases)
         env = env_rate(cfg, args.cases)
         private = world_rate(cfg, PrivateSimCrowd, args.cases)
-        print(f"{scenario:<8} {cfg.human_num:>2} {shared:>14,.0f} {env:>16,.0f} {private:>21,.0f} "
+        print(f"{scenario:<8} {cfg.human_num:>2} {shared:>14,.0f} {lockstep:>10,.0f} {env:>16,.0f} {private:>21,.0f} "
               f"{shared / private:>14.2f}x")
         floor = rvo2_floor_us(cfg)
         print(f"{'':<11} pyrvo calls alone: {floor:.0f} us/step, a ceiling of {1e6 / floor:,.0f} steps/s")

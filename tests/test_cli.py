@@ -43,7 +43,7 @@ def test_user_errors_are_one_line(argv, needle, capsys):
 
 
 def test_render_png_and_video(tmp_path):
-    from turtlebot_sim.recorder import read_frame_count
+    from policy.video import read_frame_count
 
     png, mp4 = tmp_path / "t.png", tmp_path / "e.mp4"
     assert main(["render", "--case", "1", "--out", str(png), "--video", str(mp4), "--time-limit", "3"]) == 0

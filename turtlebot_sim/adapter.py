@@ -29,13 +29,15 @@ body, ~`offset` metres, which is small compared with a pedestrian radius.
 Limits are applied with a single scale factor for v and omega so that the
 path curvature omega / v (the direction the offset point moves in) is kept.
 
-Units: SI, radians.  Defaults are TurtleBot3 Waffle values.
+Units: SI, radians.  Defaults are the TurtleBot3 Waffle's (turtlebot_sim.waffle).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+
+from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION
 
 
 def holonomic_to_unicycle(vx: float, vy: float, yaw: float, offset: float = 0.1,
@@ -58,24 +60,24 @@ def holonomic_to_unicycle(vx: float, vy: float, yaw: float, offset: float = 0.1,
     return v, omega
 
 
-def unicycle_to_wheels(v: float, omega: float, wheel_radius: float = 0.033,
-                       separation: float = 0.287) -> tuple[float, float]:
+def unicycle_to_wheels(v: float, omega: float, wheel_radius: float = WHEEL_RADIUS,
+                       separation: float = WHEEL_SEPARATION) -> tuple[float, float]:
     """Unicycle (v, omega) -> (left, right) wheel angular rates in rad/s."""
     half = 0.5 * separation * omega
     return (v - half) / wheel_radius, (v + half) / wheel_radius
 
 
-def wheels_to_unicycle(left: float, right: float, wheel_radius: float = 0.033,
-                       separation: float = 0.287) -> tuple[float, float]:
+def wheels_to_unicycle(left: float, right: float, wheel_radius: float = WHEEL_RADIUS,
+                       separation: float = WHEEL_SEPARATION) -> tuple[float, float]:
     """(left, right) wheel rates in rad/s -> unicycle (v, omega)."""
     v = 0.5 * wheel_radius * (right + left)
     omega = wheel_radius * (right - left) / separation
     return v, omega
 
 
-def limit_unicycle(v: float, omega: float, max_v: float = 0.26, max_omega: float = 1.82,
-                   max_wheel: float = 8.06, wheel_radius: float = 0.033,
-                   separation: float = 0.287) -> tuple[float, float]:
+def limit_unicycle(v: float, omega: float, max_v: float = MAX_LINEAR, max_omega: float = MAX_ANGULAR,
+                   max_wheel: float = MAX_WHEEL_SPEED, wheel_radius: float = WHEEL_RADIUS,
+                   separation: float = WHEEL_SEPARATION) -> tuple[float, float]:
     """Scale (v, omega) by one factor <= 1 so every limit holds.
 
     The factor is the smallest needed for |v| <= max_v, |omega| <= max_omega
@@ -95,11 +97,11 @@ class AdapterConfig:
     """Adapter constants (TurtleBot3 Waffle defaults); all must be > 0."""
 
     offset: float = 0.1         # m, look-ahead of the tracked point
-    max_v: float = 0.26         # m/s
-    max_omega: float = 1.82     # rad/s
-    max_wheel: float = 8.06     # rad/s, per wheel
-    wheel_radius: float = 0.033  # m
-    separation: float = 0.287   # m, wheel track
+    max_v: float = MAX_LINEAR
+    max_omega: float = MAX_ANGULAR
+    max_wheel: float = MAX_WHEEL_SPEED  # per wheel
+    wheel_radius: float = WHEEL_RADIUS
+    separation: float = WHEEL_SEPARATION
     allow_reverse: bool = True
 
     def __post_init__(self):

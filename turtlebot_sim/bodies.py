@@ -1,7 +1,7 @@
 """PyBullet bodies: the TurtleBot3 Waffle and kinematic pedestrians.
 
 Every call passes ``physicsClientId`` so several simulations can run in one process.
-Numbers are the ROBOTIS TurtleBot3 Waffle's published dimensions, limits and kinematics.
+The Waffle's kinematics and limits are in turtlebot_sim.waffle.
 """
 
 from __future__ import annotations
@@ -13,16 +13,16 @@ import pybullet as p
 import yourdfpy
 from lxml import etree
 
-URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
+from policy.errors import UserError
+# The robot spec lives in waffle; MAX_ANGULAR, MAX_LINEAR and WHEEL_SEPARATION are re-exported.
+from turtlebot_sim.waffle import (MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS,  # noqa: F401
+                                  WHEEL_SEPARATION)
+
+# Package data (pyproject), so an installed wheel finds them too; the top-level urdf/ links here.
+URDF_DIR = Path(__file__).resolve().parent / "urdf"
 WAFFLE_URDF = URDF_DIR / "turtlebot3_waffle.urdf"
 PEDESTRIAN_URDF = URDF_DIR / "pedestrian.urdf"
 
-# Kinematics used by the robot's software; the URDF places the wheels to match.
-WHEEL_RADIUS = 0.033
-WHEEL_SEPARATION = 0.287
-MAX_LINEAR = 0.26
-MAX_ANGULAR = 1.82
-MAX_WHEEL_SPEED = 8.06  # 77 rpm
 WHEEL_TORQUE_CAP = 3.0  # N·m; overrides each joint's default braking motor and tracks the target at once
 # Rim acceleration for the optional ramp in set_wheel_speeds; the tyres transmit about 5 m/s² before
 # they slip, and a slipping step command yaws the robot by up to 0.015 rad depending on its heading.
@@ -38,8 +38,8 @@ CASTER_CONTACT_DAMPING = 200.0  # N·s/m, about critical for the rear corner's s
 PEDESTRIAN_RGBA = (0.95, 0.45, 0.1, 1.0)
 
 
-class UrdfError(ValueError):
-    """A URDF is missing or does not parse."""
+class UrdfError(UserError):
+    """A URDF is missing or does not parse (the CLI prints it on one line, as any user mistake)."""
 
 
 def check_urdf(path: str | Path) -> Path:

@@ -14,6 +14,8 @@ import cv2
 import numpy as np
 import pybullet as p
 
+from policy.errors import UserError
+
 CAMERA_NAMES = ("topdown", "chase")
 
 
@@ -39,31 +41,31 @@ class CameraConfig:
 
     def __post_init__(self):
         if self.name not in CAMERA_NAMES:
-            raise ValueError(
+            raise UserError(
                 f"CameraConfig.name: unknown camera {self.name!r}; valid names: {', '.join(CAMERA_NAMES)}"
             )
         for field in ("width", "height"):
             value = getattr(self, field)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
-                raise ValueError(f"CameraConfig.{field} must be a positive int (pixels), got {value!r}")
+                raise UserError(f"CameraConfig.{field} must be a positive int (pixels), got {value!r}")
         if not 0.0 < self.fov < math.pi:
-            raise ValueError(f"CameraConfig.fov must be in (0, pi) radians, got {self.fov!r}")
+            raise UserError(f"CameraConfig.fov must be in (0, pi) radians, got {self.fov!r}")
         if not 0.0 < self.near < self.far:
-            raise ValueError(
+            raise UserError(
                 f"CameraConfig.near/far must satisfy 0 < near < far, got near={self.near!r} far={self.far!r}"
             )
         if len(self.topdown_centre) != 2:
-            raise ValueError(f"CameraConfig.topdown_centre must be (x, y), got {self.topdown_centre!r}")
+            raise UserError(f"CameraConfig.topdown_centre must be (x, y), got {self.topdown_centre!r}")
         if not self.near < self.topdown_height < self.far:
-            raise ValueError(
+            raise UserError(
                 f"CameraConfig.topdown_height must lie between near and far, got {self.topdown_height!r}"
             )
         if self.chase_distance <= 0.0:
-            raise ValueError(f"CameraConfig.chase_distance must be > 0, got {self.chase_distance!r}")
+            raise UserError(f"CameraConfig.chase_distance must be > 0, got {self.chase_distance!r}")
         if self.chase_height <= 0.0:
-            raise ValueError(f"CameraConfig.chase_height must be > 0, got {self.chase_height!r}")
+            raise UserError(f"CameraConfig.chase_height must be > 0, got {self.chase_height!r}")
         if self.chase_lookahead < 0.0:
-            raise ValueError(f"CameraConfig.chase_lookahead must be >= 0, got {self.chase_lookahead!r}")
+            raise UserError(f"CameraConfig.chase_lookahead must be >= 0, got {self.chase_lookahead!r}")
 
 
 class Camera:
@@ -96,7 +98,7 @@ class Camera:
         if self._topdown_view is not None:
             return self._topdown_view
         if robot_pose is None:
-            raise ValueError("Camera 'chase' needs robot_pose=(x, y, yaw) in render()")
+            raise UserError("Camera 'chase' needs robot_pose=(x, y, yaw) in render()")
         c = self.config
         x, y, yaw = (float(v) for v in robot_pose)
         cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 # No module-level import of pybullet (via turtlebot_sim.world): building the `st2orl` parser must
 # stay cheap for every other command. DeployConfig validates --perception and --speed-mode.
+from policy.cli_args import add_world_args, check_count, make_run_policy, scenario_config
+from policy.crowd.config import SEED_CAPACITY
+from policy.errors import UserError
 
 
 def _import_pybullet_quietly():
@@ -31,9 +34,7 @@ def _import_pybullet_quietly():
 
 
 def _add_deploy_args(p):
-    from policy.cli import _add_world_args
-
-    _add_world_args(p)
+    add_world_args(p)
     p.add_argument("--episodes", type=int, default=500, help="test cases 0..N-1")
     p.add_argument("--json", help="write the metrics here")
     p.add_argument("--speed-mode", default="similarity",
@@ -41,7 +42,7 @@ def _add_deploy_args(p):
     p.add_argument("--miss-prob", type=float, default=0.0, help="tracker perception: detection miss probability")
     p.add_argument("--max-range", type=float, default=None, help="tracker perception: detection range, m "
                                                                    "(the LDS reaches 3.5)")
-    p.add_argument("--urdf", default=None, help="robot URDF (default urdf/turtlebot3_waffle.urdf)")
+    p.add_argument("--urdf", default=None, help="robot URDF (default: the packaged turtlebot3_waffle.urdf)")
 
 
 def _deploy_config(args, perception: str, camera: str = "topdown", width: int = 320, height: int = 240,
@@ -57,24 +58,16 @@ def _deploy_config(args, perception: str, camera: str = "topdown", width: int = 
 
 
 def _setup(args):
-    """Validate everything common to both commands; returns (cfg, policy)."""
-    from policy.agents import make_policy
-    from policy.cli import _scenario_config
+    """Validate everything common to both commands; returns (cfg, policy, extra config)."""
     from policy.io import check_output
     from turtlebot_sim.bodies import WAFFLE_URDF, check_urdf
 
-    if args.episodes < 1:
-        raise ValueError(f"--episodes: must be >= 1, got {args.episodes}")
+    check_count("--episodes", args.episodes, 1, SEED_CAPACITY["test"])
     if args.json:
         check_output(args.json, (".json",))
     check_urdf(WAFFLE_URDF if args.urdf is None else args.urdf)
-    cfg = _scenario_config(args)
-    policy = make_policy(args.policy, cfg, args.safety_space)
-    h = getattr(policy, "human_num", None)  # learned checkpoints know the H they were trained with
-    if h is not None and h != cfg.human_num:
-        raise ValueError(f"--policy {args.policy}: trained with {h} humans, but scenario {cfg.scenario} has "
-                         f"{cfg.human_num}; pick the matching scenario or checkpoint")
-    return cfg, policy
+    cfg = scenario_config(args)
+    return (cfg, *make_run_policy(args, cfg))
 
 
 def _deploy_line(d: dict) -> str:
@@ -90,17 +83,17 @@ def cmd_deploy(args):
     from policy.io import write_json
     from policy.metrics import table_header, table_row
     from turtlebot_sim.episode import evaluate_deploy
-    from turtlebot_sim.recorder import check_writable
+    from policy.video import check_writable
 
     if args.video:
         check_writable(args.video)
     if args.h264 and (args.width % 2 or args.height % 2):
-        raise ValueError(f"--h264 needs an even --width and --height, got {args.width}x{args.height}")
+        raise UserError(f"--h264 needs an even --width and --height, got {args.width}x{args.height}")
     deploy = _deploy_config(args, args.perception, args.camera, args.width, args.height,
                             args.frames_per_step, not args.no_overlay)
-    cfg, policy = _setup(args)
+    cfg, policy, extra = _setup(args)
     m = evaluate_deploy(policy, cfg, deploy, args.episodes, video=args.video, h264=args.h264,
-                        extra_config={"safety_space": args.safety_space})
+                        extra_config=extra)
     print(table_header())
     print(table_row(m))
     print(_deploy_line(m["deploy"]))
@@ -134,12 +127,11 @@ def sim2sim_table(results: dict) -> str:
 
 def cmd_sim2sim(args):
     _import_pybullet_quietly()
-    from policy.evaluate import evaluate
     from policy.io import write_json
+    from policy.rollout import evaluate
     from turtlebot_sim.episode import evaluate_deploy
 
-    cfg, policy = _setup(args)
-    extra = {"safety_space": args.safety_space}
+    cfg, policy, extra = _setup(args)
     results = {}
     for label, perception in SIM2SIM_ROWS:
         if perception is None:

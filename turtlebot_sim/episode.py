@@ -18,10 +18,10 @@ from tqdm import tqdm
 from policy.agents import Policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.reward import RUNNING
-from policy.crowd.state import FrameStack, joint_state
 from policy.metrics import Episode, summarize
+from policy.rollout import run_episodes
+from policy.video import VideoRecorder
 from turtlebot_sim.camera import overlay, project
-from turtlebot_sim.recorder import VideoRecorder
 from turtlebot_sim.world import TIMERS, BulletWorld, DeployConfig
 
 
@@ -70,59 +70,44 @@ def _annotate(frame: np.ndarray, world: BulletWorld, t_model: float, event: str,
     return out
 
 
+class VideoObserver:
+    """Adds the frames of each step to a recorder (one at reset, then frames_per_step per step)."""
+
+    def __init__(self, recorder: VideoRecorder):
+        self.recorder, self.seconds = recorder, 0.0
+
+    def on_reset(self, i: int, world: BulletWorld, ep: Episode) -> None:
+        world.capture = True
+        self.d_so_far = math.inf
+        frame, pose = world.render()
+        self._add(world, frame, 0.0, RUNNING, None, pose)
+
+    def on_step(self, i: int, world: BulletWorld, ep: Episode, res) -> None:
+        self.d_so_far = min(self.d_so_far, res.d_min)
+        for j, (t_model, frame, pose) in enumerate(world.frames):
+            event = res.event if j == len(world.frames) - 1 else RUNNING
+            self._add(world, frame, t_model, event, self.d_so_far, pose)
+
+    def _add(self, world, frame, t_model, event, d_min, pose):
+        t0 = time.perf_counter()
+        self.recorder.add(_annotate(frame, world, t_model, event, d_min, pose) if world.deploy.overlay else frame)
+        self.seconds += time.perf_counter() - t0  # overlay and encoding belong to the video's cost
+
+
 def run_episode(world: BulletWorld, policy: Policy, case: int, phase: str = "test",
                 recorder: VideoRecorder | None = None) -> tuple[Episode, DeployStats]:
-    """One test case; frames are rendered only when a recorder is given (one at reset, then
-    deploy.frames_per_step per model step)."""
+    """One case through the common runner; frames are rendered only when a recorder is given."""
     t_start = time.perf_counter()
-    seed = case_seed(phase, case)
-    state = world.reset(seed)
-    policy_s, video_s = 0.0, 0.0
-    t0 = time.perf_counter()
-    frames = FrameStack()
-    obs = frames.reset(joint_state(state)) if policy.uses_obs else None
-    policy.reset()
-    policy_s += time.perf_counter() - t0
-    ep = Episode(case, seed, robot_xy=[tuple(world.robot_pos)])
-    annotate = world.deploy.overlay
-    if recorder is not None:
-        frame, pose = world.render()
-        t0 = time.perf_counter()
-        recorder.add(_annotate(frame, world, 0.0, RUNNING, None, pose) if annotate else frame)
-        video_s += time.perf_counter() - t0
-    d_so_far = math.inf
-    while True:
-        t0 = time.perf_counter()
-        action = policy.act(state, obs)
-        policy_s += time.perf_counter() - t0
-        res = world.step(action, capture=recorder is not None)
-        ep.rewards.append(res.reward)
-        ep.rewards_crowdnav.append(res.reward_crowdnav)
-        ep.d_min.append(res.d_min)
-        ep.robot_xy.append(tuple(world.robot_pos))
-        d_so_far = min(d_so_far, res.d_min)
-        if recorder is not None:
-            t0 = time.perf_counter()
-            for i, (t_model, frame, pose) in enumerate(world.frames):
-                event = res.event if i == len(world.frames) - 1 else RUNNING
-                recorder.add(_annotate(frame, world, t_model, event, d_so_far, pose) if annotate else frame)
-            video_s += time.perf_counter() - t0
-        if res.done:
-            ep.event = res.event
-            break
-        state = world.state()
-        if policy.uses_obs:
-            t0 = time.perf_counter()
-            obs = frames.push(joint_state(state))
-            policy_s += time.perf_counter() - t0
+    world.capture = False
+    video = [VideoObserver(recorder)] if recorder is not None else []
+    ep = run_episodes([world], policy, [case_seed(phase, case)], [case], observers=video)[0]
     timers = dict(world.timers)
-    timers["policy"] += policy_s
-    timers["rendering"] += video_s  # overlay and encoding belong to the video's cost
+    timers["policy"] += ep.policy_s
+    timers["rendering"] += sum(v.seconds for v in video)
     sq_pos, sq_vel, n = world.track_sq
     stats = DeployStats(sim_time_s=world.real_time, wall_time_s=time.perf_counter() - t_start, timers=timers,
                         path_length_m=ep.path_length(), track_sq_pos=sq_pos, track_sq_vel=sq_vel, track_n=n,
-                        false_tracks=world.false_tracks,
-                        model_overlap=min(ep.d_min) <= 0)
+                        false_tracks=world.false_tracks, model_overlap=min(ep.d_min) <= 0)
     return ep, stats
 
 

@@ -41,10 +41,12 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
+from policy.errors import UserError
+
 
 def _check(cls: str, name: str, value, ok: bool, allowed: str) -> None:
     if not ok:
-        raise ValueError(f"{cls}.{name} must be {allowed}, got {value!r}")
+        raise UserError(f"{cls}.{name} must be {allowed}, got {value!r}")
 
 
 def _finite(x) -> bool:

@@ -37,7 +37,7 @@ humans, evaluated piecewise between the adapter updates on the robot's true posi
 is PyBullet contact between the robot's and a pedestrian's bodies (ground truth). The model disc
 covers the Waffle (its covering radius about the axle midpoint is 0.238 m), so a contact always
 has d_min <= 0, but d_min <= 0 without contact is possible; such a step is rewarded as the
-deepest discomfort, not as a collision (see `_reward_distance`).
+deepest discomfort, not as a collision (see `policy.crowd.world.score_step`).
 """
 
 from __future__ import annotations
@@ -52,9 +52,10 @@ import pybullet as p
 import pybullet_data
 
 from policy.crowd.config import CrowdConfig
-from policy.crowd.reward import crowdnav_reward, paper_reward, step_event, swept_surface_distance
+from policy.crowd.reward import swept_surface_distance
 from policy.crowd.state import CrowdState
-from policy.crowd.world import CrowdWorld, StepResult, clip_action
+from policy.crowd.world import CrowdWorld, StepResult, clip_action, score_step
+from policy.errors import UserError
 from turtlebot_sim import adapter, bodies
 from turtlebot_sim.adapter import AdapterConfig
 from turtlebot_sim.camera import Camera, CameraConfig
@@ -95,31 +96,31 @@ class DeployConfig:
     frames_per_step: int = 1           # video frames per model step, when recording
     overlay: bool = True               # time, event and min distance on video frames
     tracker_warmup: int | None = None  # tracker updates on the still crowd before t = 0; None: confirm - 1
-    urdf_path: str | None = None       # None: urdf/turtlebot3_waffle.urdf
+    urdf_path: str | None = None       # None: bodies.WAFFLE_URDF
     pedestrian_height: float = 1.7     # m
 
     def __post_init__(self):
         if self.perception not in PERCEPTIONS:
-            raise ValueError(f"DeployConfig.perception: unknown {self.perception!r}; "
+            raise UserError(f"DeployConfig.perception: unknown {self.perception!r}; "
                              f"choose one of {', '.join(PERCEPTIONS)}")
         if self.speed_mode not in SPEED_MODES:
-            raise ValueError(f"DeployConfig.speed_mode: unknown {self.speed_mode!r}; "
+            raise UserError(f"DeployConfig.speed_mode: unknown {self.speed_mode!r}; "
                              f"choose one of {', '.join(SPEED_MODES)}")
         for name in ("physics_hz", "adapter_steps", "frames_per_step"):
             if not _positive_int(getattr(self, name)):
-                raise ValueError(f"DeployConfig.{name} must be an int >= 1, got {getattr(self, name)!r}")
+                raise UserError(f"DeployConfig.{name} must be an int >= 1, got {getattr(self, name)!r}")
         w = self.tracker_warmup
         if w is not None and not (isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 0):
-            raise ValueError(f"DeployConfig.tracker_warmup must be None or an int >= 0, got {w!r}")
+            raise UserError(f"DeployConfig.tracker_warmup must be None or an int >= 0, got {w!r}")
         if self.control_steps is not None and not _positive_int(self.control_steps):
-            raise ValueError(f"DeployConfig.control_steps must be None or an int >= 1, got {self.control_steps!r}")
+            raise UserError(f"DeployConfig.control_steps must be None or an int >= 1, got {self.control_steps!r}")
         for name, cls in (("adapter", AdapterConfig), ("detector", DetectorConfig),
                           ("tracker", TrackerConfig), ("camera", CameraConfig)):
             if not isinstance(getattr(self, name), cls):
-                raise ValueError(f"DeployConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+                raise UserError(f"DeployConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
         h = self.pedestrian_height
         if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
-            raise ValueError(f"DeployConfig.pedestrian_height must be a finite number > 0, got {h!r}")
+            raise UserError(f"DeployConfig.pedestrian_height must be a finite number > 0, got {h!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -140,21 +141,21 @@ def control_timing(dt: float, v_pref: float, max_speed: float, speed_mode: str, 
     if speed_mode == "real":
         n = round(exact)
         if abs(exact - n) > 1e-9 or n < 1:
-            raise ValueError(f"CrowdConfig.dt ({dt} s) must be a whole number of physics steps at "
+            raise UserError(f"CrowdConfig.dt ({dt} s) must be a whole number of physics steps at "
                              f"DeployConfig.physics_hz={physics_hz} in real speed mode")
         if control_steps is not None and control_steps != n:
-            raise ValueError(f"DeployConfig.control_steps must be {n} (dt * physics_hz) in real speed mode, "
+            raise UserError(f"DeployConfig.control_steps must be {n} (dt * physics_hz) in real speed mode, "
                              f"got {control_steps}")
         return n, 1.0
     if speed_mode != "similarity":
-        raise ValueError(f"speed_mode: unknown {speed_mode!r}; choose one of {', '.join(SPEED_MODES)}")
+        raise UserError(f"speed_mode: unknown {speed_mode!r}; choose one of {', '.join(SPEED_MODES)}")
     k_max = max_speed / v_pref
     if control_steps is None:
         n = math.ceil(exact / min(k_max, 1.0) - 1e-9)  # k <= 1: never play the crowd faster than real
     else:
         n = int(control_steps)
         if exact / n > k_max + 1e-12:
-            raise ValueError(f"DeployConfig.control_steps={n} makes k = {exact / n:.4f} > robot max speed / "
+            raise UserError(f"DeployConfig.control_steps={n} makes k = {exact / n:.4f} > robot max speed / "
                              f"v_pref = {k_max:.4f}; use at least {math.ceil(exact / k_max - 1e-9)}")
     return n, exact / n
 
@@ -175,7 +176,7 @@ class BulletWorld:
         if deploy.perception == "tracker" and not math.isclose(deploy.tracker.dt, cfg.dt):
             # The tracker runs in model time: positions are geometry-identical to training, so its
             # velocity estimates come out in model units without rescaling.
-            raise ValueError(f"DeployConfig.tracker.dt ({deploy.tracker.dt}) must equal CrowdConfig.dt "
+            raise UserError(f"DeployConfig.tracker.dt ({deploy.tracker.dt}) must equal CrowdConfig.dt "
                              f"({cfg.dt}): the tracker runs once per model step")
         self.urdf = bodies.check_urdf(bodies.WAFFLE_URDF if deploy.urdf_path is None else deploy.urdf_path)
         self.model = CrowdWorld(cfg)  # the 2D world: its reset spawns the crowd; its Crowd steps it
@@ -189,6 +190,7 @@ class BulletWorld:
         self.camera: Camera | None = None  # made on the first render: frames only when asked for
         self.timers = dict.fromkeys(TIMERS, 0.0)
         self.robot = None
+        self.capture = False  # render frames during steps (set by a video observer)
 
     # --- lifecycle ------------------------------------------------------------------------------
     def close(self) -> None:
@@ -321,8 +323,8 @@ class BulletWorld:
         return frame, pose
 
     # --- dynamics -------------------------------------------------------------------------------
-    def step(self, action, capture: bool = False) -> StepResult:
-        """One model step. With `capture`, `self.frames` gets deploy.frames_per_step frames."""
+    def step(self, action) -> StepResult:
+        """One model step. With `self.capture`, `self.frames` gets deploy.frames_per_step frames."""
         cfg, c, k = self.cfg, self.client, self.k
         ax, ay = clip_action(action, cfg.v_pref)
         cmd_x, cmd_y = ax * k, ay * k  # real m/s; the adapter applies the robot's limits
@@ -340,7 +342,7 @@ class BulletWorld:
         n, m, acfg = self.steps_per_control, self.deploy.adapter_steps, self.deploy.adapter
         ramp_dt = m * self.physics_dt if self.deploy.wheel_ramp else None
         render_at = ({round(n * (i + 1) / self.deploy.frames_per_step) for i in range(self.deploy.frames_per_step)}
-                     if capture else set())
+                     if self.capture else set())
         self.frames = []
         robot, rid = self.robot, self.robot.body_id
         x0, y0 = self.robot_pos
@@ -377,12 +379,9 @@ class BulletWorld:
         self.robot_pos, self.yaw = (x, y), yaw
         self.robot_vel = ((x - x0) / cfg.dt, (y - y0) / cfg.dt)  # mean velocity, model units
         self.steps += 1
-        dg = self.goal_distance()
-        event = step_event(self.contact, dg, cfg.radius, self.steps, cfg.max_steps)
-        d_r = _reward_distance(d_min, self.contact)
-        reward = paper_reward(d_r, dg_prev, dg, cfg.radius, cfg.discomfort_dist, self._discomfort_scale)
         self._perceive()
-        return StepResult(reward, event, d_min, crowdnav_reward(event, d_r, cfg.dt, cfg.discomfort_dist))
+        return score_step(cfg, d_min, dg_prev, self.goal_distance(), self.steps, self.contact,
+                          self._discomfort_scale)
 
 
 def _swept_distance(start, disp, samples, radii_sum) -> float:
@@ -398,11 +397,3 @@ def _swept_distance(start, disp, samples, radii_sum) -> float:
         best = min(best, min(swept_surface_distance(rel_pos, rel_disp, 1.0, radii_sum)))
     return best
 
-
-def _reward_distance(d_min: float, contact: bool) -> float:
-    """The distance the 2D reward functions get. Collision is PyBullet contact: with contact the
-    step is a collision whatever the model discs say; model discs that overlap without contact
-    (the 0.3 m disc is larger than the Waffle) count as the deepest discomfort, not a collision."""
-    if contact:
-        return min(d_min, 0.0)
-    return max(d_min, 1e-9)

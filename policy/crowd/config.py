@@ -6,6 +6,8 @@ import json
 import math
 from dataclasses import dataclass
 
+from policy.errors import UserError
+
 SCENARIOS = {"simple": 6, "complex": 9}  # scenario -> default number of humans (paper, Sec. IV-A)
 
 
@@ -30,20 +32,20 @@ class CrowdConfig:
 
     def __post_init__(self):
         if self.scenario not in SCENARIOS:
-            raise ValueError(f"scenario: unknown {self.scenario!r}; choose one of {sorted(SCENARIOS)}")
+            raise UserError(f"scenario: unknown {self.scenario!r}; choose one of {sorted(SCENARIOS)}")
         if self.human_num is None:
             object.__setattr__(self, "human_num", SCENARIOS[self.scenario])
         if not isinstance(self.human_num, int) or self.human_num < 1:
-            raise ValueError(f"human_num: must be an integer >= 1, got {self.human_num!r}")
+            raise UserError(f"human_num: must be an integer >= 1, got {self.human_num!r}")
         for name in ("dt", "time_limit", "radius", "v_pref", "circle_radius", "square_width",
                      "neighbor_dist", "time_horizon", "time_horizon_obst"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+                raise UserError(f"{name}: must be a finite number > 0, got {value!r}")
         if not (math.isfinite(self.discomfort_dist) and self.discomfort_dist >= 0):
-            raise ValueError(f"discomfort_dist: must be >= 0, got {self.discomfort_dist!r}")
+            raise UserError(f"discomfort_dist: must be >= 0, got {self.discomfort_dist!r}")
         if self.max_neighbors < 1:
-            raise ValueError(f"max_neighbors: must be >= 1, got {self.max_neighbors!r}")
+            raise UserError(f"max_neighbors: must be >= 1, got {self.max_neighbors!r}")
 
     @property
     def max_steps(self) -> int:
@@ -60,7 +62,7 @@ class CrowdConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - known
         if unknown:
-            raise ValueError(f"config: unknown fields {sorted(unknown)}")
+            raise UserError(f"config: unknown fields {sorted(unknown)}")
         return cls(**d)
 
     def replace(self, **changes) -> "CrowdConfig":
@@ -74,7 +76,7 @@ SEED_CAPACITY = {"val": 100, "test": 500, "train": 2**31}
 
 def case_seed(phase: str, index: int) -> int:
     if phase not in SEED_OFFSETS:
-        raise ValueError(f"phase: unknown {phase!r}; choose one of {sorted(SEED_OFFSETS)}")
+        raise UserError(f"phase: unknown {phase!r}; choose one of {sorted(SEED_OFFSETS)}")
     if not 0 <= index < SEED_CAPACITY[phase]:
-        raise ValueError(f"case index: {phase} has cases 0..{SEED_CAPACITY[phase] - 1}, got {index}")
+        raise UserError(f"case index: {phase} has cases 0..{SEED_CAPACITY[phase] - 1}, got {index}")
     return SEED_OFFSETS[phase] + index

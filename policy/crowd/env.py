@@ -4,16 +4,18 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from policy.crowd.config import CrowdConfig, case_seed
+from policy.crowd.config import SEED_CAPACITY, CrowdConfig, case_seed
 from policy.crowd.reward import COLLISION, SUCCESS, TIMEOUT
 from policy.crowd.state import FRAMES, JOINT_DIM, FrameStack, joint_state
 from policy.crowd.world import CrowdWorld
 
 
 class CrowdNavEnv(gym.Env):
-    """reset(seed=s) plays episode s; reset(options={"phase": "test", "case": i}) plays test case i.
+    """A training episode on every reset; reset(options={"phase": "val" | "test", "case": i}) plays case i.
 
-    info carries the raw world state ("state": CrowdState), the event, d_min and CrowdNav's reward.
+    As in gymnasium, reset(seed=s) seeds the generator that draws the training episodes, so training
+    code that seeds its env never lands on a validation or test case. reset's info holds the raw world
+    state ("state": CrowdState) and "episode_seed"; step's the state, event, d_min and CrowdNav's reward.
     """
 
     metadata = {"render_modes": []}
@@ -31,10 +33,11 @@ class CrowdNavEnv(gym.Env):
         options = options or {}
         if "case" in options:
             episode_seed = case_seed(options.get("phase", "test"), int(options["case"]))
-        elif seed is not None:
-            episode_seed = seed
-        else:  # a fresh train-range episode drawn from the env's generator
-            episode_seed = case_seed("train", int(self.np_random.integers(0, 2**31 - 1)))
+        elif "phase" in options:
+            raise ValueError(f"options: phase {options['phase']!r} needs a case, "
+                             f"e.g. {{'phase': 'val', 'case': 3}}")
+        else:
+            episode_seed = case_seed("train", int(self.np_random.integers(0, SEED_CAPACITY["train"])))
         state = self.world.reset(episode_seed)
         obs = self._frames.reset(joint_state(state))
         return obs, {"state": state, "episode_seed": episode_seed}

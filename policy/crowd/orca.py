@@ -12,6 +12,7 @@ import numpy as np
 import pyrvo
 
 from policy.crowd.config import CrowdConfig
+from policy.errors import UserError
 
 
 def preferred_velocity(pos, goal, v_pref: float):
@@ -83,7 +84,7 @@ class RobotORCA:
 
     def __init__(self, cfg: CrowdConfig, human_radii, safety_space: float = 0.0):
         if not (isinstance(safety_space, (int, float)) and 0 <= safety_space < float("inf")):
-            raise ValueError(f"safety_space: must be a number >= 0, got {safety_space!r}")
+            raise UserError(f"safety_space: must be a number >= 0, got {safety_space!r}")
         self.cfg, self.safety_space, self.n = cfg, float(safety_space), len(human_radii)
         radii = [cfg.radius + 0.01 + self.safety_space] + [float(r) + 0.01 + self.safety_space
                                                             for r in human_radii]

@@ -65,15 +65,45 @@ def stack_frames(history: list[np.ndarray]) -> np.ndarray:
 
 
 class FrameStack:
-    """Keeps the last 3 joint states of an episode and returns the (3, H, 13) stack."""
+    """The (..., 3, H, 13) stack of eq. 14 for one episode or a batch of them.
 
-    def __init__(self):
-        self._history: list[np.ndarray] = []
+    Shifting in each new joint state from [s0, s0, s0] gives exactly `stack_frames`'s padding.
+    `push(joint, rows)` advances only the given rows of a batch (the episodes still running).
+    """
 
     def reset(self, joint: np.ndarray) -> np.ndarray:
-        self._history = [joint]
-        return stack_frames(self._history)
+        j = np.asarray(joint, np.float32)
+        self.stack = np.repeat(j[..., None, :, :], FRAMES, axis=-3)
+        return self.stack.copy()
 
-    def push(self, joint: np.ndarray) -> np.ndarray:
-        self._history = (self._history + [joint])[-FRAMES:]
-        return stack_frames(self._history)
+    def push(self, joint: np.ndarray, rows=None) -> np.ndarray:
+        j = np.asarray(joint, np.float32)[..., None, :, :]
+        if rows is None:
+            self.stack = np.concatenate([self.stack[..., 1:, :, :], j], axis=-3)
+            return self.stack
+        self.stack[rows] = np.concatenate([self.stack[rows, 1:], j], axis=1)
+        return self.stack[rows]
+
+
+def to_goal_frame(vxy: np.ndarray, robot: np.ndarray) -> np.ndarray:
+    """World-frame (..., 2) vectors into the frame of `joint_state` (x towards the goal).
+
+    The observation is rotated into this frame, so a policy that acts from it must act in it too:
+    a world-frame action is not a function of the observation.
+    """
+    c, s = _goal_axes(robot)
+    vx, vy = vxy[..., 0], vxy[..., 1]
+    return np.stack([vx * c + vy * s, vy * c - vx * s], axis=-1)
+
+
+def from_goal_frame(uv: np.ndarray, robot: np.ndarray) -> np.ndarray:
+    """The inverse of `to_goal_frame`."""
+    c, s = _goal_axes(robot)
+    u, v = uv[..., 0], uv[..., 1]
+    return np.stack([u * c - v * s, u * s + v * c], axis=-1)
+
+
+def _goal_axes(robot: np.ndarray):
+    robot = np.asarray(robot, float)
+    rot = np.arctan2(robot[..., 6] - robot[..., 1], robot[..., 5] - robot[..., 0])
+    return np.cos(rot), np.sin(rot)

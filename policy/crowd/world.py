@@ -25,6 +25,23 @@ class StepResult:
         return self.event != RUNNING
 
 
+def score_step(cfg: CrowdConfig, d_min: float, dg_prev: float, dg: float, steps: int,
+               contact: bool | None = None, discomfort_scale: float = 1.0) -> StepResult:
+    """The event and rewards of one step, the same rule in every world.
+
+    `contact` is None where collision *is* the discs overlapping (2D). A world with bodies (PyBullet)
+    passes its contact test: contact is a collision whatever the discs say, and discs that overlap
+    without contact (the 0.3 m disc is larger than the Waffle) count as the deepest discomfort.
+    """
+    if contact is None:
+        collided, d_r = d_min <= 0, d_min
+    else:
+        collided, d_r = contact, (min(d_min, 0.0) if contact else max(d_min, 1e-9))
+    event = step_event(collided, dg, cfg.radius, steps, cfg.max_steps)
+    reward = paper_reward(d_r, dg_prev, dg, cfg.radius, cfg.discomfort_dist, discomfort_scale)
+    return StepResult(reward, event, d_min, crowdnav_reward(event, d_r, cfg.dt, cfg.discomfort_dist))
+
+
 def clip_action(action, v_pref: float) -> tuple[float, float]:
     """Holonomic (vx, vy) with its norm clipped to v_pref; NaN or inf is a caller bug, so it raises."""
     try:
@@ -85,8 +102,5 @@ class CrowdWorld:
         self.robot_pos = (rx + ax * dt, ry + ay * dt)
         self.robot_vel = (ax, ay)
         self.steps += 1
-        dg = self.goal_distance()
-
-        event = step_event(d_min <= 0, dg, cfg.radius, self.steps, cfg.max_steps)
-        reward = paper_reward(d_min, dg_prev, dg, cfg.radius, cfg.discomfort_dist, self._discomfort_scale)
-        return StepResult(reward, event, d_min, crowdnav_reward(event, d_min, dt, cfg.discomfort_dist))
+        return score_step(cfg, d_min, dg_prev, self.goal_distance(), self.steps,
+                          discomfort_scale=self._discomfort_scale)

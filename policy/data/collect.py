@@ -27,12 +27,14 @@ from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
-from policy.evaluate import run_episode
+from policy.errors import UserError
 from policy.io import atomic_write, check_output
+from policy.rollout import run_episodes
 
 NOISE_STD, SAFETY_SPACE = 0.1, 0.2  # the paper's Algorithm 1 and "Creating Datasets"
 EPISODES_PER_PART = 200
-IN_FLIGHT_PER_WORKER = 64
+BATCH = 8                   # episodes in lock-step per task
+IN_FLIGHT_PER_WORKER = 8    # tasks handed out ahead per worker
 
 
 def episode_seeds(seed: int, episode: int) -> tuple[int, np.random.Generator]:
@@ -44,16 +46,26 @@ def episode_seeds(seed: int, episode: int) -> tuple[int, np.random.Generator]:
 _worker_cache: dict = {}
 
 
-def collect_episode(cfg: CrowdConfig, seed: int, episode: int, noise_std: float = NOISE_STD,
-                    safety_space: float = SAFETY_SPACE) -> dict:
-    """One episode's arrays: T+1 joint-state frames and T transitions."""
+def collect_episodes(cfg: CrowdConfig, seed: int, episodes: list[int], noise_std: float = NOISE_STD,
+                     safety_space: float = SAFETY_SPACE) -> list[dict]:
+    """Episodes `episodes` in lock-step, each as arrays: T+1 joint-state frames and T transitions.
+
+    Every episode draws from its own `episode_seeds`, so its content does not depend on which
+    episodes share its batch or its worker.
+    """
     key = (cfg, safety_space)
-    if key not in _worker_cache:  # one world and one ORCA robot per process
+    if key not in _worker_cache:  # worlds and one ORCA robot per process, reused across batches
         _worker_cache.clear()
-        _worker_cache[key] = CrowdWorld(cfg), OrcaPolicy(cfg, safety_space)
-    world, orca = _worker_cache[key]
-    world_seed, rng = episode_seeds(seed, episode)
-    ep = run_episode(world, NoisyPolicy(orca, noise_std, rng), case=episode, seed=world_seed, record=True)
+        _worker_cache[key] = [], OrcaPolicy(cfg, safety_space)
+    worlds, orca = _worker_cache[key]
+    worlds += [CrowdWorld(cfg) for _ in range(len(episodes) - len(worlds))]
+    world_seeds, rngs = zip(*(episode_seeds(seed, e) for e in episodes))
+    eps = run_episodes(worlds[:len(episodes)], NoisyPolicy(orca, noise_std, rngs), world_seeds, episodes,
+                       record=True)
+    return [_arrays(ep) for ep in eps]
+
+
+def _arrays(ep) -> dict:
     robot, humans = np.asarray(ep.robot_states), np.asarray(ep.human_states)
     events = np.zeros(ep.steps, np.int8)
     events[-1] = EVENT_CODES[ep.event]
@@ -148,29 +160,31 @@ def _manifest(cfg: CrowdConfig, transitions: int, seed: int, noise_std: float, s
 def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int = 0,
             resume: bool = False, force: bool = False, noise_std: float = NOISE_STD,
             safety_space: float = SAFETY_SPACE, progress: bool = True,
-            episodes_per_part: int = EPISODES_PER_PART) -> dict:
-    """Collect `transitions` transitions to `out`; returns the file's attributes."""
+            episodes_per_part: int = EPISODES_PER_PART, batch: int = BATCH) -> dict:
+    """Collect `transitions` transitions to `out`; returns the file's attributes.
+
+    The file depends on `seed` and the settings only, never on `workers` or `batch`."""
     out = Path(out)
     if transitions < 1:
-        raise ValueError(f"--transitions: must be >= 1, got {transitions}")
+        raise UserError(f"--transitions: must be >= 1, got {transitions}")
     if workers < 1:
-        raise ValueError(f"--workers: must be >= 1, got {workers}")
+        raise UserError(f"--workers: must be >= 1, got {workers}")
     check_output(out, (".h5", ".hdf5"))
     folder = parts_dir(out)
     manifest = _manifest(cfg, transitions, seed, noise_std, safety_space)
     if force:
         shutil.rmtree(folder, ignore_errors=True)  # OUT itself is replaced only when the new one is whole
     elif out.exists() and not folder.exists():
-        raise ValueError(f"{out} exists; pass --force to overwrite it" +
+        raise UserError(f"{out} exists; pass --force to overwrite it" +
                          (" (--resume found nothing left to do)" if resume else ""))
     elif folder.exists() and not resume:
-        raise ValueError(f"{folder} holds an interrupted collection; pass --resume to continue it "
+        raise UserError(f"{folder} holds an interrupted collection; pass --resume to continue it "
                          "or --force to start over")
     if folder.exists():
         old = json.loads((folder / "manifest.json").read_text()) if (folder / "manifest.json").exists() else {}
         if old != manifest:
             diff = sorted(k for k in manifest if old.get(k) != manifest[k])
-            raise ValueError(f"{folder} was collected with other settings ({', '.join(diff)}); "
+            raise UserError(f"{folder} was collected with other settings ({', '.join(diff)}); "
                              "pass the same ones to --resume, or --force to start over")
     folder.mkdir(exist_ok=True)
     atomic_write(folder / "manifest.json", lambda tmp: tmp.write_text(json.dumps(manifest)))
@@ -180,13 +194,14 @@ def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int
     attrs = {**manifest, "package_version": __version__,
              "created": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     atomic_write(out, lambda tmp: _collect_into(tmp, folder, cfg, transitions, workers, seed, noise_std,
-                                                safety_space, progress, episodes_per_part, attrs))
+                                                safety_space, progress, episodes_per_part, batch, attrs))
     shutil.rmtree(folder)
     return attrs
 
 
 def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, workers: int, seed: int,
-                  noise_std: float, safety_space: float, progress: bool, episodes_per_part: int, attrs: dict):
+                  noise_std: float, safety_space: float, progress: bool, episodes_per_part: int, batch: int,
+                  attrs: dict):
     writer = DatasetWriter(path, cfg.human_num)
     episodes_done = 0
 
@@ -197,35 +212,52 @@ def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, 
 
     for first, part in _read_parts(folder):  # resume: what the parts already hold
         if first != episodes_done:
-            raise ValueError(f"{part}: parts are not contiguous (expected episode {episodes_done}); "
+            raise UserError(f"{part}: parts are not contiguous (expected episode {episodes_done}); "
                              "pass --force to start over")
         publish(first, _load_part(part))
 
     bar = tqdm(total=transitions, initial=min(writer.n, transitions), unit="tr", unit_scale=True,
                desc=f"collect {cfg.scenario}", disable=not progress, smoothing=0.05)
     pool = mp.get_context("fork").Pool(workers) if workers > 1 else None
-    # Episodes are handed out a window ahead, so workers keep going while this process writes;
-    # results are taken in episode order, so the file does not depend on scheduling.
+    # Batches of episodes are handed out a window ahead, so workers keep going while this process
+    # writes; results are taken in episode order, so the file does not depend on scheduling.
     inflight, next_ep = deque(), episodes_done
+
+    def submit():
+        nonlocal next_ep
+        args = (cfg, seed, list(range(next_ep, next_ep + batch)), noise_std, safety_space)
+        next_ep += batch
+        return pool.apply_async(collect_episodes, args) if pool else _Done(collect_episodes(*args))
+
     try:
         steps, pending = writer.n, []
         while steps < transitions:
-            while pool and len(inflight) < IN_FLIGHT_PER_WORKER * workers:
-                inflight.append(pool.apply_async(collect_episode, (cfg, seed, next_ep, noise_std, safety_space)))
-                next_ep += 1
-            ep = inflight.popleft().get() if pool else collect_episode(cfg, seed, next_ep, noise_std, safety_space)
-            next_ep += pool is None
-            pending.append(ep)
-            n = len(ep["rewards"])
-            bar.update(min(n, transitions - steps))
-            steps += n
-            if len(pending) == episodes_per_part or steps >= transitions:
-                _write_part(folder, episodes_done, pending)
-                publish(episodes_done, pending)
-                pending = []
+            while len(inflight) < (IN_FLIGHT_PER_WORKER * workers if pool else 1):
+                inflight.append(submit())
+            for ep in inflight.popleft().get():
+                pending.append(ep)
+                n = len(ep["rewards"])
+                bar.update(min(n, transitions - steps))
+                steps += n
+                if len(pending) == episodes_per_part or steps >= transitions:
+                    _write_part(folder, episodes_done, pending)
+                    publish(episodes_done, pending)
+                    pending = []
+                if steps >= transitions:
+                    break
     finally:
         if pool:
             pool.terminate()
         bar.close()
     attrs["episodes"] = episodes_done
     writer.close(attrs)
+
+
+class _Done:
+    """A finished result with AsyncResult's `get`, for the single-process path."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def get(self):
+        return self.value

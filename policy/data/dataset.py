@@ -24,6 +24,7 @@ import h5py
 import numpy as np
 
 from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT
+from policy.errors import UserError
 from policy.crowd.state import FRAMES, JOINT_DIM
 
 SCHEMA_VERSION = 1
@@ -32,7 +33,7 @@ EVENT_NAMES = {v: k for k, v in EVENT_CODES.items()}
 REQUIRED_ATTRS = ("schema_version", "env_config", "scenario", "noise_std", "seed")
 
 
-class DatasetError(ValueError):
+class DatasetError(UserError):
     """A dataset file that cannot be used; the message names the file and the problem."""
 
 

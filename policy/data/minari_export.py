@@ -9,6 +9,7 @@ import numpy as np
 
 from policy.crowd.reward import TIMEOUT
 from policy.data.dataset import EVENT_CODES, OfflineDataset
+from policy.errors import UserError
 
 
 def episode_buffers(ds: OfflineDataset) -> list[dict]:
@@ -29,7 +30,7 @@ def export_minari(ds: OfflineDataset, dataset_id: str, root: str | None = None):
         import minari
         from minari.data_collector import EpisodeBuffer
     except ImportError:
-        raise ValueError("export-minari needs minari; install it with `pip install minari`") from None
+        raise UserError("export-minari needs minari; install it with `pip install minari`") from None
     if root:
         os.environ["MINARI_DATASETS_PATH"] = str(root)
     obs_space = gym.spaces.Box(-np.inf, np.inf, ds.observations.shape[1:], np.float32)

@@ -1,6 +1,8 @@
 """Table 1 of the paper from a dataset file, with the same metric code as `st2orl evaluate`."""
 from __future__ import annotations
 
+import numpy as np
+
 from policy.crowd.config import CrowdConfig
 from policy.data.dataset import EVENT_NAMES, OfflineDataset
 from policy.metrics import Episode, summarize
@@ -19,10 +21,13 @@ def episodes_of(ds: OfflineDataset, cfg: CrowdConfig) -> list[Episode]:
         event = EVENT_NAMES[int(events[b - 1])]
         d_min = ds.infos["d_min"][a:b].astype(float).tolist()
         step_events = [EVENT_NAMES[int(e)] for e in events[a:b]]
+        # robot_state is each step's start; the last executed action (holonomic) gives the end.
+        xy = ds.infos["robot_state"][a:b, :2].astype(float)
+        xy = np.vstack([xy, xy[-1] + ds.actions[b - 1].astype(float) * cfg.dt])
         ep = Episode(int(ids[a]), -1, event, rewards=ds.rewards[a:b].astype(float).tolist(),
                      rewards_crowdnav=[crowdnav_reward(e, d, cfg.dt, cfg.discomfort_dist)
                                        for e, d in zip(step_events, d_min)],
-                     d_min=d_min, robot_xy=[tuple(p) for p in ds.infos["robot_state"][a:b, :2].astype(float)])
+                     d_min=d_min, robot_xy=[tuple(p) for p in xy])
         out.append(ep)
     return out
 

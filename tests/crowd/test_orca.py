@@ -7,7 +7,7 @@ from policy.crowd.crowd import PrivateSimCrowd
 from policy.crowd.orca import HumanORCA, RobotORCA, preferred_velocity, private_orca_step
 from policy.crowd.world import CrowdWorld
 from policy.agents import OrcaPolicy
-from policy.evaluate import run_episode
+from policy.rollout import run_episode
 
 
 def random_scene(rng, n):

@@ -31,11 +31,12 @@ def test_crowdnav_reward():
 
 
 def test_swept_collision_catches_a_pass_through_that_endpoints_miss():
-    # Human 1.5 m ahead closing at 8 m/s: at both step ends it is 1.5 m away, mid-step it overlaps.
+    # Human 1 m ahead closing at 8 m/s: it ends the step 1 m behind, and passes through mid-step.
     d = swept_surface_distance([(1.0, 0.0)], [(-8.0, 0.0)], 0.25, [0.6])
     assert d[0] == pytest.approx(-0.6)
-    endpoints = min(abs(1.0), abs(1.0 - 8.0 * 0.25)) - 0.6
-    assert endpoints > 0
+    # The same test on the two end positions alone (no motion) sees no contact.
+    ends = swept_surface_distance([(1.0, 0.0), (1.0 - 8.0 * 0.25, 0.0)], [(0.0, 0.0)] * 2, 0.25, [0.6] * 2)
+    assert ends == pytest.approx([0.4, 0.4])
 
 
 def test_swept_distance_cases():

@@ -7,7 +7,7 @@ from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.crowd import CIRCLE, SQUARE
 from policy.crowd.env import CrowdNavEnv
 from policy.crowd.world import CrowdWorld
-from policy.evaluate import run_episode
+from policy.rollout import run_episode
 
 
 def test_check_env_passes():

@@ -9,10 +9,12 @@ import h5py
 import numpy as np
 import pytest
 
-from policy.crowd.config import CrowdConfig, SEED_OFFSETS
+from policy.crowd.config import SEED_CAPACITY, SEED_OFFSETS, CrowdConfig, case_seed
+from policy.crowd.state import joint_state
+from policy.crowd.world import CrowdWorld
 from policy.data.collect import collect, episode_seeds, parts_dir
 from policy.data.dataset import EVENT_CODES, load_dataset
-from policy.data.stats import dataset_stats
+from policy.data.stats import dataset_stats, episodes_of
 
 N = 1500
 KEYS = ("observations", "actions", "rewards", "next_observations", "terminals")
@@ -30,9 +32,11 @@ def reference(tmp_path_factory):
     return load_dataset(path)
 
 
-def test_same_content_whatever_the_worker_count(reference, tmp_path):
+def test_same_content_whatever_the_worker_count_and_batch(reference, tmp_path):
     collect(CrowdConfig(), N, tmp_path / "w2.h5", workers=2, seed=3, progress=False, episodes_per_part=11)
     assert same(load_dataset(tmp_path / "w2.h5"), reference)
+    collect(CrowdConfig(), N, tmp_path / "b1.h5", workers=1, seed=3, progress=False, batch=1)
+    assert same(load_dataset(tmp_path / "b1.h5"), reference)  # nor on how many episodes run in lock-step
     collect(CrowdConfig(), N, tmp_path / "s4.h5", workers=1, seed=4, progress=False)
     assert not np.array_equal(load_dataset(tmp_path / "s4.h5").actions, reference.actions)
 
@@ -99,9 +103,16 @@ def test_timeouts_are_flagged_not_terminal(tmp_path):
     assert np.all(d.infos["step"][timeouts] == 11)
 
 
-def test_collection_uses_train_seeds_only():
-    seeds = [episode_seeds(s, e)[0] for s in range(3) for e in range(200)]
-    assert min(seeds) >= SEED_OFFSETS["train"]
+def test_collection_never_plays_validation_or_test_cases(reference):
+    # Every collected episode starts away from the start of every validation and test case.
+    world = CrowdWorld(CrowdConfig())
+    cases = np.stack([joint_state(world.reset(case_seed(phase, i)))
+                      for phase in ("val", "test") for i in range(SEED_CAPACITY[phase])]).astype(np.float32)
+    starts = reference.observations[reference.infos["step"] == 0][:, -1]
+    gap = np.abs(starts[:, None] - cases[None]).max(axis=(2, 3)).min(axis=1)
+    assert len(starts) > 10 and gap.min() > 0.1
+    # ...and its world seed is a train seed, whatever the collection seed.
+    assert min(episode_seeds(s, e)[0] for s in range(3) for e in range(200)) >= SEED_OFFSETS["train"]
 
 
 def test_attributes_and_stats(reference):
@@ -110,3 +121,15 @@ def test_attributes_and_stats(reference):
     assert json.loads(a["env_config"])["human_num"] == 6 and a["package_version"]
     m = dataset_stats(reference)
     assert m["capacity"] == N and 0.5 < m["success_rate"] <= 1.0 and m["nav_time_s"] > 8
+
+
+def test_stats_paths_include_the_last_step(reference):
+    cfg, d = CrowdConfig(), reference
+    eps, spans = episodes_of(d, cfg), d.complete_episodes()
+    assert len(eps) == len(spans) and any(ep.event == "success" for ep in eps)
+    for ep, (a, b) in zip(eps, spans):
+        assert len(ep.robot_xy) == ep.steps + 1  # the start of every step, then the end
+        assert ep.path_length() == pytest.approx(np.hypot(*d.actions[a:b].T).sum() * cfg.dt, rel=1e-4)
+        if ep.event == "success":  # the path ends within a robot radius of the goal, not a step short
+            goal = d.infos["robot_state"][a, 5:7]
+            assert np.hypot(*(np.asarray(ep.robot_xy[-1]) - goal)) <= cfg.radius + 1e-5

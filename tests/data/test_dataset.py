@@ -81,6 +81,14 @@ def test_sample_batch(good):
     s, a, r, s2, done = d.sample(128, np.random.default_rng(0))
     assert s.shape == (128, 3, 6, 13) and s.dtype == torch.float32 and a.shape == (128, 2)
     assert r.shape == (128,) and done.dtype == torch.float32 and s2.shape == s.shape
+    # Each sampled (s, a, r, s', done) is one row of the file: find the row by s, compare the rest.
+    rows = [int(np.flatnonzero((d.observations == x).all(axis=(1, 2, 3)))[0]) for x in s.numpy()]
+    assert len(set(rows)) > 64  # spread over the 300 rows (about 104 distinct expected), not one repeated
+    assert np.array_equal(a.numpy(), d.actions[rows]) and np.array_equal(r.numpy(), d.rewards[rows])
+    assert np.array_equal(s2.numpy(), d.next_observations[rows])
+    assert np.array_equal(done.numpy(), d.terminals[rows].astype(np.float32))
+    # and s' is s one step on: its two older frames are s's two newer ones
+    assert np.array_equal(s2[:, :2].numpy(), s[:, 1:].numpy())
 
 
 def test_plain_h5py_reads_d4rl_keys(good):

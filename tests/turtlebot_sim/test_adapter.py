@@ -1,4 +1,6 @@
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -61,10 +63,12 @@ def test_no_reverse_turns_in_place():
 def test_saturation_preserves_curvature_and_limits(v, omega):
     lv, lo = limit_unicycle(v, omega)
     assert within_limits(lv, lo)
-    # one common scale factor in (0, 1]
-    scale = lv / v if v != 0 else lo / omega
-    assert 0 < scale <= 1 + 1e-12
-    assert lv == pytest.approx(scale * v) and lo == pytest.approx(scale * omega)
+    # one common scale factor in (0, 1]: lv / v and lo / omega agree, and a zero input stays zero
+    factors = [out / x for x, out in ((v, lv), (omega, lo)) if x != 0]
+    assert all(0 < f <= 1 + 1e-12 for f in factors)
+    assert max(factors) == pytest.approx(min(factors))
+    assert (v != 0 or lv == 0) and (omega != 0 or lo == 0)
+    scale = factors[0]
     if v != 0 and omega != 0:
         assert lo / lv == pytest.approx(omega / v)
         l0, r0 = unicycle_to_wheels(v, omega)
@@ -73,6 +77,8 @@ def test_saturation_preserves_curvature_and_limits(v, omega):
     # smallest factor: some limit is active after scaling
     if scale < 1:
         assert not within_limits(lv * 1.001, lo * 1.001)
+    else:
+        assert (lv, lo) == (v, omega)
 
 
 def test_wheel_limit_alone_can_bind():
@@ -151,3 +157,9 @@ def test_closed_loop_no_reverse():
 def test_bad_config_names_field(field, value):
     with pytest.raises(ValueError, match=field):
         AdapterConfig(**{field: value})
+
+
+def test_adapter_and_spec_need_no_pybullet():
+    # The robot spec is shared with code that runs without a physics engine.
+    code = "import sys, turtlebot_sim.adapter, turtlebot_sim.waffle; assert 'pybullet' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -1,16 +1,13 @@
-"""Camera rendering and video recording: fast checks on a DIRECT client."""
+"""Camera rendering: fast checks on a DIRECT client."""
 
 import math
-import os
 
-import cv2
 import numpy as np
 import pybullet as p
 import pybullet_data
 import pytest
 
 from turtlebot_sim.camera import CAMERA_NAMES, Camera, CameraConfig, overlay
-from turtlebot_sim.recorder import VideoRecorder, check_writable, read_frame_count
 
 RED = [1.0, 0.0, 0.0, 1.0]
 BLUE = [0.0, 0.0, 1.0, 1.0]
@@ -108,123 +105,6 @@ def test_overlay_draws_without_touching_input():
     out = overlay(frame, ["t = 1.25 s", "event: collision", "min dist 0.31 m"])
     assert out.shape == frame.shape and out.dtype == np.uint8
     assert out.max() == 255 and frame.max() == 0
-
-
-def _frames(n, w, h):
-    # Moving bright square on a colour ramp, so every frame differs and decodes non-trivially.
-    out = []
-    for i in range(n):
-        f = np.zeros((h, w, 3), np.uint8)
-        f[..., 0] = np.linspace(0, 255, w, dtype=np.uint8)
-        f[4:12, 2 + 4 * i : 10 + 4 * i] = 255
-        out.append(f)
-    return out
-
-
-def _video_size(path):
-    cap = cv2.VideoCapture(str(path))
-    size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
-    ok, first = cap.read()
-    cap.release()
-    assert ok
-    return size, first.shape
-
-
-def _h264_available():
-    try:
-        import imageio_ffmpeg
-
-        return os.path.exists(imageio_ffmpeg.get_ffmpeg_exe())
-    except Exception:
-        return False
-
-
-@pytest.mark.parametrize(
-    "h264",
-    [False, pytest.param(True, marks=pytest.mark.skipif(not _h264_available(), reason="no ffmpeg binary"))],
-)
-def test_video_roundtrip(tmp_path, h264):
-    path = tmp_path / "ep.mp4"
-    with VideoRecorder(path, fps=10, size=(64, 48), h264=h264) as rec:
-        for f in _frames(12, 64, 48):
-            rec.add(f)
-    assert read_frame_count(path) == 12
-    assert _video_size(path) == ((64, 48), (48, 64, 3))
-    assert sorted(os.listdir(tmp_path)) == ["ep.mp4"]  # temp file renamed away
-
-
-def test_recorder_rejects_wrong_frame(tmp_path):
-    with VideoRecorder(tmp_path / "ep.mp4", fps=10, size=(64, 48)) as rec:
-        with pytest.raises(ValueError, match="64, 3"):
-            rec.add(np.zeros((64, 48, 3), np.uint8))
-        rec.add(np.zeros((48, 64, 3), np.uint8))
-
-
-def test_check_writable_missing_folder(tmp_path):
-    path = tmp_path / "nope" / "ep.mp4"
-    with pytest.raises(ValueError, match="does not exist") as info:
-        check_writable(path)
-    assert str(path.parent) in str(info.value) and "\n" not in str(info.value)
-
-
-def test_check_writable_wrong_extension(tmp_path):
-    with pytest.raises(ValueError, match=r"\.mp4"):
-        check_writable(tmp_path / "ep.avi")
-    with pytest.raises(ValueError, match=r"\.mp4"):
-        VideoRecorder(tmp_path / "ep", fps=10, size=(64, 48))
-
-
-def test_check_writable_read_only_folder(tmp_path):
-    folder = tmp_path / "ro"
-    folder.mkdir()
-    folder.chmod(0o555)
-    try:
-        if os.access(folder, os.W_OK):
-            pytest.skip("running as root: a 0555 folder is still writable")
-        with pytest.raises(ValueError, match="not writable"):
-            check_writable(folder / "ep.mp4")
-    finally:
-        folder.chmod(0o755)
-
-
-def test_check_writable_accepts_good_path(tmp_path):
-    assert check_writable(tmp_path / "ep.MP4") == tmp_path / "ep.MP4"
-
-
-def test_exception_leaves_no_file(tmp_path):
-    path = tmp_path / "ep.mp4"
-    with pytest.raises(KeyboardInterrupt):
-        with VideoRecorder(path, fps=10, size=(64, 48)) as rec:
-            rec.add(_frames(1, 64, 48)[0])
-            raise KeyboardInterrupt
-    assert os.listdir(tmp_path) == []
-
-
-def test_exception_keeps_existing_file(tmp_path):
-    path = tmp_path / "ep.mp4"
-    with VideoRecorder(path, fps=10, size=(64, 48)) as rec:
-        for f in _frames(3, 64, 48):
-            rec.add(f)
-    before = path.read_bytes()
-    with pytest.raises(RuntimeError):
-        with VideoRecorder(path, fps=10, size=(64, 48)) as rec:
-            for f in _frames(5, 64, 48):
-                rec.add(f)
-            raise RuntimeError("episode crashed")
-    assert path.read_bytes() == before
-    assert os.listdir(tmp_path) == ["ep.mp4"]
-    # A completed write does replace it.
-    with VideoRecorder(path, fps=10, size=(64, 48)) as rec:
-        for f in _frames(5, 64, 48):
-            rec.add(f)
-    assert read_frame_count(path) == 5
-
-
-def test_no_frames_writes_nothing(tmp_path):
-    with pytest.raises(RuntimeError, match="no frames"):
-        with VideoRecorder(tmp_path / "ep.mp4", fps=10, size=(64, 48)):
-            pass
-    assert os.listdir(tmp_path) == []
 
 
 def test_project_matches_the_render(scene):

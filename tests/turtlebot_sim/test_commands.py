@@ -5,8 +5,8 @@ import json
 import pytest
 
 from policy.cli import main
+from policy.video import read_frame_count
 from turtlebot_sim.commands import SIM2SIM_ROWS, sim2sim_table
-from turtlebot_sim.recorder import read_frame_count
 
 SHORT = ["--scenario", "simple", "--time-limit", "2", "--episodes", "1"]
 

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from policy.agents import make_policy
+from policy.agents import Policy, make_policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.crowd import Crowd
 from policy.crowd.reward import COLLISION, swept_surface_distance
 from turtlebot_sim import bodies
+from policy.rollout import batch_states
 from turtlebot_sim.episode import run_episode
-from turtlebot_sim.world import (ROBOT_REACH, BulletWorld, DeployConfig, _reward_distance, _swept_distance,
+from turtlebot_sim.world import (ROBOT_REACH, BulletWorld, DeployConfig, _swept_distance,
                                  control_timing)
 
 SHORT = CrowdConfig(scenario="simple", time_limit=2.0)  # 8 model steps
@@ -102,11 +103,16 @@ def test_swept_distance_single_segment_is_the_2d_formula():
     assert _swept_distance(start, disp, split, radii) == pytest.approx(_swept_distance(start, disp, samples, radii))
 
 
-def test_reward_distance_follows_contact():
-    assert _reward_distance(-0.1, True) == -0.1
-    assert _reward_distance(0.05, True) == 0.0  # contact is a collision whatever the discs say
-    assert 0 < _reward_distance(-0.1, False) < 1e-6  # overlap without contact: deepest discomfort
-    assert _reward_distance(0.4, False) == 0.4
+def test_score_step_follows_contact():
+    from policy.crowd.world import score_step
+    cfg = CrowdConfig()
+    hit = score_step(cfg, 0.05, 3.0, 2.9, 1, contact=True)  # contact is a collision whatever the discs say
+    assert (hit.event, hit.reward, hit.reward_crowdnav) == ("collision", -0.25, -0.25)
+    overlap = score_step(cfg, -0.1, 3.0, 2.9, 1, contact=False)  # overlap without contact: deepest discomfort
+    assert overlap.event == "running" and overlap.reward == pytest.approx(-0.2)
+    assert score_step(cfg, -0.1, 3.0, 2.9, 1).event == "collision"  # 2D: the discs are the bodies
+    clear = score_step(cfg, 0.4, 3.0, 2.9, 1, contact=False)
+    assert clear.event == "running" and clear.reward == pytest.approx(0.1)
 
 
 # --- the world ----------------------------------------------------------------------------------
@@ -123,7 +129,7 @@ def test_pedestrians_replay_the_2d_crowd(orca, mode):
         assert np.allclose(world.true_humans()[:, :2], crowd.pos, atol=1e-6)
         for _ in range(cfg.max_steps):
             robot_pos, robot_vel = world.robot_pos, world.robot_vel
-            res = world.step(orca.act(state, None))
+            res = world.step(orca.act(batch_states([state]), None)[0])
             crowd.step(robot_pos, robot_vel)
             truth = world.true_humans()
             assert np.abs(truth[:, :2] - np.asarray(crowd.pos)).max() < 2e-3
@@ -163,7 +169,7 @@ def test_truth_and_tracker_perception(orca):
         assert state.humans.shape == (SHORT.human_num, 5)
         assert world.tracker.live.all()  # the warm-up confirmed every track before t = 0
         for _ in range(4):
-            world.step(orca.act(state, None))
+            world.step(orca.act(batch_states([state]), None)[0])
             state = world.state()
         assert world.tracker.live.all()
         truth = world.true_humans()
@@ -178,18 +184,15 @@ def test_truth_and_tracker_perception(orca):
         assert np.all(state.humans[:, 1] < world.robot_pos[1] - 9.0)
 
 
-class Chaser:
+class Chaser(Policy):
     """Drives at v_pref straight at the nearest human: the invisible robot runs into someone."""
 
-    name, train_transitions, uses_obs = "chaser", None, False
-
-    def reset(self):
-        pass
+    name, uses_obs = "chaser", False
 
     def act(self, state, obs):
-        d = state.humans[:, :2] - state.robot[:2]
-        tx, ty = d[np.argmin(np.hypot(*d.T))]
-        return np.array([tx, ty]) / math.hypot(tx, ty)
+        d = state.humans[:, :, :2] - state.robot[:, None, :2]
+        near = d[np.arange(len(d)), np.argmin(np.hypot(d[..., 0], d[..., 1]), axis=1)]
+        return near / np.hypot(near[:, 0], near[:, 1])[:, None]
 
 
 def test_contact_ends_episode_with_collision():

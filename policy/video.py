@@ -1,4 +1,4 @@
-"""Episode video writer: mp4v by default, H.264 on request, always written atomically.
+"""Episode video writer for 2D renders and deployments: mp4v by default, H.264 on request, written atomically.
 
 Frames go to a temp file in the destination folder and are moved onto the final name
 with ``os.replace`` only when the video is complete, so an interrupted run never leaves
@@ -14,25 +14,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from policy.io import check_output
+
 
 def check_writable(path) -> Path:
     """Raise ValueError (one line) unless a video can be written at ``path``.
 
     Call it before an episode starts, so a bad path fails in milliseconds, not after the rollout.
     """
-    path = Path(path)
-    if path.suffix.lower() != ".mp4":
-        raise ValueError(f"video path {str(path)!r} must end in .mp4; use e.g. {str(path.with_suffix('.mp4'))!r}")
-    folder = path.parent
-    if not folder.is_dir():
-        raise ValueError(f"video folder {str(folder)!r} for {str(path)!r} does not exist; create it first (mkdir -p)")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ValueError(
-            f"video folder {str(folder)!r} for {str(path)!r} is not writable; fix its permissions or pick another folder"
-        )
-    if path.is_dir():
-        raise ValueError(f"video path {str(path)!r} is a directory; give a file name ending in .mp4")
-    return path
+    return check_output(path, (".mp4",))
 
 
 class VideoRecorder:

@@ -1,0 +1,40 @@
+"""Behaviour cloning: the Gaussian policy's maximum likelihood on the dataset's actions."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import torch
+
+from policy.nets import GaussianPolicy
+
+
+@dataclass
+class BCConfig:
+    lr: float = 5e-4           # the paper's learning rate for every network
+    batch_size: int = 128      # the paper's batch
+    encoder: dict = field(default_factory=lambda: {"kind": "st2"})
+    hidden: int = 256
+
+
+class BC:
+    def __init__(self, cfg: BCConfig):
+        self.cfg = cfg
+        self.actor = GaussianPolicy(encoder=cfg.encoder, hidden=cfg.hidden)
+        self.opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr)
+
+    def update(self, b: dict) -> dict:
+        loss = -self.actor.log_prob(b["x"], b["r"], b["a"]).mean()
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        return {"actor_loss": loss.item()}
+
+    def state_dict(self) -> dict:
+        return {"actor": self.actor.state_dict(), "opt": self.opt.state_dict()}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.actor.load_state_dict(d["actor"])
+        self.opt.load_state_dict(d["opt"])
+
+    def config(self) -> dict:
+        return asdict(self.cfg)

@@ -1,0 +1,90 @@
+"""Implicit Q-Learning (Kostrikov et al. 2022), the paper's eqs. 9-11 and Algorithm 2.
+
+    V:  expectile regression of min(Q_target1, Q_target2)(s, a) - V(s), expectile tau   (eq. 9)
+    Q:  (Q_i(s, a) - [r + (1 - terminal) gamma V(s')])^2 for both Q's                   (eq. 10)
+    pi: -exp(beta (Q_target - V)) log pi(a | s), the weight clipped at exp_clip          (eq. 11)
+    Q_target <- Polyak average of Q
+
+ST2-ORL and the IQL baseline differ only in their encoders (`encoder`).
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass, field
+
+import torch
+
+from policy.nets import GaussianPolicy, TwinQ, VNet
+
+
+@dataclass
+class IQLConfig:
+    tau: float = 0.8           # the paper's expectile
+    beta: float = 100.0        # the paper's inverse temperature
+    exp_clip: float = 100.0    # CORL's clip of exp(beta * advantage)
+    gamma: float = 0.9 ** 0.25  # the paper's 0.9 per second of travel at v_pref 1, dt 0.25 (CrowdNav)
+    polyak: float = 0.005      # CORL's target update rate
+    lr: float = 5e-4
+    batch_size: int = 128
+    encoder: dict = field(default_factory=lambda: {"kind": "st2"})
+    hidden: int = 256
+
+
+def expectile_loss(diff: torch.Tensor, tau: float) -> torch.Tensor:
+    """mean |tau - 1(diff < 0)| diff^2: an asymmetric square that, for tau > 0.5, fits an upper expectile."""
+    weight = torch.where(diff > 0, tau, 1.0 - tau)
+    return (weight * diff.square()).mean()
+
+
+class IQL:
+    def __init__(self, cfg: IQLConfig):
+        self.cfg = cfg
+        self.actor = GaussianPolicy(encoder=cfg.encoder, hidden=cfg.hidden)
+        self.q = TwinQ(encoder=cfg.encoder, hidden=cfg.hidden)
+        self.q_target = copy.deepcopy(self.q).requires_grad_(False)
+        self.v = VNet(encoder=cfg.encoder, hidden=cfg.hidden)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr)
+        self.q_opt = torch.optim.Adam(self.q.parameters(), lr=cfg.lr)
+        self.v_opt = torch.optim.Adam(self.v.parameters(), lr=cfg.lr)
+
+    def update(self, b: dict) -> dict:
+        cfg = self.cfg
+        x, r, a = b["x"], b["r"], b["a"]
+        with torch.no_grad():
+            q_t = torch.min(*self.q_target(x, r, a))
+            target = b["rew"] + (1.0 - b["done"]) * cfg.gamma * self.v(b["x2"], b["r2"])
+
+        v = self.v(x, r)
+        adv = q_t - v
+        v_loss = expectile_loss(adv, cfg.tau)
+        self.v_opt.zero_grad(set_to_none=True)
+        v_loss.backward()
+        self.v_opt.step()
+
+        q1, q2 = self.q(x, r, a)
+        q_loss = 0.5 * ((q1 - target).square().mean() + (q2 - target).square().mean())
+        self.q_opt.zero_grad(set_to_none=True)
+        q_loss.backward()
+        self.q_opt.step()
+        with torch.no_grad():
+            for p, pt in zip(self.q.parameters(), self.q_target.parameters()):
+                pt.lerp_(p, cfg.polyak)
+
+        weight = torch.exp(cfg.beta * adv.detach()).clamp(max=cfg.exp_clip)
+        actor_loss = -(weight * self.actor.log_prob(x, r, a)).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        return {"v_loss": v_loss.item(), "q_loss": q_loss.item(), "actor_loss": actor_loss.item(),
+                "adv_mean": adv.mean().item(), "weight_clipped": (weight >= cfg.exp_clip).float().mean().item()}
+
+    def state_dict(self) -> dict:
+        return {name: getattr(self, name).state_dict()
+                for name in ("actor", "q", "q_target", "v", "actor_opt", "q_opt", "v_opt")}
+
+    def load_state_dict(self, d: dict) -> None:
+        for name, state in d.items():
+            getattr(self, name).load_state_dict(state)
+
+    def config(self) -> dict:
+        return asdict(self.cfg)

@@ -1,0 +1,112 @@
+"""Checkpoints: one `.pt` file of plain dicts and tensors, loaded with `weights_only=True`.
+
+A checkpoint holds what acting needs and what a reader needs to trust it:
+
+    schema_version, algo, network {"class", "kwargs", "state_dict"}, obs_spec (ObsSpec dict plus
+    frames/H/13 and the feature version), norm {"mean", "scale"}, env_config (CrowdConfig dict),
+    train_transitions (for Efficiency), dataset {"attrs", "sha256"} when trained offline,
+    package_version, command
+
+Optimiser state and RNG states live in the trainer's separate resume file. Loading rebuilds the
+acting network from `policy.nets` by class name; no trainer is imported and no code is run.
+"""
+from __future__ import annotations
+
+import hashlib
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from policy import __version__
+from policy.crowd.config import CrowdConfig
+from policy.crowd.state import FRAMES, JOINT_DIM
+from policy.errors import UserError
+from policy.features import ObsSpec
+from policy.io import atomic_write
+
+SCHEMA_VERSION = 1
+FEATURE_VERSION = 1  # bump when policy.crowd.state or policy.features change what a row means
+MATCHING_FIELDS = ("scenario", "human_num", "dt", "radius", "v_pref")  # what a policy cannot act without
+
+
+def file_digest(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def save_checkpoint(path, *, algo: str, actor: torch.nn.Module, net_class: str, net_kwargs: dict,
+                    spec: ObsSpec, mean: np.ndarray, scale: np.ndarray, cfg: CrowdConfig,
+                    train_transitions: int | None, dataset: dict | None = None, extra: dict | None = None) -> Path:
+    ckpt = {
+        "schema_version": SCHEMA_VERSION,
+        "algo": algo,
+        "network": {"class": net_class, "kwargs": dict(net_kwargs),
+                    "state_dict": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()}},
+        "obs_spec": {**spec.to_dict(), "stack": FRAMES, "human_num": cfg.human_num, "joint_dim": JOINT_DIM,
+                     "feature_version": FEATURE_VERSION},
+        "norm": {"mean": torch.as_tensor(mean).clone(), "scale": torch.as_tensor(scale).clone()},
+        "env_config": cfg.to_dict(),
+        "train_transitions": None if train_transitions is None else int(train_transitions),
+        "dataset": dataset,
+        "package_version": __version__,
+        "command": " ".join(sys.argv),
+        **(extra or {}),
+    }
+    return atomic_write(path, lambda tmp: torch.save(ckpt, tmp))
+
+
+def read_checkpoint(path) -> dict:
+    """The checkpoint's dict, or a one-line UserError for anything that is not one of ours."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: no such checkpoint" + (" (it is a folder)" if path.is_dir() else ""))
+    if not zipfile.is_zipfile(path):
+        raise UserError(f"{path}: not a PyTorch checkpoint (corrupt or truncated?)")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many types for a damaged or foreign file
+        raise UserError(f"{path}: cannot be read as a checkpoint ({str(e).splitlines()[0][:120]})") from None
+    if not isinstance(ckpt, dict) or "schema_version" not in ckpt or "network" not in ckpt:
+        raise UserError(f"{path}: not an st2orl policy checkpoint (a training resume file is DIR/resume.pt; "
+                        "give DIR/policy.pt)")
+    if ckpt["schema_version"] != SCHEMA_VERSION:
+        raise UserError(f"{path}: checkpoint schema {ckpt['schema_version']}, this st2orl reads {SCHEMA_VERSION}")
+    if ckpt["obs_spec"].get("feature_version") != FEATURE_VERSION:
+        raise UserError(f"{path}: made with feature version {ckpt['obs_spec'].get('feature_version')}, "
+                        f"this st2orl computes version {FEATURE_VERSION}; retrain it")
+    return ckpt
+
+
+def check_matches(ckpt: dict, cfg: CrowdConfig, path) -> None:
+    """The world must be the one the policy was trained for (time limit and visibility may differ)."""
+    trained = ckpt["env_config"]
+    for name in MATCHING_FIELDS:
+        if trained.get(name) != getattr(cfg, name):
+            what = {"human_num": "humans"}.get(name, name)
+            raise UserError(f"--policy {path}: trained with {what} {trained.get(name)!r}, but this run has "
+                            f"{getattr(cfg, name)!r}; pick the matching --scenario or checkpoint")
+
+
+def load_policy(path, cfg: CrowdConfig, device: str = "cpu"):
+    from policy import nets
+    from policy.learned import LearnedPolicy
+
+    ckpt = read_checkpoint(path)
+    check_matches(ckpt, cfg, path)
+    net = ckpt["network"]
+    if net["class"] not in nets.NETS:
+        raise UserError(f"{path}: unknown network class {net['class']!r}; this st2orl has {sorted(nets.NETS)}")
+    try:
+        actor = nets.build(net)
+        actor.load_state_dict(net["state_dict"])
+    except (TypeError, RuntimeError, KeyError) as e:
+        raise UserError(f"{path}: network does not match its recorded architecture ({str(e).splitlines()[0][:120]})")
+    spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
+    return LearnedPolicy(actor, spec, ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy(),
+                         name=ckpt["algo"], train_transitions=ckpt["train_transitions"], device=device)

@@ -1,0 +1,38 @@
+"""Arguments that several `st2orl` commands share, and their checks (the 2D and PyBullet commands)."""
+from __future__ import annotations
+
+from policy.crowd.config import SCENARIOS, CrowdConfig
+from policy.errors import UserError
+
+
+def add_world_args(p) -> None:
+    p.add_argument("--policy", default="orca",
+                   help="orca, a shipped learned policy (st2orl, iql, bc) or a checkpoint path (.pt)")
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
+                   help="default: the checkpoint's own scenario, else simple")
+    p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
+    p.add_argument("--robot-visible", action="store_true", help="humans react to the robot")
+    p.add_argument("--safety-space", type=float, default=0.2, help="ORCA robot's safety space (m)")
+
+
+def scenario_config(args) -> CrowdConfig:
+    """The world of this run; `--scenario` defaults to the one the checkpoint was trained on."""
+    from policy.agents import policy_scenario
+
+    scenario = args.scenario or policy_scenario(args.policy) or "simple"
+    return CrowdConfig(scenario=scenario, time_limit=args.time_limit, robot_visible=args.robot_visible)
+
+
+def make_run_policy(args, cfg: CrowdConfig):
+    """The policy of `--policy`, and the extra config its metrics JSON records."""
+    from policy.agents import make_policy
+
+    policy = make_policy(args.policy, cfg, args.safety_space)
+    extra = {"safety_space": args.safety_space} if args.policy == "orca" else {"checkpoint": args.policy}
+    return policy, extra
+
+
+def check_count(flag: str, value: int, low: int = 1, high: int | None = None) -> None:
+    if value < low or (high is not None and value > high):
+        bound = f">= {low}" if high is None else f"in {low}..{high}"
+        raise UserError(f"{flag}: must be {bound}, got {value}")

@@ -1,0 +1,27 @@
+"""Networks for ST2-ORL and its IQL baseline: encoders (ST2, MLP) and pi / Q / V heads.
+
+Checkpoints store `spec(net)` = {"class": ..., "kwargs": ...}; `build(spec)` rebuilds.
+"""
+from __future__ import annotations
+
+from torch import nn
+
+from policy.nets.heads import ENCODERS, GaussianPolicy, QNet, TwinQ, VNet, build_encoder
+from policy.nets.mlp import MLPEncoder, mlp
+from policy.nets.st2 import AxialBlock, ST2Encoder, attend
+
+NETS: dict[str, type[nn.Module]] = {c.__name__: c for c in (GaussianPolicy, QNet, VNet, TwinQ, ST2Encoder, MLPEncoder)}
+
+
+def spec(net: nn.Module) -> dict:
+    """JSON-serialisable {"class": name, "kwargs": ctor kwargs} of a net from this package."""
+    return {"class": type(net).__name__, "kwargs": net.config}
+
+
+def build(net_spec: dict) -> nn.Module:
+    """Inverse of spec: build(spec(net)) has net's architecture (load its state_dict after)."""
+    return NETS[net_spec["class"]](**net_spec["kwargs"])
+
+
+__all__ = ["AxialBlock", "ENCODERS", "GaussianPolicy", "MLPEncoder", "NETS", "QNet", "ST2Encoder", "TwinQ",
+           "VNet", "attend", "build", "build_encoder", "mlp", "spec"]

@@ -1,0 +1,100 @@
+"""IQL networks (pi, Q, V), each owning its encoder (the paper's eqs. 31-33).
+
+Constructor kwargs are JSON-serialisable, and every net keeps them in `.config`, so a
+checkpoint can store {"class": name, "kwargs": config} and rebuild with policy.nets.build.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torch.distributions import Independent, Normal
+
+from policy.nets.mlp import MLPEncoder, mlp
+from policy.nets.st2 import ST2Encoder
+
+ENCODERS = {"st2": ST2Encoder, "mlp": MLPEncoder}
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # CORL's IQL
+
+
+def build_encoder(kind: str, **kwargs) -> nn.Module:
+    """kind in {"st2", "mlp"}; kwargs go to the encoder's constructor."""
+    return ENCODERS[kind](**kwargs)
+
+
+def _encoder(spec: dict | None) -> tuple[nn.Module, dict]:
+    """Build from {"kind": ..., **kwargs}; also return the spec with every default filled in,
+    so a checkpoint's config does not depend on later changes of the defaults."""
+    spec = dict(spec or {"kind": "st2"})
+    kind = spec.pop("kind")
+    enc = build_encoder(kind, **spec)
+    return enc, {"kind": kind, **enc.config}
+
+
+class _Net(nn.Module):
+    """Encoder + ReLU MLP head with n_hidden layers of `hidden` units ("2-layer MLP" as in IQL)."""
+
+    def __init__(self, in_extra: int, out_dim: int, encoder: dict | None, hidden: int, n_hidden: int, **config):
+        super().__init__()
+        self.encoder, enc_spec = _encoder(encoder)
+        self.config = dict(**config, encoder=enc_spec, hidden=hidden, n_hidden=n_hidden)
+        self.head = mlp([self.encoder.out_dim + in_extra, *[hidden] * n_hidden, out_dim])
+
+
+class GaussianPolicy(_Net):
+    """pi(a|s) = N(mean(s), diag(exp(log_std))); mean raw (no tanh), log_std state-independent."""
+
+    def __init__(self, act_dim: int = 2, encoder: dict | None = None, hidden: int = 256, n_hidden: int = 2):
+        super().__init__(0, act_dim, encoder, hidden, n_hidden, act_dim=act_dim)
+        self.log_std = nn.Parameter(torch.zeros(act_dim))
+
+    def mean_log_std(self, x: torch.Tensor, r: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.head(self.encoder(x, r)), self.log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def forward(self, x: torch.Tensor, r: torch.Tensor | None = None) -> Independent:
+        mean, log_std = self.mean_log_std(x, r)
+        return Independent(Normal(mean, log_std.exp(), validate_args=False), 1, validate_args=False)
+
+    def log_prob(self, x: torch.Tensor, r: torch.Tensor | None, a: torch.Tensor) -> torch.Tensor:
+        """(B,) log pi(a|s) in closed form: the same value as forward(x, r).log_prob(a), fewer ops."""
+        mean, log_std = self.mean_log_std(x, r)
+        z = (a - mean) * torch.exp(-log_std)
+        return -0.5 * (z * z).sum(-1) - log_std.sum() - 0.5 * math.log(2 * math.pi) * a.shape[-1]
+
+    @torch.no_grad()
+    def act(self, x: torch.Tensor, r: torch.Tensor | None = None) -> torch.Tensor:
+        """Deterministic action: the mean, (B, act_dim)."""
+        return self.head(self.encoder(x, r))
+
+
+class QNet(_Net):
+    """Q(s, a) = f([encoder(s), a]) -> (B,)."""
+
+    def __init__(self, act_dim: int = 2, encoder: dict | None = None, hidden: int = 256, n_hidden: int = 2):
+        super().__init__(act_dim, 1, encoder, hidden, n_hidden, act_dim=act_dim)
+
+    def forward(self, x: torch.Tensor, r: torch.Tensor | None, a: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.cat([self.encoder(x, r), a], dim=1)).squeeze(-1)
+
+
+class VNet(_Net):
+    """V(s) = f(encoder(s)) -> (B,)."""
+
+    def __init__(self, encoder: dict | None = None, hidden: int = 256, n_hidden: int = 2):
+        super().__init__(0, 1, encoder, hidden, n_hidden)
+
+    def forward(self, x: torch.Tensor, r: torch.Tensor | None = None) -> torch.Tensor:
+        return self.head(self.encoder(x, r)).squeeze(-1)
+
+
+class TwinQ(nn.Module):
+    """Two independent QNets (own encoders); forward returns (q1, q2), each (B,)."""
+
+    def __init__(self, act_dim: int = 2, encoder: dict | None = None, hidden: int = 256, n_hidden: int = 2):
+        super().__init__()
+        self.q1, self.q2 = (QNet(act_dim, encoder, hidden, n_hidden) for _ in range(2))
+        self.config = dict(self.q1.config)
+
+    def forward(self, x: torch.Tensor, r: torch.Tensor | None, a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.q1(x, r, a), self.q2(x, r, a)

@@ -1,0 +1,109 @@
+"""ST2 encoder: the paper's spatial-temporal state transformer (eqs. 14-33).
+
+Layout. The residual stream is kept as (N, d) with the N = T*H*B tokens ordered
+(t, h, b): batch last. The Q/K/V GEMM writes its output transposed, (3d, N), i.e.
+(heads, dk, T, H, B), so the attention is a broadcast-multiply-sum whose every
+kernel runs over contiguous batch memory. On CPU this beats bmm/SDPA on thousands
+of tiny (H x H) matrices by ~3x (scripts/bench_nets.py). The transposes between the
+two layouts are absorbed by the GEMMs (mm of a transposed view costs nothing), so
+there is no explicit permute in a block. LayerNorm, FNN and residuals stay in the
+native (N, d) layout.
+
+The maths is standard scaled dot-product attention (tests/nets/test_st2.py checks
+it against F.scaled_dot_product_attention on the same Q/K/V).
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+# token axis (0 = T, 1 = H) of the (heads, dk, T, H, B) attention layout, + 2
+_SEQ_DIM = {"spatial": 3, "temporal": 2}
+
+
+def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, seq_dim: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """softmax(Q K^T / sqrt(dk)) V over axis `seq_dim` of (heads, dk, T, H, B) tensors.
+
+    Returns the output (same shape as q) and the weights, shaped (heads, T, H, B)
+    with the query axis at seq_dim - 1 and a key axis inserted right after it:
+    spatial (heads, T, Hq, Hk, B), temporal (heads, Tq, Tk, H, B).
+    """
+    i, j = seq_dim, seq_dim + 1  # query / key axes in the 6-d broadcast space
+    scores = (q.unsqueeze(j) * k.unsqueeze(i)).sum(1)  # contract dk (a leading dim: adds slabs)
+    scores.mul_(1.0 / math.sqrt(q.shape[1]))  # in place: SumBackward does not need its output
+    w = torch.softmax(scores, dim=seq_dim)  # key axis of the 5-d score tensor
+    out = (w.unsqueeze(1) * v.unsqueeze(i)).sum(j)
+    return out, w
+
+
+class AxialBlock(nn.Module):
+    """One MSA + FNN block over one token axis (spatial: eqs. 15-20, temporal: 24-29).
+
+    f' = f_o(MSA(relu(f_q f), relu(f_k f), relu(f_v f))) + f ;  out = FNN(LN(f')) + f'
+    No norm before the attention and none after the FNN: the paper's eqs. 19-20.
+    """
+
+    def __init__(self, d: int, heads: int, d_ff: int, axis: str):
+        super().__init__()
+        assert d % heads == 0, "d must be divisible by heads"
+        self.heads, self.seq_dim = heads, _SEQ_DIM[axis]
+        self.qkv = nn.Linear(d, 3 * d)  # f_q, f_k, f_v stacked: one GEMM, same maths as three FCs
+        self.out = nn.Linear(d, d)  # f_o merges the heads
+        self.norm = nn.LayerNorm(d)
+        self.ff1, self.ff2 = nn.Linear(d, d_ff), nn.Linear(d_ff, d)
+        self.weights: torch.Tensor | None = None  # last attention map (detached, internal layout)
+
+    def forward(self, f: torch.Tensor, shape: tuple[int, int, int]) -> torch.Tensor:
+        """f: (N, d) tokens ordered (t, h, b); shape = (T, H, B)."""
+        d = f.shape[1]
+        # (3d, N) = W f^T: the GEMM emits the channel-first layout for free.
+        qkv = torch.relu(torch.addmm(self.qkv.bias.unsqueeze(1), self.qkv.weight, f.t()))
+        q, k, v = qkv.view(3, self.heads, d // self.heads, *shape).unbind(0)
+        o, w = attend(q, k, v, self.seq_dim)
+        self.weights = None if w is None else w.detach()
+        f = F.linear(o.view(d, -1).t(), self.out.weight, self.out.bias) + f  # eq. 19
+        return self.ff2(torch.relu(self.ff1(self.norm(f)))) + f  # eq. 20
+
+
+class ST2Encoder(nn.Module):
+    """(B, T, H, F) joint states + (B, R) robot state -> (B, d + R), eqs. 14-33.
+
+    embed (ReLU FC, eq. 14) -> spatial block (attention over the H humans of each
+    frame) -> temporal block (over the T frames of each human) -> mean over all
+    T*H tokens, concatenated with the robot state (eqs. 31-33).
+    """
+
+    def __init__(self, n_features: int = 13, robot_dim: int = 6, d: int = 32, heads: int = 4,
+                 d_ff: int = 64, frames: int = 3, temporal_pos: bool = False):
+        super().__init__()
+        self.config = dict(n_features=n_features, robot_dim=robot_dim, d=d, heads=heads, d_ff=d_ff,
+                           frames=frames, temporal_pos=temporal_pos)
+        self.robot_dim, self.out_dim = robot_dim, d + robot_dim
+        self.embed = nn.Linear(n_features, d)  # f_p
+        # Not in the paper: without it the encoder is invariant to the order of the frames.
+        self.pos = nn.Parameter(torch.zeros(frames, 1, 1, d)) if temporal_pos else None
+        self.spatial = AxialBlock(d, heads, d_ff, "spatial")
+        self.temporal = AxialBlock(d, heads, d_ff, "temporal")
+
+    def tokens(self, x: torch.Tensor) -> torch.Tensor:
+        """Token features f_st before pooling, (B, T, H, d)."""
+        b, t, h, _ = x.shape
+        f = torch.relu(self.embed(x.permute(1, 2, 0, 3)))  # (T, H, B, d): batch inner for attention
+        if self.pos is not None:
+            f = f + self.pos
+        f = f.reshape(t * h * b, -1)
+        f = self.temporal(self.spatial(f, (t, h, b)), (t, h, b))
+        return f.view(t, h, b, -1).permute(2, 0, 1, 3)
+
+    def forward(self, x: torch.Tensor, r: torch.Tensor | None = None) -> torch.Tensor:
+        pooled = self.tokens(x).mean(dim=(1, 2))  # Average(f_st) over T*H tokens
+        return torch.cat([pooled, r], dim=1) if self.robot_dim else pooled
+
+    @property
+    def attention_weights(self) -> dict[str, torch.Tensor]:
+        """Last forward's maps: spatial (B, heads, T, Hq, Hk), temporal (B, heads, H, Tq, Tk)."""
+        s, t = self.spatial.weights, self.temporal.weights
+        return {"spatial": s.permute(4, 0, 1, 2, 3), "temporal": t.permute(4, 0, 3, 1, 2)}

@@ -1,0 +1,191 @@
+"""`st2orl train`: an offline learner on an HDF5 dataset, selected on validation cases, resumable.
+
+DIR gets `log.jsonl` (losses, and validation success every `eval_every` updates), `policy.pt` (the
+acting checkpoint with the best validation success so far; test cases are never looked at), and
+`resume.pt` (weights, optimiser and RNG states, the update count), written atomically every
+`save_every_s` seconds and at the end. `--resume` continues from it and reaches the same weights as
+an uninterrupted run.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from policy.checkpoint import file_digest, save_checkpoint
+from policy.crowd.config import CrowdConfig
+from policy.crowd.state import ROBOT_DIM, to_goal_frame
+from policy.data.dataset import OfflineDataset, load_dataset
+from policy.errors import UserError
+from policy.features import ObsSpec, dataset_robot_history, norm_stats, select
+from policy.io import atomic_write
+
+ALGOS = ("st2orl", "iql", "bc")
+RESUME_VERSION = 1
+
+
+@dataclass
+class TrainConfig:
+    algo: str = "st2orl"
+    updates: int = 60_000
+    seed: int = 0
+    eval_every: int = 5_000
+    eval_cases: int = 100          # validation cases 0..N-1 (seeds 0-99)
+    save_every_s: float = 120.0
+    obs: dict = field(default_factory=lambda: ObsSpec().to_dict())
+    learner: dict = field(default_factory=dict)  # overrides of the algorithm's config
+
+    def __post_init__(self):
+        if self.algo not in ALGOS:
+            raise UserError(f"--algo: unknown {self.algo!r}; choose one of {', '.join(ALGOS)}")
+        if self.updates < 1:
+            raise UserError(f"--updates: must be >= 1, got {self.updates}")
+        if self.eval_every < 1:
+            raise UserError(f"--eval-every: must be >= 1, got {self.eval_every}")
+
+
+def make_learner(cfg: TrainConfig, human_num: int):
+    """ST2-ORL = IQL + ST2 encoders; IQL = IQL + the flattened current frame; BC = BC + ST2."""
+    spec = ObsSpec(**cfg.obs)
+    if cfg.algo == "iql":
+        encoder = {"kind": "mlp", "n_humans": human_num, "robot_dim": 0}
+    else:
+        encoder = {"kind": "st2", "frames": spec.frames}
+    if cfg.algo == "bc":
+        from policy.algos.bc import BC, BCConfig
+        return BC(BCConfig(**{"encoder": encoder, **cfg.learner}))
+    from policy.algos.iql import IQL, IQLConfig
+    return IQL(IQLConfig(**{"encoder": encoder, **cfg.learner}))
+
+
+def robot_part(x: torch.Tensor) -> torch.Tensor:
+    """The current frame's robot columns (the same in every row): the vector the heads also get."""
+    return x[:, -1, 0, :ROBOT_DIM]
+
+
+class Batches:
+    """The dataset as normalised tensors in the policy's frame, sampled uniformly."""
+
+    def __init__(self, ds: OfflineDataset, env: CrowdConfig, spec: ObsSpec, device: str):
+        info = ds.infos
+        hist, hist2 = dataset_robot_history(info["robot_state"], info["step"], info["episode_id"], ds.actions, env.dt)
+        x, x2 = select(ds.observations, hist, spec), select(ds.next_observations, hist2, spec)
+        self.mean, self.scale = norm_stats(x, spec)
+        t = lambda a: torch.from_numpy(np.ascontiguousarray(a, np.float32)).to(device)  # noqa: E731
+        self.x, self.x2 = t((x - self.mean) * self.scale), t((x2 - self.mean) * self.scale)
+        self.a = t(to_goal_frame(ds.actions, info["robot_state"]))  # the observation's frame
+        self.rew, self.done = t(ds.rewards), t(ds.terminals)
+        self.n, self.device = len(ds), device
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict:
+        idx = torch.from_numpy(rng.integers(0, self.n, batch_size)).to(self.device)
+        x, x2 = self.x[idx], self.x2[idx]
+        return {"x": x, "r": robot_part(x), "a": self.a[idx], "rew": self.rew[idx], "done": self.done[idx],
+                "x2": x2, "r2": robot_part(x2)}
+
+
+def validate(learner, batches: Batches, spec: ObsSpec, env: CrowdConfig, cases: int, device: str) -> dict:
+    from policy.learned import LearnedPolicy
+    from policy.rollout import evaluate
+
+    policy = LearnedPolicy(learner.actor, spec, batches.mean, batches.scale, device=device)
+    m = evaluate(policy, env, cases, phase="val", progress=False)
+    learner.actor.train()
+    return m
+
+
+def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force: bool = False,
+          device: str = "cpu", progress: bool = True) -> Path:
+    out = Path(out)
+    resume_file, log_file, policy_file = out / "resume.pt", out / "log.jsonl", out / "policy.pt"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise UserError("--device cuda: no CUDA device here; use --device cpu")
+    if resume and not resume_file.is_file():
+        raise UserError(f"--resume: no checkpoint in {out} ({resume_file.name} missing); start without --resume")
+    if not resume and out.exists() and any(out.iterdir()) and not force:
+        raise UserError(f"{out} is not empty; pass --resume to continue its run or --force to start over")
+    out.mkdir(parents=True, exist_ok=True)
+    probe = out / ".write-test"
+    try:
+        probe.touch()
+        probe.unlink()
+    except OSError as e:
+        raise UserError(f"{out}: not writable ({e.strerror}); pick another --out") from None
+
+    ds = load_dataset(dataset)
+    env = CrowdConfig.from_dict(ds.env_config)
+    digest = file_digest(dataset)
+    run = {"train": asdict(cfg), "dataset_sha256": digest}
+    torch.manual_seed(cfg.seed)
+    learner = make_learner(cfg, env.human_num)
+    rng = np.random.default_rng(cfg.seed)
+    update, best, log_lines = 0, -1.0, []
+    if resume:
+        saved = torch.load(resume_file, map_location="cpu", weights_only=True)
+        if saved.get("resume_version") != RESUME_VERSION or saved.get("run") != run:
+            theirs = saved.get("run", {})
+            what = "dataset" if theirs.get("dataset_sha256") != digest else "training config"
+            raise UserError(f"--resume: {resume_file} was made with another {what}; pass the same "
+                            "--algo/--updates/--seed/dataset, or --force to start over")
+        learner.load_state_dict(saved["learner"])
+        rng.bit_generator.state = saved["rng"]
+        torch.set_rng_state(saved["torch_rng"])
+        update, best = saved["update"], saved["best"]
+        if log_file.exists():  # drop lines logged after the checkpoint: they will be logged again
+            log_lines = [ln for ln in log_file.read_text().splitlines() if json.loads(ln)["update"] <= update]
+    if device != "cpu":
+        for name in ("actor", "q", "q_target", "v"):
+            if hasattr(learner, name):
+                getattr(learner, name).to(device)
+    spec = ObsSpec(**cfg.obs)
+    batches = Batches(ds, env, spec, device)
+    dataset_info = {"path": str(dataset), "sha256": digest,
+                    "attrs": {k: (v.item() if hasattr(v, "item") else v) for k, v in ds.attrs.items()}}
+    del ds
+
+    def save_resume():
+        state = {"resume_version": RESUME_VERSION, "run": run, "learner": learner.state_dict(),
+                 "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "update": update, "best": best}
+        atomic_write(resume_file, lambda tmp: torch.save(state, tmp))
+        atomic_write(log_file, lambda tmp: tmp.write_text("".join(ln + "\n" for ln in log_lines)))
+
+    bar = tqdm(total=cfg.updates, initial=update, desc=f"train {cfg.algo} {env.scenario}", unit="upd",
+               disable=not progress, smoothing=0.05)
+    last_save, t0 = time.monotonic(), time.monotonic()
+    batch_size = learner.cfg.batch_size
+    try:
+        while update < cfg.updates:
+            losses = learner.update(batches.sample(batch_size, rng))
+            update += 1
+            bar.update(1)
+            if update % cfg.eval_every == 0 or update == cfg.updates:
+                m = validate(learner, batches, spec, env, cfg.eval_cases, device)
+                row = {"update": update, **losses, "val_success": m["success_rate"],
+                       "val_collision": m["collision_rate"], "val_time_s": m["nav_time_s"],
+                       "val_reward": m["reward_crowdnav_g0.99"], "wall_s": round(time.monotonic() - t0, 1)}
+                log_lines.append(json.dumps(row))
+                bar.set_postfix_str(f"val success {m['success_rate']:.0%}")
+                if m["success_rate"] > best:
+                    best = m["success_rate"]
+                    save_checkpoint(policy_file, algo=cfg.algo, actor=learner.actor, net_class="GaussianPolicy",
+                                    net_kwargs=learner.actor.config, spec=spec, mean=batches.mean,
+                                    scale=batches.scale, cfg=env, train_transitions=batches.n,
+                                    dataset=dataset_info, extra={"train": asdict(cfg), "update": update,
+                                                                 "val_success": best})
+                save_resume()
+                last_save = time.monotonic()
+            elif time.monotonic() - last_save > cfg.save_every_s:
+                save_resume()
+                last_save = time.monotonic()
+    except KeyboardInterrupt:
+        save_resume()
+        raise KeyboardInterrupt(f"saved at update {update}; continue with --resume") from None
+    finally:
+        bar.close()
+    save_resume()
+    return policy_file

@@ -1,0 +1,119 @@
+"""Speed of the ST2 encoder on one CPU thread (python scripts/bench_nets.py, < 1 min).
+
+1. forward+backward at batch 128: this package's batch-last ST2 against a naive eager ST2
+   built on nn.MultiheadAttention (same sizes) and against the textbook-layout reference
+   (tests/nets/reference.py: same maths and weights, F.scaled_dot_product_attention);
+2. batch-1 forward latency of GaussianPolicy(ST2) in inference mode (target <= 0.5 ms);
+--sweep: step time over d x heads (used to pick the defaults);
+--compile: torch.compile of the attention function (~50 s of compiling; off by default).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import torch
+from torch import nn
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from policy.nets import GaussianPolicy, ST2Encoder  # noqa: E402
+from policy.nets import st2  # noqa: E402
+from tests.nets.reference import forward_std  # noqa: E402
+
+
+class NaiveBlock(nn.Module):
+    def __init__(self, d: int, heads: int, d_ff: int):
+        super().__init__()
+        self.mha = nn.MultiheadAttention(d, heads, batch_first=True)
+        self.norm, self.ff1, self.ff2 = nn.LayerNorm(d), nn.Linear(d, d_ff), nn.Linear(d_ff, d)
+
+    def forward(self, f):
+        f = self.mha(f, f, f, need_weights=False)[0] + f
+        return self.ff2(torch.relu(self.ff1(self.norm(f)))) + f
+
+
+class NaiveST2(nn.Module):
+    """Batch-first eager ST2: (B*T, H, d) spatial, then (B*H, T, d) temporal."""
+
+    def __init__(self, n_features=13, d=32, heads=4, d_ff=64):
+        super().__init__()
+        self.embed = nn.Linear(n_features, d)
+        self.spatial, self.temporal = NaiveBlock(d, heads, d_ff), NaiveBlock(d, heads, d_ff)
+
+    def forward(self, x, r):
+        b, t, h, _ = x.shape
+        f = torch.relu(self.embed(x))
+        f = self.spatial(f.reshape(b * t, h, -1)).view(b, t, h, -1)
+        f = self.temporal(f.transpose(1, 2).reshape(b * h, t, -1)).view(b, h, t, -1)
+        return torch.cat([f.mean(dim=(1, 2)), r], 1)
+
+
+def timeit(*fns, reps: int = 5, n: int = 10) -> list[float]:
+    """Best over reps of the mean ms per call, the fns interleaved: the CPU is shared with
+    other jobs, so the minimum is the least disturbed estimate and every fn sees the same load."""
+    for fn in fns:
+        for _ in range(3):
+            fn()
+    best = [float("inf")] * len(fns)
+    for _ in range(reps):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn()
+            best[i] = min(best[i], (time.perf_counter() - t0) / n * 1e3)
+    return best
+
+
+def step_fn(model, x, r):
+    def step():
+        model(x, r).sum().backward()
+    return step
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--batch", type=int, default=128)
+    ap.add_argument("--humans", type=int, nargs="+", default=[6, 9])
+    ap.add_argument("--sweep", action="store_true")
+    ap.add_argument("--compile", action="store_true")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    b = args.batch
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, batch {b}, fwd+bwd ms (median)")
+    for h in args.humans:
+        x, r = torch.randn(b, 3, h, 13), torch.randn(b, 6)
+        fast, naive = ST2Encoder(), NaiveST2()
+        t_fast, t_naive, t_ref = timeit(step_fn(fast, x, r), step_fn(naive, x, r),
+                                        lambda: forward_std(fast, x, r).sum().backward())
+        print(f"H={h}: fast {t_fast:.2f}  naive-MHA {t_naive:.2f} ({t_naive / t_fast:.1f}x)  "
+              f"SDPA-reference {t_ref:.2f} ({t_ref / t_fast:.1f}x)")
+        if args.compile:  # the attention only, as st2.AxialBlock calls it
+            eager = st2.attend
+            t0 = time.perf_counter()
+            st2.attend = torch.compile(eager, dynamic=False)
+            step_fn(fast, x, r)()
+            t_first = time.perf_counter() - t0
+            (t_comp,) = timeit(step_fn(fast, x, r))
+            st2.attend = eager
+            (t_eager,) = timeit(step_fn(fast, x, r))
+            print(f"H={h}: compiled attention {t_comp:.2f}, eager {t_eager:.2f} (compile {t_first:.0f} s)")
+    if args.sweep:
+        x, r = torch.randn(b, 3, 9, 13), torch.randn(b, 6)
+        cfgs = [(d, heads, d_ff) for d in (16, 32, 64) for heads in (1, 2, 4, 8) for d_ff in (d, 2 * d, 4 * d)
+                if d // heads >= 4]
+        times = timeit(*[step_fn(ST2Encoder(d=d, heads=hd, d_ff=ff), x, r) for d, hd, ff in cfgs], reps=3, n=5)
+        for (d, heads, d_ff), t in zip(cfgs, times):
+            print(f"sweep H=9 d={d} heads={heads} d_ff={d_ff}: {t:.2f}")
+    pi = GaussianPolicy()
+    for h in args.humans:
+        x1, r1 = torch.randn(1, 3, h, 13), torch.randn(1, 6)
+        with torch.inference_mode():
+            (t_act,) = timeit(lambda: pi.act(x1, r1), n=200)
+        print(f"GaussianPolicy(ST2).act batch 1, H={h}: {t_act:.3f} ms (target <= 0.5)")
+
+
+if __name__ == "__main__":
+    main()
