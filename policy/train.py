@@ -107,17 +107,15 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
         raise UserError("--device cuda: no CUDA device here; use --device cpu")
     if resume and not resume_file.is_file():
         raise UserError(f"--resume: no checkpoint in {out} ({resume_file.name} missing); start without --resume")
-    if not resume and out.exists() and any(out.iterdir()) and not force:
+    if not resume and out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
         raise UserError(f"{out} is not empty; pass --resume to continue its run or --force to start over")
-    out.mkdir(parents=True, exist_ok=True)
-    probe = out / ".write-test"
+    ds = load_dataset(dataset)  # before anything is created: a bad dataset leaves nothing behind
     try:
-        probe.touch()
-        probe.unlink()
+        out.mkdir(parents=True, exist_ok=True)
+        (out / ".write-test").touch()
+        (out / ".write-test").unlink()
     except OSError as e:
         raise UserError(f"{out}: not writable ({e.strerror}); pick another --out") from None
-
-    ds = load_dataset(dataset)
     env = CrowdConfig.from_dict(ds.env_config)
     digest = file_digest(dataset)
     run = {"train": asdict(cfg), "dataset_sha256": digest}

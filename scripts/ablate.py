@@ -27,12 +27,7 @@ class MLPActor(nn.Module):
             d = hidden
         self.body = nn.Sequential(*mods, nn.Linear(d, 2))
 
-    sort = False
-
-    def act(self, x):
-        if self.sort:  # column 11 is the distance (normalised: monotone)
-            order = torch.argsort(x[:, -1, :, 11], dim=1)
-            x = torch.gather(x, 2, order[:, None, :, None].expand_as(x))
+    def act(self, x, r=None):
         return self.body(x.flatten(1))
 
 
@@ -60,7 +55,7 @@ def main():
 
     ds = load_dataset(args.dataset)
     cfg = CrowdConfig.from_dict(ds.env_config)
-    spec = ObsSpec(args.frames, args.robot_velocity, not args.no_ego)
+    spec = ObsSpec(args.frames, args.robot_velocity, not args.no_ego, args.sort)
     hist, _ = dataset_robot_history(ds.infos["robot_state"], ds.infos["step"], ds.infos["episode_id"],
                                     ds.actions, cfg.dt)
     x = select(ds.observations, hist, spec)
@@ -69,7 +64,6 @@ def main():
     a = ds.actions if args.world_frame else to_goal_frame(ds.actions, ds.infos["robot_state"])
     a = torch.from_numpy(np.asarray(a, np.float32))
     actor = MLPActor(x[0].numel(), args.hidden, args.layers)
-    actor.sort = args.sort
     opt = torch.optim.Adam(actor.parameters(), lr=args.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, args.updates) if args.cosine else None
     log = open(f"runs/ablate_{args.name}.jsonl", "w")

@@ -1,15 +1,20 @@
-"""Speed of the ST2 encoder on one CPU thread (python scripts/bench_nets.py, < 1 min).
+"""Speed of the ST2 encoder on one CPU thread (python scripts/bench_nets.py, ~20 s).
 
-1. forward+backward at batch 128: this package's batch-last ST2 against a naive eager ST2
+1. attention only, fwd+bwd at batch 128: policy.nets.attend (batch-last broadcast) against
+   bmm-softmax-bmm on the same Q/K/V in the usual (B*T*heads, H, dk) layout;
+2. whole encoder, fwd+bwd at batch 128: this package's ST2Encoder against a naive eager ST2
    built on nn.MultiheadAttention (same sizes) and against the textbook-layout reference
-   (tests/nets/reference.py: same maths and weights, F.scaled_dot_product_attention);
-2. batch-1 forward latency of GaussianPolicy(ST2) in inference mode (target <= 0.5 ms);
---sweep: step time over d x heads (used to pick the defaults);
---compile: torch.compile of the attention function (~50 s of compiling; off by default).
+   (tests/nets/reference.py: same maths and weights, F.scaled_dot_product_attention),
+   before and after policy.nets.keep_freed_memory();
+3. batch-1 forward latency of GaussianPolicy(ST2).act in inference mode (target <= 0.5 ms).
+--sweep: encoder step time over d x heads x d_ff (used to pick the defaults; +40 s);
+--compile: policy.nets.compile_attention() against eager (~50 s of compiling per shape unless cached).
+Times are the best of 5 interleaved rounds: the CPU is shared with other jobs.
 """
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -18,8 +23,7 @@ import torch
 from torch import nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from policy.nets import GaussianPolicy, ST2Encoder  # noqa: E402
-from policy.nets import st2  # noqa: E402
+from policy.nets import GaussianPolicy, ST2Encoder, compile_attention, keep_freed_memory, st2  # noqa: E402
 from tests.nets.reference import forward_std  # noqa: E402
 
 
@@ -51,8 +55,7 @@ class NaiveST2(nn.Module):
 
 
 def timeit(*fns, reps: int = 5, n: int = 10) -> list[float]:
-    """Best over reps of the mean ms per call, the fns interleaved: the CPU is shared with
-    other jobs, so the minimum is the least disturbed estimate and every fn sees the same load."""
+    """Best over reps of the mean ms per call, the fns interleaved so that all see the same load."""
     for fn in fns:
         for _ in range(3):
             fn()
@@ -72,6 +75,32 @@ def step_fn(model, x, r):
     return step
 
 
+def bench_attention(b: int, h: int, heads: int = 4, dk: int = 8) -> None:
+    fast = [torch.randn(heads, dk, 3, h, b, requires_grad=True) for _ in range(3)]
+    std = [torch.randn(b * 3 * heads, h, dk, requires_grad=True) for _ in range(3)]
+
+    def fast_step():
+        st2.attend(*fast, 3)[0].sum().backward()
+
+    def bmm_step():
+        q, k, v = std
+        w = torch.softmax(q @ k.transpose(1, 2) / math.sqrt(dk), -1)
+        (w @ v).sum().backward()
+
+    t_fast, t_bmm = timeit(fast_step, bmm_step)
+    print(f"spatial attention H={h}: batch-last {t_fast:.2f}  bmm {t_bmm:.2f} ({t_bmm / t_fast:.1f}x)")
+
+
+def bench_encoders(b: int, humans: list[int], tag: str) -> None:
+    for h in humans:
+        x, r = torch.randn(b, 3, h, 13), torch.randn(b, 6)
+        fast, naive = ST2Encoder(), NaiveST2()
+        t_fast, t_naive, t_ref = timeit(step_fn(fast, x, r), step_fn(naive, x, r),
+                                        lambda: forward_std(fast, x, r).sum().backward())
+        print(f"encoder H={h} [{tag}]: fast {t_fast:.2f}  naive-MHA {t_naive:.2f} ({t_naive / t_fast:.1f}x)  "
+              f"SDPA-reference {t_ref:.2f} ({t_ref / t_fast:.1f}x)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--batch", type=int, default=128)
@@ -82,31 +111,39 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(0)
     b = args.batch
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, batch {b}, fwd+bwd ms (median)")
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, batch {b}, fwd+bwd ms per call")
     for h in args.humans:
-        x, r = torch.randn(b, 3, h, 13), torch.randn(b, 6)
-        fast, naive = ST2Encoder(), NaiveST2()
-        t_fast, t_naive, t_ref = timeit(step_fn(fast, x, r), step_fn(naive, x, r),
-                                        lambda: forward_std(fast, x, r).sum().backward())
-        print(f"H={h}: fast {t_fast:.2f}  naive-MHA {t_naive:.2f} ({t_naive / t_fast:.1f}x)  "
-              f"SDPA-reference {t_ref:.2f} ({t_ref / t_fast:.1f}x)")
-        if args.compile:  # the attention only, as st2.AxialBlock calls it
-            eager = st2.attend
+        bench_attention(b, h)
+    bench_encoders(b, args.humans, "default malloc")
+    keep_freed_memory()
+    bench_encoders(b, args.humans, "keep_freed_memory")
+    if args.compile:  # policy.nets.compile_attention(): the attention function only
+        compile_attention(True)
+        compiled = st2._attend
+        compile_attention(False)
+        for h in args.humans:
+            x, r = torch.randn(b, 3, h, 13), torch.randn(b, 6)
+            enc = ST2Encoder()
+
+            def step_with(impl):
+                def step():
+                    st2._attend = impl  # interleaved timing: set the implementation per call
+                    enc(x, r).sum().backward()
+                return step
+
             t0 = time.perf_counter()
-            st2.attend = torch.compile(eager, dynamic=False)
-            step_fn(fast, x, r)()
+            step_with(compiled)()
             t_first = time.perf_counter() - t0
-            (t_comp,) = timeit(step_fn(fast, x, r))
-            st2.attend = eager
-            (t_eager,) = timeit(step_fn(fast, x, r))
-            print(f"H={h}: compiled attention {t_comp:.2f}, eager {t_eager:.2f} (compile {t_first:.0f} s)")
+            t_comp, t_eager = timeit(step_with(compiled), step_with(st2.attend))
+            print(f"encoder H={h}: compiled attention {t_comp:.2f}  eager {t_eager:.2f} ({t_eager / t_comp:.2f}x; "
+                  f"first call {t_first:.0f} s incl. compile, less when cached)")
+        st2._attend = st2.attend
     if args.sweep:
         x, r = torch.randn(b, 3, 9, 13), torch.randn(b, 6)
-        cfgs = [(d, heads, d_ff) for d in (16, 32, 64) for heads in (1, 2, 4, 8) for d_ff in (d, 2 * d, 4 * d)
-                if d // heads >= 4]
+        cfgs = [(d, hd, ff) for d in (16, 32, 64) for hd in (1, 2, 4, 8) for ff in (d, 2 * d, 4 * d) if d // hd >= 4]
         times = timeit(*[step_fn(ST2Encoder(d=d, heads=hd, d_ff=ff), x, r) for d, hd, ff in cfgs], reps=3, n=5)
-        for (d, heads, d_ff), t in zip(cfgs, times):
-            print(f"sweep H=9 d={d} heads={heads} d_ff={d_ff}: {t:.2f}")
+        for (d, hd, ff), t in zip(cfgs, times):
+            print(f"sweep H=9 d={d} heads={hd} d_ff={ff}: {t:.2f}")
     pi = GaussianPolicy()
     for h in args.humans:
         x1, r1 = torch.randn(1, 3, h, 13), torch.randn(1, 6)

@@ -8,7 +8,8 @@ from torch import nn
 
 from policy.nets.heads import ENCODERS, GaussianPolicy, QNet, TwinQ, VNet, build_encoder
 from policy.nets.mlp import MLPEncoder, mlp
-from policy.nets.st2 import AxialBlock, ST2Encoder, attend
+from policy.nets.perf import keep_freed_memory
+from policy.nets.st2 import AxialBlock, ST2Encoder, attend, compile_attention
 
 NETS: dict[str, type[nn.Module]] = {c.__name__: c for c in (GaussianPolicy, QNet, VNet, TwinQ, ST2Encoder, MLPEncoder)}
 
@@ -24,4 +25,4 @@ def build(net_spec: dict) -> nn.Module:
 
 
 __all__ = ["AxialBlock", "ENCODERS", "GaussianPolicy", "MLPEncoder", "NETS", "QNet", "ST2Encoder", "TwinQ",
-           "VNet", "attend", "build", "build_encoder", "mlp", "spec"]
+           "VNet", "attend", "build", "build_encoder", "compile_attention", "keep_freed_memory", "mlp", "spec"]

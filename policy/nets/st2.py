@@ -3,8 +3,10 @@
 Layout. The residual stream is kept as (N, d) with the N = T*H*B tokens ordered
 (t, h, b): batch last. The Q/K/V GEMM writes its output transposed, (3d, N), i.e.
 (heads, dk, T, H, B), so the attention is a broadcast-multiply-sum whose every
-kernel runs over contiguous batch memory. On CPU this beats bmm/SDPA on thousands
-of tiny (H x H) matrices by ~3x (scripts/bench_nets.py). The transposes between the
+kernel runs over contiguous batch memory. On one CPU thread this is 2-2.6x faster
+than bmm on the thousands of tiny (H x H) matrices (fwd+bwd, batch 128), and the
+whole encoder 1.5-2.5x faster than an nn.MultiheadAttention one (scripts/bench_nets.py);
+what is left is mostly the GEMMs, which scale with d^2. The transposes between the
 two layouts are absorbed by the GEMMs (mm of a transposed view costs nothing), so
 there is no explicit permute in a block. LayerNorm, FNN and residuals stay in the
 native (N, d) layout.
@@ -39,6 +41,19 @@ def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, seq_dim: int) -> t
     return out, w
 
 
+_attend = attend  # what AxialBlock calls
+
+
+def compile_attention(enable: bool = True) -> None:
+    """Opt-in: run `attend` through torch.compile (Inductor fuses each multiply-sum, so the
+    6-d intermediates are never stored): attention ~2.4x and an encoder step ~7-20%
+    faster at batch 128, after a first compile of ~50 s per new input shape (cached on
+    disk across runs). Off by default: the eager path needs no compiler and no warm-up.
+    """
+    global _attend
+    _attend = torch.compile(attend) if enable else attend
+
+
 class AxialBlock(nn.Module):
     """One MSA + FNN block over one token axis (spatial: eqs. 15-20, temporal: 24-29).
 
@@ -62,8 +77,8 @@ class AxialBlock(nn.Module):
         # (3d, N) = W f^T: the GEMM emits the channel-first layout for free.
         qkv = torch.relu(torch.addmm(self.qkv.bias.unsqueeze(1), self.qkv.weight, f.t()))
         q, k, v = qkv.view(3, self.heads, d // self.heads, *shape).unbind(0)
-        o, w = attend(q, k, v, self.seq_dim)
-        self.weights = None if w is None else w.detach()
+        o, w = _attend(q, k, v, self.seq_dim)
+        self.weights = w.detach()
         f = F.linear(o.view(d, -1).t(), self.out.weight, self.out.bias) + f  # eq. 19
         return self.ff2(torch.relu(self.ff1(self.norm(f)))) + f  # eq. 20
 
@@ -74,6 +89,11 @@ class ST2Encoder(nn.Module):
     embed (ReLU FC, eq. 14) -> spatial block (attention over the H humans of each
     frame) -> temporal block (over the T frames of each human) -> mean over all
     T*H tokens, concatenated with the robot state (eqs. 31-33).
+
+    Defaults (the paper gives no sizes): d=32 because the step time is GEMM-bound and
+    grows ~2.1x per doubling of d, and d=16 is hardly the "higher dimension" of eq. 14;
+    heads=4 (dk=8) since the head count changes the time by < 10%; d_ff=2d since the
+    paper's FNN maps to a higher-dimensional space and 4d costs ~17% more.
     """
 
     def __init__(self, n_features: int = 13, robot_dim: int = 6, d: int = 32, heads: int = 4,

@@ -1,0 +1,132 @@
+"""The learners: the expectile loss, IQL and BC updates on a tiny dataset, resume equality, bad input."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from policy.algos.iql import IQL, IQLConfig, expectile_loss
+from policy.cli import main
+from policy.crowd.config import CrowdConfig
+from policy.data.collect import collect
+from policy.train import TrainConfig, train
+
+MLP = {"kind": "mlp", "n_humans": 6, "robot_dim": 0}
+TINY_ST2 = {"kind": "st2", "d": 8, "heads": 2, "d_ff": 16, "frames": 3}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    path = tmp_path_factory.mktemp("algos") / "tiny.h5"
+    collect(CrowdConfig(), 1200, path, progress=False)
+    return path
+
+
+def test_expectile_loss_hand_cases():
+    d = torch.tensor([1.0, -1.0, 2.0, 0.0])
+    assert expectile_loss(d, 0.8).item() == pytest.approx((0.8 * 1 + 0.2 * 1 + 0.8 * 4 + 0) / 4)
+    assert expectile_loss(d, 0.5).item() == pytest.approx(0.5 * (d ** 2).mean().item())
+    # The minimiser of E[L_tau(x - v)] over v is the tau-expectile: above the mean for tau > 0.5.
+    x = torch.tensor([0.0, 0.0, 0.0, 1.0])
+    v = torch.zeros((), requires_grad=True)
+    opt = torch.optim.SGD([v], lr=0.5)
+    for _ in range(500):
+        opt.zero_grad()
+        expectile_loss(x - v, 0.8).backward()
+        opt.step()
+    assert v.item() == pytest.approx(0.8 / (0.8 + 3 * 0.2), abs=1e-4)  # 0.571 > mean 0.25
+
+
+def _batch(n=64, h=6, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(n, 3, h, 13, generator=g)
+    return {"x": x, "r": x[:, -1, 0, :6], "a": torch.randn(n, 2, generator=g) * 0.5,
+            "rew": torch.randn(n, generator=g) * 0.1, "done": (torch.rand(n, generator=g) < 0.1).float(),
+            "x2": x + 0.01, "r2": x[:, -1, 0, :6] + 0.01}
+
+
+@pytest.mark.parametrize("encoder", [MLP, TINY_ST2], ids=["mlp", "st2"])
+def test_iql_updates_lower_their_losses(encoder):
+    torch.manual_seed(0)
+    iql = IQL(IQLConfig(encoder=encoder, hidden=64))
+    b = _batch()
+    first = iql.update(b)
+    for _ in range(150):
+        last = iql.update(b)
+    assert last["q_loss"] < 0.5 * first["q_loss"] and last["v_loss"] < first["v_loss"]
+    assert last["actor_loss"] < first["actor_loss"]
+    # The target network trails the online one by Polyak averaging, neither equal nor frozen.
+    p, pt = next(iql.q.parameters()), next(iql.q_target.parameters())
+    assert not torch.equal(p, pt) and not pt.requires_grad
+
+
+RUN = """
+import sys, torch
+torch.set_num_threads(1)
+from policy.train import TrainConfig, train
+cfg = TrainConfig(algo="iql", updates=200, eval_every=20, eval_cases=1,
+                  learner={"encoder": %r, "hidden": 32})
+train(cfg, sys.argv[1], sys.argv[2], resume=len(sys.argv) > 3, progress=False)
+""" % (MLP,)
+
+
+def _train(*args, wait=True):
+    import subprocess
+    import sys
+    p = subprocess.Popen([sys.executable, "-c", RUN, *map(str, args)])
+    return p.wait() if wait else p
+
+
+def test_resume_after_kill_9_reaches_the_same_weights(tiny, tmp_path):
+    import signal
+    import time
+    assert _train(tiny, tmp_path / "whole") == 0
+    p = _train(tiny, tmp_path / "killed", wait=False)
+    resume = tmp_path / "killed" / "resume.pt"
+    deadline = time.monotonic() + 120
+    while not resume.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    killed_at = torch.load(resume, weights_only=True)["update"]
+    assert 0 < killed_at < 200  # it really died mid-run
+    assert _train(tiny, tmp_path / "killed", "--resume") == 0
+    a = torch.load(tmp_path / "whole" / "resume.pt", weights_only=True)
+    b = torch.load(resume, weights_only=True)
+    assert a["update"] == b["update"] == 200
+    for net in ("actor", "q", "v"):
+        for k, v in a["learner"][net].items():
+            assert torch.equal(v, b["learner"][net][k]), (net, k)
+    rows = [json.loads(x) for x in (tmp_path / "killed" / "log.jsonl").read_text().splitlines()]
+    assert [r["update"] for r in rows] == list(range(20, 201, 20))  # no line lost or repeated
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--updates", "0"], "--updates"),
+    (["--out", "/proc/nope/run"], "not writable"),
+    (["--resume"], "no checkpoint"),
+])
+def test_train_bad_input_is_one_line(tiny, tmp_path, capsys, extra, needle):
+    argv = ["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "run"), *extra]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_train_refuses_other_scenario_nan_and_changed_config(tiny, tmp_path, capsys):
+    import h5py
+    import shutil
+    bad = tmp_path / "nan.h5"
+    shutil.copy(tiny, bad)
+    with h5py.File(bad, "r+") as f:
+        f["rewards"][3] = np.nan
+    assert main(["train", "--algo", "bc", "--dataset", str(bad), "--out", str(tmp_path / "a")]) == 2
+    assert "NaN" in capsys.readouterr().err
+    assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b"),
+                 "--updates", "2", "--eval-every", "2"]) == 0
+    assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b")]) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b"),
+                 "--updates", "5", "--resume"]) == 2
+    assert "another training config" in capsys.readouterr().err
