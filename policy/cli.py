@@ -48,15 +48,21 @@ def cmd_render(args):
         raise UserError(f"--speed: must be > 0, got {args.speed}")
     check_output(args.out, (".png", ".pdf", ".svg"))
     if args.video:
+        if len(args.policy) > 1:
+            raise UserError("--video animates one policy; give a single --policy")
         check_writable(args.video)
     cfg = scenario_config(args)
-    policy, _ = make_run_policy(args, cfg)
-    ep = run_episode(CrowdWorld(cfg), policy, args.case, record=True)
-    title = f"{policy.name} | {cfg.scenario} | test case {args.case} | {ep.event} at {ep.steps * cfg.dt:.2f} s"
-    plot_trajectories(ep, cfg, args.out, title)
-    print(f"{ep.event} in {ep.steps * cfg.dt:.2f} s -> {args.out}")
+    policies = [make_run_policy(args, cfg, spec)[0] for spec in args.policy]  # all checked before any rollout
+    panels = []
+    for policy in policies:
+        ep = run_episode(CrowdWorld(cfg), policy, args.case, record=True)
+        panels.append((ep, f"{policy.name}: {ep.event} at {ep.steps * cfg.dt:.2f} s"))
+        print(f"{policy.name}: {ep.event} in {ep.steps * cfg.dt:.2f} s")
+    title = f"{cfg.scenario} | test case {args.case}"
+    plot_trajectories(panels, cfg, args.out, title)
+    print(f"figure -> {args.out}")
     if args.video:
-        frames = animation_frames(ep, cfg, title)
+        frames = animation_frames(ep, cfg, f"{policies[0].name} | {title} | {panels[0][1]}")
         first = next(frames)
         with VideoRecorder(args.video, fps=1 / cfg.dt * args.speed, size=first.shape[1::-1],
                            h264=args.h264) as rec:
@@ -83,8 +89,12 @@ def cmd_train(args):
     from policy.train import TrainConfig, train
 
     obs = ObsSpec(frames=args.frames, robot_velocity=args.robot_velocity, ego_history=not args.raw_history)
+    learner = {k: v for k, v in (("beta", args.beta), ("tau", args.tau), ("gamma", args.gamma),
+                                 ("exp_clip", args.exp_clip)) if v is not None}
+    if learner and args.algo == "bc":
+        raise UserError(f"--{next(iter(learner)).replace('_', '-')}: an IQL setting; --algo bc has none")
     cfg = TrainConfig(algo=args.algo, updates=args.updates, seed=args.seed, eval_every=args.eval_every,
-                      obs=obs.to_dict())
+                      obs=obs.to_dict(), learner=learner)
     try:
         path = train(cfg, args.dataset, args.out, resume=args.resume, force=args.force, device=args.device)
     except KeyboardInterrupt as e:
@@ -127,8 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", help="write the metrics here")
     p.set_defaults(func=cmd_evaluate)
 
-    p = sub.add_parser("render", help="trajectory figure (and MP4) of one test case in the 2D world")
-    add_world_args(p)
+    p = sub.add_parser("render", help="trajectory figure (one panel per policy) and MP4 of one test case in 2D")
+    add_world_args(p, several=True)
     p.add_argument("--case", type=int, default=0)
     p.add_argument("--out", default="traj.png")
     p.add_argument("--video", help="also write an MP4 animation here")
@@ -160,6 +170,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "(it then copies its previous action; see docs/learning_notes.md)")
     p.add_argument("--raw-history", action="store_true", help="past frames relative to the past robot "
                    "positions (the paper's stack) instead of the current one")
+    p.add_argument("--beta", type=float, help="IQL inverse temperature (default: the paper's 100)")
+    p.add_argument("--tau", type=float, help="IQL expectile (default: the paper's 0.8)")
+    p.add_argument("--gamma", type=float, help="discount per 0.25 s step (default 0.9 ** 0.25 = 0.974)")
+    p.add_argument("--exp-clip", type=float, help="clip of exp(beta * advantage) (default 100, as CORL)")
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")

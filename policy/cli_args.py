@@ -5,9 +5,10 @@ from policy.crowd.config import SCENARIOS, CrowdConfig
 from policy.errors import UserError
 
 
-def add_world_args(p) -> None:
-    p.add_argument("--policy", default="orca",
-                   help="orca, a shipped learned policy (st2orl, iql, bc) or a checkpoint path (.pt)")
+def add_world_args(p, several: bool = False) -> None:
+    p.add_argument("--policy", default=["orca"] if several else "orca", nargs="+" if several else None,
+                   help="orca, a shipped learned policy (st2orl, iql, bc) or a checkpoint path (.pt)"
+                        + ("; several give one panel each" if several else ""))
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
                    help="default: the checkpoint's own scenario, else simple")
     p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
@@ -19,16 +20,18 @@ def scenario_config(args) -> CrowdConfig:
     """The world of this run; `--scenario` defaults to the one the checkpoint was trained on."""
     from policy.agents import policy_scenario
 
-    scenario = args.scenario or policy_scenario(args.policy) or "simple"
+    specs = args.policy if isinstance(args.policy, list) else [args.policy]
+    scenario = args.scenario or next((s for s in map(policy_scenario, specs) if s), "simple")
     return CrowdConfig(scenario=scenario, time_limit=args.time_limit, robot_visible=args.robot_visible)
 
 
-def make_run_policy(args, cfg: CrowdConfig):
-    """The policy of `--policy`, and the extra config its metrics JSON records."""
+def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
+    """The policy of `--policy` (or `spec`), and the extra config its metrics JSON records."""
     from policy.agents import make_policy
 
-    policy = make_policy(args.policy, cfg, args.safety_space)
-    extra = {"safety_space": args.safety_space} if args.policy == "orca" else {"checkpoint": args.policy}
+    spec = args.policy if spec is None else spec
+    policy = make_policy(spec, cfg, args.safety_space)
+    extra = {"safety_space": args.safety_space} if spec == "orca" else {"checkpoint": spec}
     return policy, extra
 
 

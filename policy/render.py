@@ -22,8 +22,7 @@ def _human_colors(n):
     return [cmap(i % 10) for i in range(n)]
 
 
-def _axes(cfg: CrowdConfig, title: str, size=7.0):
-    fig, ax = plt.subplots(figsize=(size, size), dpi=100)
+def _frame(ax, cfg: CrowdConfig, title: str):
     lim = max(cfg.circle_radius, cfg.square_width / 2) + 1.0
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
@@ -31,14 +30,19 @@ def _axes(cfg: CrowdConfig, title: str, size=7.0):
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title, fontsize=10)
+
+
+def _axes(cfg: CrowdConfig, title: str, size=7.0):
+    fig, ax = plt.subplots(figsize=(size, size), dpi=100)
+    _frame(ax, cfg, title)
     return fig, ax
 
 
-def plot_trajectories(ep: Episode, cfg: CrowdConfig, path, title: str = ""):
+def draw_trajectories(ax, ep: Episode, cfg: CrowdConfig, title: str = ""):
     """Robot in black, each human its own colour, discs with time labels every 4 s."""
+    _frame(ax, cfg, title)
     robot = np.asarray(ep.robot_xy)
     humans = np.asarray(ep.humans_xy)  # (T + 1, H, 2)
-    fig, ax = _axes(cfg, title)
     colors = _human_colors(humans.shape[1])
     every = max(1, int(round(MARK_EVERY_S / cfg.dt)))
     marks = list(range(0, len(robot), every))
@@ -53,6 +57,15 @@ def plot_trajectories(ep: Episode, cfg: CrowdConfig, path, title: str = ""):
     ax.plot(*robot[-1], marker="o", color=ROBOT_COLOR)
     ax.plot(0, cfg.circle_radius, marker="*", color="red", markersize=14, label="goal")
     ax.legend(loc="upper right", fontsize=8)
+
+
+def plot_trajectories(panels: list[tuple[Episode, str]], cfg: CrowdConfig, path, title: str = ""):
+    """One panel per (episode, title), side by side, like the paper's Figs. 3-4."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.0 * len(panels), 6.0), dpi=100, squeeze=False)
+    for ax, (ep, panel_title) in zip(axes[0], panels):
+        draw_trajectories(ax, ep, cfg, panel_title)
+    if title:
+        fig.suptitle(title, fontsize=12)
     fmt = Path(path).suffix.lstrip(".")
     atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, bbox_inches="tight"))
     plt.close(fig)
