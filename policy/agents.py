@@ -24,6 +24,7 @@ class Policy:
     name = "policy"
     uses_obs = True                # False lets the runner skip building the feature stack
     train_transitions = None       # for the paper's Efficiency metric; None for ORCA
+    lockstep = 500                 # episodes evaluated together: one network forward serves them all
 
     def reset(self, n: int) -> None:
         pass
@@ -40,6 +41,7 @@ class OrcaPolicy(Policy):
 
     name = "orca"
     uses_obs = False
+    lockstep = 16  # RVO2 answers row by row; a few worlds at a time keep them in cache (500: 25% slower)
 
     def __init__(self, cfg: CrowdConfig, safety_space: float = 0.2):
         self.cfg, self.safety_space = cfg, safety_space

@@ -38,7 +38,7 @@ class Observer(Protocol):
 
 
 def batch_states(states: Sequence[CrowdState]) -> CrowdState:
-    return CrowdState(np.stack([s.robot for s in states]), np.stack([s.humans for s in states]))
+    return CrowdState(np.array([s.robot for s in states]), np.array([s.humans for s in states]))
 
 
 def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: Sequence[int] | None = None,
@@ -51,7 +51,7 @@ def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: S
     n = len(worlds)
     cases = list(range(n)) if cases is None else list(cases)
     states = [w.reset(s) for w, s in zip(worlds, seeds)]
-    eps = [Episode(c, int(s), robot_xy=[tuple(st.robot[:2])]) for c, s, st in zip(cases, seeds, states)]
+    eps = [Episode(c, int(s), robot_xy=[st.robot[:2]]) for c, s, st in zip(cases, seeds, states)]
     t0 = time.perf_counter()
     policy.reset(n)
     frames = FrameStack()
@@ -61,8 +61,8 @@ def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: S
         ep.policy_s += share
         for o in observers:
             o.on_reset(i, w, ep)
-    active = np.arange(n)
-    while len(active):
+    active = list(range(n))
+    while active:
         t0 = time.perf_counter()
         state = batch_states([states[i] for i in active])
         actions = np.asarray(policy.act(state, obs), dtype=float)
@@ -70,35 +70,35 @@ def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: S
             raise RuntimeError(f"{type(policy).__name__}.act returned shape {actions.shape}, "
                                f"expected ({len(active)}, 2)")
         share = (time.perf_counter() - t0) / len(active)
-        running = np.ones(len(active), bool)
-        for j, i in enumerate(active):
+        running = []
+        for j, (i, action) in enumerate(zip(active, actions.tolist())):  # plain floats: cheaper per row
             w, ep = worlds[i], eps[i]
-            res = w.step(actions[j])
+            res = w.step(action)
             states[i] = w.state()
             ep.policy_s += share
             ep.rewards.append(res.reward)
             ep.rewards_crowdnav.append(res.reward_crowdnav)
             ep.d_min.append(res.d_min)
-            ep.robot_xy.append(tuple(states[i].robot[:2]))
+            ep.robot_xy.append(states[i].robot[:2])
             if record:
                 ep.robot_states.append(state.robot[j])
                 ep.human_states.append(state.humans[j])
                 ep.actions.append(tuple(states[i].robot[2:4]))
             for o in observers:
                 o.on_step(i, w, ep, res)
+            running.append(not res.done)
             if res.done:
                 ep.event = res.event
-                running[j] = False
                 if record:
                     ep.robot_states.append(states[i].robot)
                     ep.human_states.append(states[i].humans)
-        active = active[running]
-        if not running.all():
-            policy.keep(running)
-        if policy.uses_obs and len(active):
+        if not all(running):
+            active = [i for i, r in zip(active, running) if r]
+            policy.keep(np.array(running))
+        if policy.uses_obs and active:
             t0 = time.perf_counter()
             live = batch_states([states[i] for i in active])
-            obs = frames.push(joint_state(live), active)
+            obs = frames.push(joint_state(live), np.array(active))
             share = (time.perf_counter() - t0) / len(active)
             for i in active:
                 eps[i].policy_s += share
@@ -112,11 +112,12 @@ def run_episode(world: World, policy, case: int, phase: str = "test", record: bo
     return run_episodes([world], policy, [seed], [case], record, observers)[0]
 
 
-def evaluate(policy, cfg: CrowdConfig, episodes: int, phase: str = "test", batch: int = 500,
+def evaluate(policy, cfg: CrowdConfig, episodes: int, phase: str = "test", batch: int | None = None,
              progress: bool = True, extra_config: dict | None = None) -> dict:
-    """Cases 0..episodes-1 of `phase` in the 2D world, `batch` worlds in lock-step; the metrics dict."""
+    """Cases 0..episodes-1 of `phase` in the 2D world, `batch` (default: the policy's `lockstep`)
+    worlds in lock-step; the metrics dict."""
     seeds = [case_seed(phase, i) for i in range(episodes)]  # checks the range before any work
-    worlds = [CrowdWorld(cfg) for _ in range(min(batch, episodes))]
+    worlds = [CrowdWorld(cfg) for _ in range(min(batch or policy.lockstep, episodes))]
     eps = []
     with tqdm(total=episodes, desc=f"{policy.name} {cfg.scenario}", unit="ep", disable=not progress,
               leave=False) as bar:

@@ -1,0 +1,34 @@
+"""Ship a training run's best-on-validation checkpoint as policy/checkpoints/NAME_SCENARIO.pt.
+
+    python scripts/ship.py RUN_DIR NAME
+
+Beside it: NAME_SCENARIO.log.jsonl (the run's validation curve), NAME_SCENARIO.eval.json (test
+cases 0-499, the `st2orl evaluate` metrics) and NAME_SCENARIO.cmd (the commands that made both).
+"""
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from policy.agents import SHIPPED_DIR
+from policy.checkpoint import read_checkpoint
+
+
+def main():
+    run, name = Path(sys.argv[1]), sys.argv[2]
+    ck = read_checkpoint(run / "policy.pt")
+    scenario = ck["env_config"]["scenario"]
+    stem = SHIPPED_DIR / f"{name}_{scenario}"
+    SHIPPED_DIR.mkdir(exist_ok=True)
+    shutil.copy(run / "policy.pt", stem.with_suffix(".pt"))
+    shutil.copy(run / "log.jsonl", f"{stem}.log.jsonl")
+    evaluate = ["st2orl", "evaluate", "--policy", name, "--scenario", scenario, "--episodes", "500",
+                "--json", f"{stem.relative_to(Path.cwd())}.eval.json"]
+    subprocess.run([sys.executable, "-m", "policy", *evaluate[1:]], check=True)
+    Path(f"{stem}.cmd").write_text(
+        f"# trained (update {ck['update']}, validation success {ck['val_success']:.2f}):\n{ck['command']}\n"
+        f"# evaluated on test cases 0-499:\n{' '.join(evaluate)}\n")
+
+
+if __name__ == "__main__":
+    main()
