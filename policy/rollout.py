@@ -51,7 +51,7 @@ def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: S
     n = len(worlds)
     cases = list(range(n)) if cases is None else list(cases)
     states = [w.reset(s) for w, s in zip(worlds, seeds)]
-    eps = [Episode(c, int(s), robot_xy=[st.robot[:2]]) for c, s, st in zip(cases, seeds, states)]
+    eps = [Episode(c, int(s), robot_xy=[st.robot[:2].tolist()]) for c, s, st in zip(cases, seeds, states)]
     t0 = time.perf_counter()
     policy.reset(n)
     frames = FrameStack()
@@ -79,7 +79,7 @@ def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: S
             ep.rewards.append(res.reward)
             ep.rewards_crowdnav.append(res.reward_crowdnav)
             ep.d_min.append(res.d_min)
-            ep.robot_xy.append(states[i].robot[:2])
+            ep.robot_xy.append(states[i].robot[:2].tolist())
             if record:
                 ep.robot_states.append(state.robot[j])
                 ep.human_states.append(state.humans[j])

@@ -48,13 +48,16 @@ def _batch(n=64, h=6, seed=0):
 @pytest.mark.parametrize("encoder", [MLP, TINY_ST2], ids=["mlp", "st2"])
 def test_iql_updates_lower_their_losses(encoder):
     torch.manual_seed(0)
-    iql = IQL(IQLConfig(encoder=encoder, hidden=64))
-    b = _batch()
+    iql = IQL(IQLConfig(encoder=encoder, hidden=32, lr=2e-3))
+    b = _batch(n=32)
+    with torch.no_grad():
+        lp0 = iql.actor.log_prob(b["x"], b["r"], b["a"]).mean()
     first = iql.update(b)
-    for _ in range(150):
+    for _ in range(60):
         last = iql.update(b)
     assert last["q_loss"] < 0.5 * first["q_loss"] and last["v_loss"] < first["v_loss"]
-    assert last["actor_loss"] < first["actor_loss"]
+    with torch.no_grad():  # the weighted loss moves with the weights; the likelihood must rise
+        assert iql.actor.log_prob(b["x"], b["r"], b["a"]).mean() > lp0
     # The target network trails the online one by Polyak averaging, neither equal nor frozen.
     p, pt = next(iql.q.parameters()), next(iql.q_target.parameters())
     assert not torch.equal(p, pt) and not pt.requires_grad

@@ -49,3 +49,12 @@ def test_render_png_and_video(tmp_path):
     assert main(["render", "--case", "1", "--out", str(png), "--video", str(mp4), "--time-limit", "3"]) == 0
     assert png.stat().st_size > 10_000
     assert read_frame_count(mp4) == 13  # start + 12 steps of the 3 s limit (or fewer on an early end)
+
+
+def test_a_bug_keeps_its_traceback(monkeypatch):
+    """Only UserError is a user mistake: a policy returning the wrong shape is a bug, not exit 2."""
+    import numpy as np
+    from policy.agents import OrcaPolicy
+    monkeypatch.setattr(OrcaPolicy, "act", lambda self, state, obs=None: np.zeros(3))
+    with pytest.raises(RuntimeError, match="returned shape"):
+        main(["evaluate", "--episodes", "2"])

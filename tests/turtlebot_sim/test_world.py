@@ -205,4 +205,4 @@ def test_contact_ends_episode_with_collision():
         # The contact gate misses nothing: querying every pedestrian at every step agrees.
         world._reach = [1e9] * cfg.human_num
         ungated, _ = run_episode(world, Chaser(), 0)
-        assert ungated.steps == ep.steps and np.array_equal(ungated.robot_xy, ep.robot_xy)
+        assert ungated.steps == ep.steps and ungated.robot_xy == ep.robot_xy

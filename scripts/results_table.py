@@ -1,0 +1,46 @@
+"""Tables 2 and 3: our test-case metrics beside the paper's (python scripts/results_table.py).
+
+Reads docs/results/orca_SCENARIO.json and policy/checkpoints/NAME_SCENARIO.eval.json, each written
+by `st2orl evaluate --policy NAME --scenario SCENARIO --episodes 500 --json ...`.
+"""
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = {  # Success, Collision, Time (s), Reward, Efficiency (Tables 2-3)
+    "simple": {"orca": (93.4, 6.6, 14.0, 0.785, None), "bc": (85.6, 14.4, 14.0, 0.707, 0.141),
+               "iql": (89.4, 10.6, 12.2, 0.786, 0.157), "st2orl": (98.4, 1.6, 12.5, 0.960, 0.192)},
+    "complex": {"orca": (92.8, 7.2, 16.2, 0.656, None), "bc": (80.2, 19.8, 18.2, 0.464, 0.093),
+                "iql": (86.0, 14.0, 13.4, 0.657, 0.131), "st2orl": (97.6, 2.4, 13.5, 0.873, 0.175)},
+}
+LABEL = {"orca": "ORCA", "bc": "BC", "iql": "IQL", "st2orl": "ST2-ORL"}
+
+
+def ours(name, scenario):
+    path = (ROOT / "docs/results" / f"orca_{scenario}.json" if name == "orca"
+            else ROOT / "policy/checkpoints" / f"{name}_{scenario}.eval.json")
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def cell(v, fmt):
+    return "–" if v is None else fmt.format(v)
+
+
+def table(scenario):
+    lines = [f"| {scenario} | Success | Collision | Time | Reward | Efficiency | paper: Success / Collision / Time / Reward / Efficiency |",
+             "|---|---|---|---|---|---|---|"]
+    for name, p in PAPER[scenario].items():
+        m = ours(name, scenario)
+        paper = f"{p[0]:.1f}% / {p[1]:.1f}% / {p[2]:.1f} s / {p[3]:.3f} / {cell(p[4], '{:.3f}')}"
+        if m is None:
+            lines.append(f"| {LABEL[name]} | not trained | | | | | {paper} |")
+            continue
+        lines.append(f"| {LABEL[name]} | {m['success_rate']:.1%} | {m['collision_rate']:.1%} | "
+                     f"{cell(m['nav_time_s'], '{:.1f} s')} | {m['reward_crowdnav_g0.99']:.3f} | "
+                     f"{cell(m['efficiency'], '{:.3f}')} | {paper} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    for s in PAPER:
+        print(table(s) + "\n")
