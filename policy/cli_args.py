@@ -31,6 +31,11 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
 
     spec = args.policy if spec is None else spec
     policy = make_policy(spec, cfg, args.safety_space)
+    if spec != "orca":
+        import torch
+        # Acting is many small forwards: threads only add sync cost (batch 1: 27 ms with 2 threads on
+        # a loaded 2-core machine, 1.5 ms with one).
+        torch.set_num_threads(1)
     extra = {"safety_space": args.safety_space} if spec == "orca" else {"checkpoint": spec}
     return policy, extra
 
