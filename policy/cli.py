@@ -14,8 +14,23 @@ from policy.errors import UserError
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)  # --help shows defaults
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line instead of argparse's usage block
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _count(text: str) -> int:
+    """An integer flag that also takes 5e5 or 500_000."""
+    try:
+        value = float(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not value.is_integer():
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+    return int(value)
 
 
 def cmd_evaluate(args):
@@ -148,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("collect", help="Algorithm 1: ORCA + N(0, 0.1) noise transitions to HDF5")
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple")
-    p.add_argument("--transitions", type=int, default=500_000, help="capacity N (the paper: 5e5)")
+    p.add_argument("--transitions", type=_count, default=500_000, help="capacity N (the paper: 5e5)")
     p.add_argument("--out", required=True, help="FILE.h5")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--seed", type=int, default=0)
@@ -159,10 +174,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_collect)
 
     p = sub.add_parser("train", help="offline training (ST2-ORL, IQL or BC) on a dataset, selected on validation cases")
-    p.add_argument("--algo", choices=("st2orl", "iql", "bc"), default="st2orl")
+    p.add_argument("--algo", choices=("st2orl", "iql", "bc"), default="st2orl",
+                   help="st2orl: IQL + ST2 encoders; iql: IQL + MLP on the current frame; bc: ST2 behaviour cloning")
     p.add_argument("--dataset", required=True, help="FILE.h5 from `st2orl collect`")
     p.add_argument("--out", required=True, help="run folder: log.jsonl, policy.pt (best on validation), resume.pt")
-    p.add_argument("--updates", type=int, default=60_000, help="gradient updates (batch 128)")
+    p.add_argument("--updates", type=_count, default=60_000, help="gradient updates (batch 128)")
     p.add_argument("--seed", type=int, default=0, help="network initialisation and batch sampling")
     p.add_argument("--eval-every", type=int, default=5_000, help="updates between validation runs (100 cases)")
     p.add_argument("--frames", type=int, choices=(1, 2, 3), default=3, help="frames of the stack the policy sees")
