@@ -46,9 +46,11 @@ def test_every_command_runs_it_by_path(trained, tmp_path, capsys):
     assert m["scenario"] == "complex" and m["policy"] == "bc"  # the checkpoint's scenario by default
     assert m["efficiency"] == pytest.approx(m["reward_crowdnav_g0.99"] / 1500 * 1e5)
     assert "safety_space" not in m["config"] and m["config"]["checkpoint"] == str(path)
-    assert main(["render", "--policy", str(path), "--case", "0", "--out", str(tmp_path / "t.png"),
-                 "--time-limit", "3"]) == 0
-    assert (tmp_path / "t.png").stat().st_size > 10_000
+    assert main(["render", "--policy", "orca", str(path), "--scenario", "complex", "--case", "0",
+                 "--out", str(tmp_path / "t.png"), "--time-limit", "3"]) == 0  # one panel per policy
+    import matplotlib.image
+    h, w, _ = matplotlib.image.imread(tmp_path / "t.png").shape
+    assert w > 1.6 * h
     assert main(["deploy", "--policy", str(path), "--episodes", "1", "--time-limit", "2"]) == 0
     assert "bc" in capsys.readouterr().out
 
