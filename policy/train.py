@@ -149,7 +149,8 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
     del ds
 
     def save_resume():
-        state = {"resume_version": RESUME_VERSION, "run": run, "learner": learner.state_dict(),
+        state = {"resume_version": RESUME_VERSION, "run": run, "env_config": env.to_dict(),
+                 "transitions": batches.n, "learner": learner.state_dict(),
                  "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "update": update, "best": best}
         atomic_write(resume_file, lambda tmp: torch.save(state, tmp))
         atomic_write(log_file, lambda tmp: tmp.write_text("".join(ln + "\n" for ln in log_lines)))

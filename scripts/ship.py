@@ -13,6 +13,8 @@ from pathlib import Path
 from policy.agents import SHIPPED_DIR
 from policy.checkpoint import read_checkpoint
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def main():
     run, name = Path(sys.argv[1]), sys.argv[2]
@@ -23,8 +25,8 @@ def main():
     shutil.copy(run / "policy.pt", stem.with_suffix(".pt"))
     shutil.copy(run / "log.jsonl", f"{stem}.log.jsonl")
     evaluate = ["st2orl", "evaluate", "--policy", name, "--scenario", scenario, "--episodes", "500",
-                "--json", f"{stem.relative_to(Path.cwd())}.eval.json"]
-    subprocess.run([sys.executable, "-m", "policy", *evaluate[1:]], check=True)
+                "--json", f"{stem.relative_to(ROOT)}.eval.json"]
+    subprocess.run([sys.executable, "-m", "policy", *evaluate[1:]], check=True, cwd=ROOT)
     Path(f"{stem}.cmd").write_text(
         f"# trained (update {ck['update']}, validation success {ck['val_success']:.2f}):\n{ck['command']}\n"
         f"# evaluated on test cases 0-499:\n{' '.join(evaluate)}\n")
