@@ -68,7 +68,7 @@ class NoisyPolicy(Policy):
             raise UserError(f"noise std: must be >= 0, got {std!r}")
         self.policy, self.std, self.rngs = policy, std, list(rngs)
         self.name, self.uses_obs = f"{policy.name}+noise", policy.uses_obs
-        self.train_transitions = policy.train_transitions
+        self.train_transitions, self.lockstep = policy.train_transitions, policy.lockstep
 
     def reset(self, n: int) -> None:
         if n != len(self.rngs):

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from policy import __version__
+from policy import __version__, nets
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, JOINT_DIM
 from policy.errors import UserError
@@ -28,6 +28,7 @@ from policy.features import ObsSpec
 from policy.io import atomic_write
 
 SCHEMA_VERSION = 1
+REQUIRED = ("algo", "obs_spec", "norm", "env_config", "train_transitions")
 FEATURE_VERSION = 1  # bump when policy.crowd.state or policy.features change what a row means
 MATCHING_FIELDS = ("scenario", "human_num", "dt", "radius", "v_pref")  # what a policy cannot act without
 
@@ -40,13 +41,12 @@ def file_digest(path) -> str:
     return h.hexdigest()
 
 
-def save_checkpoint(path, *, algo: str, actor: torch.nn.Module, net_class: str, net_kwargs: dict,
-                    spec: ObsSpec, mean: np.ndarray, scale: np.ndarray, cfg: CrowdConfig,
+def save_checkpoint(path, *, algo: str, actor: torch.nn.Module, spec: ObsSpec, mean: np.ndarray, scale: np.ndarray, cfg: CrowdConfig,
                     train_transitions: int | None, dataset: dict | None = None, extra: dict | None = None) -> Path:
     ckpt = {
         "schema_version": SCHEMA_VERSION,
         "algo": algo,
-        "network": {"class": net_class, "kwargs": dict(net_kwargs),
+        "network": {**nets.spec(actor),
                     "state_dict": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()}},
         "obs_spec": {**spec.to_dict(), "stack": FRAMES, "human_num": cfg.human_num, "joint_dim": JOINT_DIM,
                      "feature_version": FEATURE_VERSION},
@@ -75,6 +75,9 @@ def read_checkpoint(path) -> dict:
     if not isinstance(ckpt, dict) or "schema_version" not in ckpt or "network" not in ckpt:
         raise UserError(f"{path}: not an st2orl policy checkpoint (a training resume file is DIR/resume.pt; "
                         "give DIR/policy.pt)")
+    missing = [k for k in REQUIRED if k not in ckpt]
+    if missing:
+        raise UserError(f"{path}: checkpoint lacks {', '.join(missing)}; re-save it with `st2orl train`")
     if ckpt["schema_version"] != SCHEMA_VERSION:
         raise UserError(f"{path}: checkpoint schema {ckpt['schema_version']}, this st2orl reads {SCHEMA_VERSION}")
     if ckpt["obs_spec"].get("feature_version") != FEATURE_VERSION:
@@ -94,19 +97,21 @@ def check_matches(ckpt: dict, cfg: CrowdConfig, path) -> None:
 
 
 def load_policy(path, cfg: CrowdConfig, device: str = "cpu"):
-    from policy import nets
     from policy.learned import LearnedPolicy
 
     ckpt = read_checkpoint(path)
     check_matches(ckpt, cfg, path)
     net = ckpt["network"]
-    if net["class"] not in nets.NETS:
-        raise UserError(f"{path}: unknown network class {net['class']!r}; this st2orl has {sorted(nets.NETS)}")
+    if net.get("class") != "GaussianPolicy":
+        raise UserError(f"{path}: holds a {net.get('class')!r}, not an acting network (GaussianPolicy)")
     try:
         actor = nets.build(net)
         actor.load_state_dict(net["state_dict"])
-    except (TypeError, RuntimeError, KeyError) as e:
-        raise UserError(f"{path}: network does not match its recorded architecture ({str(e).splitlines()[0][:120]})")
-    spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
-    return LearnedPolicy(actor, spec, ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy(),
+        spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
+        mean, scale = ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy()
+        if mean.shape != (JOINT_DIM,) or scale.shape != (JOINT_DIM,):
+            raise ValueError(f"normalisation of shape {mean.shape}, expected ({JOINT_DIM},)")
+    except (TypeError, RuntimeError, KeyError, ValueError) as e:
+        raise UserError(f"{path}: damaged checkpoint ({str(e).splitlines()[0][:120]}); retrain it") from None
+    return LearnedPolicy(actor, spec, mean, scale,
                          name=ckpt["algo"], train_transitions=ckpt["train_transitions"], device=device)

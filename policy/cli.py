@@ -8,7 +8,7 @@ import argparse
 import os
 import sys
 
-from policy.cli_args import add_world_args, check_count, make_run_policy, scenario_config
+from policy.cli_args import add_world_args, check_count, count, make_run_policy, scenario_config
 from policy.crowd.config import SCENARIOS, CrowdConfig, SEED_CAPACITY
 from policy.errors import UserError
 
@@ -20,17 +20,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message):  # one line instead of argparse's usage block
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
-def _count(text: str) -> int:
-    """An integer flag that also takes 5e5 or 500_000."""
-    try:
-        value = float(text.replace("_", ""))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not value.is_integer():
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
-    return int(value)
 
 
 def cmd_evaluate(args):
@@ -103,7 +92,8 @@ def cmd_train(args):
     from policy.features import ObsSpec
     from policy.train import TrainConfig, train
 
-    obs = ObsSpec(frames=args.frames, robot_velocity=args.robot_velocity, ego_history=not args.raw_history)
+    frames = args.frames or (1 if args.algo == "iql" else 3)  # the IQL baseline reads the current frame
+    obs = ObsSpec(frames=frames, robot_velocity=args.robot_velocity, ego_history=not args.raw_history)
     learner = {k: v for k, v in (("beta", args.beta), ("tau", args.tau), ("gamma", args.gamma),
                                  ("exp_clip", args.exp_clip)) if v is not None}
     if learner and args.algo == "bc":
@@ -146,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="run a policy on the fixed test cases of the 2D world")
     add_world_args(p)
-    p.add_argument("--episodes", type=int, default=500, help="cases 0..N-1")
+    p.add_argument("--episodes", type=count, default=500, help="cases 0..N-1")
     p.add_argument("--phase", choices=("test", "val"), default="test",
                    help="test cases (seeds 1000+) or validation cases (seeds 0-99, for model selection)")
     p.add_argument("--json", help="write the metrics here")
@@ -154,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("render", help="trajectory figure (one panel per policy) and MP4 of one test case in 2D")
     add_world_args(p, several=True)
-    p.add_argument("--case", type=int, default=0)
+    p.add_argument("--case", type=count, default=0)
     p.add_argument("--out", default="traj.png")
     p.add_argument("--video", help="also write an MP4 animation here")
     p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
@@ -163,9 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("collect", help="Algorithm 1: ORCA + N(0, 0.1) noise transitions to HDF5")
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple")
-    p.add_argument("--transitions", type=_count, default=500_000, help="capacity N (the paper: 5e5)")
+    p.add_argument("--transitions", type=count, default=500_000, help="capacity N (the paper: 5e5)")
     p.add_argument("--out", required=True, help="FILE.h5")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--workers", type=count, default=os.cpu_count() or 1)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
     g = p.add_mutually_exclusive_group()
@@ -178,10 +168,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="st2orl: IQL + ST2 encoders; iql: IQL + MLP on the current frame; bc: ST2 behaviour cloning")
     p.add_argument("--dataset", required=True, help="FILE.h5 from `st2orl collect`")
     p.add_argument("--out", required=True, help="run folder: log.jsonl, policy.pt (best on validation), resume.pt")
-    p.add_argument("--updates", type=_count, default=60_000, help="gradient updates (batch 128)")
+    p.add_argument("--updates", type=count, default=60_000, help="gradient updates (batch 128)")
     p.add_argument("--seed", type=int, default=0, help="network initialisation and batch sampling")
-    p.add_argument("--eval-every", type=int, default=5_000, help="updates between validation runs (100 cases)")
-    p.add_argument("--frames", type=int, choices=(1, 2, 3), default=3, help="frames of the stack the policy sees")
+    p.add_argument("--eval-every", type=count, default=5_000, help="updates between validation runs (100 cases)")
+    p.add_argument("--frames", type=int, choices=(1, 2, 3), help="frames of the stack the policy sees "
+                   "(default: 3, and 1 for iql)")
     p.add_argument("--robot-velocity", action="store_true", help="let the policy see the robot's own velocity "
                    "(it then copies its previous action; see docs/learning_notes.md)")
     p.add_argument("--raw-history", action="store_true", help="past frames relative to the past robot "

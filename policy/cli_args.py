@@ -1,8 +1,21 @@
 """Arguments that several `st2orl` commands share, and their checks (the 2D and PyBullet commands)."""
 from __future__ import annotations
 
+import argparse
+
 from policy.crowd.config import SCENARIOS, CrowdConfig
 from policy.errors import UserError
+
+
+def count(text: str) -> int:
+    """argparse type of an integer flag that also takes 5e5 or 500_000."""
+    try:
+        value = float(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not value.is_integer():
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+    return int(value)
 
 
 def add_world_args(p, several: bool = False) -> None:

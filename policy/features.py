@@ -18,7 +18,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from policy.crowd.state import FRAMES, JOINT_DIM
+from policy.crowd.state import FRAMES, JOINT_DIM, ROBOT_DIM, goal_axes
+from policy.data.dataset import DatasetError
 
 ROBOT_VEL_COLS = (4, 5)
 CONSTANT_COLS = (1, 2, 3, 10, 12)  # v_pref, theta, robot radius, human radius, radius sum
@@ -43,19 +44,14 @@ class ObsSpec:
         return CONSTANT_COLS + (() if self.robot_velocity else ROBOT_VEL_COLS)
 
 
-def _axes(robot):
-    rot = np.arctan2(robot[..., 6] - robot[..., 1], robot[..., 5] - robot[..., 0])
-    return np.cos(rot), np.sin(rot)
-
-
 def ego_frames(obs: np.ndarray, robot_hist: np.ndarray) -> np.ndarray:
     """Human columns of every frame re-expressed in the current frame's robot-centred goal axes.
 
     obs (N, 3, H, 13) in each frame's own axes; robot_hist (N, 3, 9) the robot's full state at
-    the same frames. The current frame is unchanged; robot columns are those of each frame.
+    the same frames. The current frame is unchanged; every frame gets the current robot columns.
     """
     out = obs.astype(np.float32, copy=True)
-    c, s = _axes(robot_hist)                                   # (N, 3) each frame's goal axes
+    c, s = goal_axes(robot_hist)                               # (N, 3) each frame's goal axes
     cn, sn = c[:, -1:, None], s[:, -1:, None]                  # the current frame's
     c, s = c[..., None], s[..., None]
     # frame axes -> world -> current axes; positions also shift by the robot's move since that frame
@@ -84,6 +80,9 @@ def dataset_robot_history(robot: np.ndarray, step: np.ndarray, episode: np.ndarr
     n = len(robot)
     t = np.arange(n)
     start = t - step
+    if not (np.all(start >= 0) and np.all(episode[start] == episode) and np.all(step[start] == 0)):
+        raise DatasetError("dataset rows are not whole episodes in order (infos/episode_id, infos/step); "
+                           "re-collect it with `st2orl collect`")
     hist = np.stack([robot[start + np.maximum(step - 2 + k, 0)] for k in range(FRAMES)], axis=1)
     after = robot.copy()
     after[:, 0:2] += actions * dt
@@ -93,6 +92,11 @@ def dataset_robot_history(robot: np.ndarray, step: np.ndarray, episode: np.ndarr
     after[goes_on] = robot[1:][goes_on[:-1]]
     nxt = np.concatenate([hist[:, 1:], after[:, None]], axis=1)
     return hist, nxt
+
+
+def robot_part(x):
+    """The current frame's robot columns (equal in every row): the vector the heads get as well."""
+    return x[:, -1, 0, :ROBOT_DIM]
 
 
 def select(obs: np.ndarray, robot_hist: np.ndarray | None, spec: ObsSpec) -> np.ndarray:

@@ -1,12 +1,16 @@
 """Files a user keeps are checked before work starts and written atomically (temp file, then rename)."""
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
 from pathlib import Path
 
 from policy.errors import UserError
+
+
+USER_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EROFS, errno.ENOENT}
 
 
 def check_output(path, suffixes: tuple[str, ...]) -> Path:
@@ -33,9 +37,11 @@ def atomic_write(path, write) -> Path:
         write(Path(tmp))
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
-    except OSError as e:  # a full disk or a vanished folder: the user's to fix; the old file stays
+    except OSError as e:
         Path(tmp).unlink(missing_ok=True)
-        raise UserError(f"{path}: could not be written ({e.strerror or e}); the previous file is untouched") from e
+        if e.errno in USER_ERRNOS:  # the disk, not the program: the user's to fix; the old file stays
+            raise UserError(f"{path}: could not be written ({e.strerror}); the previous file is untouched") from e
+        raise
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -1,12 +1,12 @@
-"""A trained actor network as a batched `Policy`: features in, goal-frame mean action out."""
+"""A trained actor network as a batched `Policy`: features in, the mean action (world frame) out."""
 from __future__ import annotations
 
 import numpy as np
 import torch
 
 from policy.agents import Policy
-from policy.crowd.state import FRAMES, ROBOT_DIM, CrowdState, from_goal_frame
-from policy.features import ObsSpec, select
+from policy.crowd.state import FRAMES, CrowdState, from_goal_frame
+from policy.features import ObsSpec, robot_part, select
 
 
 class LearnedPolicy(Policy):
@@ -42,5 +42,5 @@ class LearnedPolicy(Policy):
             self._robot_hist = np.concatenate([self._robot_hist[:, 1:], robot[:, None]], axis=1)
         with torch.inference_mode():
             x = self.inputs(obs, self._robot_hist)
-            uv = self.actor.act(x, x[:, -1, 0, :ROBOT_DIM]).cpu().numpy().astype(float)
+            uv = self.actor.act(x, robot_part(x)).cpu().numpy().astype(float)
         return from_goal_frame(uv, state.robot)

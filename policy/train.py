@@ -9,6 +9,7 @@ an uninterrupted run.
 from __future__ import annotations
 
 import json
+import signal
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -18,11 +19,11 @@ import torch
 from tqdm import tqdm
 
 from policy.checkpoint import file_digest, save_checkpoint
-from policy.crowd.config import CrowdConfig
-from policy.crowd.state import ROBOT_DIM, to_goal_frame
+from policy.crowd.config import SEED_CAPACITY, CrowdConfig
+from policy.crowd.state import to_goal_frame
 from policy.data.dataset import OfflineDataset, load_dataset
 from policy.errors import UserError
-from policy.features import ObsSpec, dataset_robot_history, norm_stats, select
+from policy.features import ObsSpec, dataset_robot_history, norm_stats, robot_part, select
 from policy.io import atomic_write
 from policy.nets import keep_freed_memory
 
@@ -38,7 +39,7 @@ class TrainConfig:
     eval_every: int = 5_000
     eval_cases: int = 100          # validation cases 0..N-1 (seeds 0-99)
     save_every_s: float = 120.0
-    obs: dict = field(default_factory=lambda: ObsSpec().to_dict())
+    obs: dict = field(default_factory=lambda: ObsSpec(frames=3).to_dict())  # iql reads frames=1
     learner: dict = field(default_factory=dict)  # overrides of the algorithm's config
 
     def __post_init__(self):
@@ -48,6 +49,8 @@ class TrainConfig:
             raise UserError(f"--updates: must be >= 1, got {self.updates}")
         if self.eval_every < 1:
             raise UserError(f"--eval-every: must be >= 1, got {self.eval_every}")
+        if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
+            raise UserError(f"eval_cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
 
 
 def make_learner(cfg: TrainConfig, human_num: int):
@@ -62,11 +65,6 @@ def make_learner(cfg: TrainConfig, human_num: int):
         return BC(BCConfig(**{"encoder": encoder, **cfg.learner}))
     from policy.algos.iql import IQL, IQLConfig
     return IQL(IQLConfig(**{"encoder": encoder, **cfg.learner}))
-
-
-def robot_part(x: torch.Tensor) -> torch.Tensor:
-    """The current frame's robot columns (the same in every row): the vector the heads also get."""
-    return x[:, -1, 0, :ROBOT_DIM]
 
 
 class Batches:
@@ -123,13 +121,22 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
     run = {"train": asdict(cfg), "dataset_sha256": digest}
     torch.manual_seed(cfg.seed)
     learner = make_learner(cfg, env.human_num)
+    for name in ("actor", "q", "q_target", "v"):  # before any optimiser state is loaded onto them
+        if hasattr(learner, name):
+            getattr(learner, name).to(device)
     rng = np.random.default_rng(cfg.seed)
     update, best, log_lines = 0, -1.0, []
     if resume:
-        saved = torch.load(resume_file, map_location="cpu", weights_only=True)
-        if saved.get("resume_version") != RESUME_VERSION or saved.get("run") != run:
-            theirs = saved.get("run", {})
-            what = "dataset" if theirs.get("dataset_sha256") != digest else "training config"
+        try:
+            saved = torch.load(resume_file, map_location=device, weights_only=True)
+        except Exception as e:
+            raise UserError(f"--resume: {resume_file} is damaged ({str(e).splitlines()[0][:100]}); "
+                            "--force starts over") from None
+        if not isinstance(saved, dict) or saved.get("resume_version") != RESUME_VERSION:
+            raise UserError(f"--resume: {resume_file} is not a resume file of this st2orl version; "
+                            "--force starts over")
+        if saved.get("run") != run:
+            what = "dataset" if saved["run"].get("dataset_sha256") != digest else "training config"
             raise UserError(f"--resume: {resume_file} was made with another {what}; pass the same "
                             "--algo/--updates/--seed/dataset, or --force to start over")
         learner.load_state_dict(saved["learner"])
@@ -138,10 +145,6 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
         update, best = saved["update"], saved["best"]
         if log_file.exists():  # drop lines logged after the checkpoint: they will be logged again
             log_lines = [ln for ln in log_file.read_text().splitlines() if json.loads(ln)["update"] <= update]
-    if device != "cpu":
-        for name in ("actor", "q", "q_target", "v"):
-            if hasattr(learner, name):
-                getattr(learner, name).to(device)
     spec = ObsSpec(**cfg.obs)
     batches = Batches(ds, env, spec, device)
     dataset_info = {"path": str(dataset), "sha256": digest,
@@ -152,15 +155,21 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
         state = {"resume_version": RESUME_VERSION, "run": run, "env_config": env.to_dict(),
                  "transitions": batches.n, "learner": learner.state_dict(),
                  "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "update": update, "best": best}
-        atomic_write(resume_file, lambda tmp: torch.save(state, tmp))
+        # The log first: a kill between the two leaves rows past the checkpoint, which resume drops.
         atomic_write(log_file, lambda tmp: tmp.write_text("".join(ln + "\n" for ln in log_lines)))
+        atomic_write(resume_file, lambda tmp: torch.save(state, tmp))
 
     bar = tqdm(total=cfg.updates, initial=update, desc=f"train {cfg.algo} {env.scenario}", unit="upd",
                disable=not progress, smoothing=0.05)
     last_save, t0 = time.monotonic(), time.monotonic()
     batch_size = learner.cfg.batch_size
+    stop = []  # Ctrl-C is taken between updates, so the saved state is always a whole update
+    previous = signal.signal(signal.SIGINT, lambda *_: stop.append(True))
     try:
         while update < cfg.updates:
+            if stop:
+                save_resume()
+                raise KeyboardInterrupt(f"saved at update {update}; continue with --resume")
             losses = learner.update(batches.sample(batch_size, rng))
             update += 1
             bar.update(1)
@@ -173,8 +182,7 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
                 bar.set_postfix_str(f"val success {m['success_rate']:.0%}")
                 if m["success_rate"] > best:
                     best = m["success_rate"]
-                    save_checkpoint(policy_file, algo=cfg.algo, actor=learner.actor, net_class="GaussianPolicy",
-                                    net_kwargs=learner.actor.config, spec=spec, mean=batches.mean,
+                    save_checkpoint(policy_file, algo=cfg.algo, actor=learner.actor, spec=spec, mean=batches.mean,
                                     scale=batches.scale, cfg=env, train_transitions=batches.n,
                                     dataset=dataset_info, extra={"train": asdict(cfg), "update": update,
                                                                  "val_success": best})
@@ -183,10 +191,8 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
             elif time.monotonic() - last_save > cfg.save_every_s:
                 save_resume()
                 last_save = time.monotonic()
-    except KeyboardInterrupt:
-        save_resume()
-        raise KeyboardInterrupt(f"saved at update {update}; continue with --resume") from None
     finally:
+        signal.signal(signal.SIGINT, previous)
         bar.close()
     save_resume()
     return policy_file

@@ -18,7 +18,7 @@ from policy.io import check_output
 
 
 def check_writable(path) -> Path:
-    """Raise ValueError (one line) unless a video can be written at ``path``.
+    """Raise UserError (one line) unless a video can be written at ``path``.
 
     Call it before an episode starts, so a bad path fails in milliseconds, not after the rollout.
     """

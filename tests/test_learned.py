@@ -69,11 +69,22 @@ def test_shipped_name_resolves_to_the_scenario(trained, tmp_path, monkeypatch):
         agents.make_policy("bc", CrowdConfig(scenario="simple"))
 
 
+def _edited(path, folder, change):
+    ck = torch.load(path, weights_only=True)
+    ck["env_config"]["scenario"], ck["env_config"]["human_num"] = "simple", 6  # past the scenario check
+    change(ck)
+    torch.save(ck, folder / "edited.pt")
+    return folder / "edited.pt"
+
+
 @pytest.mark.parametrize("make, needle", [
     (lambda p, d: p, "trained with scenario 'complex'"),                  # the other scenario
     (lambda p, d: (d / "x.pt").write_text("hello") and d / "x.pt", "not a PyTorch checkpoint"),
     (lambda p, d: d / "missing.pt", "no such checkpoint"),
     (lambda p, d: p.parent / "resume.pt", "not an st2orl policy checkpoint"),
+    (lambda p, d: _edited(p, d, lambda c: c["network"].update({"class": "VNet"})), "not an acting network"),
+    (lambda p, d: _edited(p, d, lambda c: c.pop("norm")), "lacks norm"),
+    (lambda p, d: _edited(p, d, lambda c: c["norm"].update({"mean": torch.zeros(4)})), "damaged checkpoint"),
 ])
 def test_mismatched_or_foreign_checkpoint_is_one_line(trained, tmp_path, capsys, make, needle):
     root, path = trained

@@ -98,7 +98,7 @@ class Camera:
         if self._topdown_view is not None:
             return self._topdown_view
         if robot_pose is None:
-            raise UserError("Camera 'chase' needs robot_pose=(x, y, yaw) in render()")
+            raise ValueError("Camera 'chase' needs robot_pose=(x, y, yaw) in render()")  # a caller bug
         c = self.config
         x, y, yaw = (float(v) for v in robot_pose)
         cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 # No module-level import of pybullet (via turtlebot_sim.world): building the `st2orl` parser must
 # stay cheap for every other command. DeployConfig validates --perception and --speed-mode.
-from policy.cli_args import add_world_args, check_count, make_run_policy, scenario_config
+from policy.cli_args import add_world_args, check_count, count, make_run_policy, scenario_config
 from policy.crowd.config import SEED_CAPACITY
 from policy.errors import UserError
 
@@ -35,7 +35,7 @@ def _import_pybullet_quietly():
 
 def _add_deploy_args(p):
     add_world_args(p)
-    p.add_argument("--episodes", type=int, default=500, help="test cases 0..N-1")
+    p.add_argument("--episodes", type=count, default=500, help="test cases 0..N-1")
     p.add_argument("--json", help="write the metrics here")
     p.add_argument("--speed-mode", default="similarity",
                    help="similarity (default): crowd slowed by k = 0.26 / v_pref; real: 1 m/s humans")

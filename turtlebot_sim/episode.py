@@ -71,7 +71,8 @@ def _annotate(frame: np.ndarray, world: BulletWorld, t_model: float, event: str,
 
 
 class VideoObserver:
-    """Adds the frames of each step to a recorder (one at reset, then frames_per_step per step)."""
+    """Adds the frames of each step to a recorder (one at reset, then frames_per_step per step).
+    One recorder films one world (deploy runs N = 1)."""
 
     def __init__(self, recorder: VideoRecorder):
         self.recorder, self.seconds = recorder, 0.0
@@ -87,6 +88,8 @@ class VideoObserver:
         for j, (t_model, frame, pose) in enumerate(world.frames):
             event = res.event if j == len(world.frames) - 1 else RUNNING
             self._add(world, frame, t_model, event, self.d_so_far, pose)
+        if res.done:
+            world.capture = False
 
     def _add(self, world, frame, t_model, event, d_min, pose):
         t0 = time.perf_counter()

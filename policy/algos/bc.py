@@ -1,7 +1,7 @@
 """Behaviour cloning: the Gaussian policy's maximum likelihood on the dataset's actions."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import torch
 
@@ -35,6 +35,3 @@ class BC:
     def load_state_dict(self, d: dict) -> None:
         self.actor.load_state_dict(d["actor"])
         self.opt.load_state_dict(d["opt"])
-
-    def config(self) -> dict:
-        return asdict(self.cfg)

@@ -10,7 +10,7 @@ ST2-ORL and the IQL baseline differ only in their encoders (`encoder`).
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import torch
 
@@ -85,6 +85,3 @@ class IQL:
     def load_state_dict(self, d: dict) -> None:
         for name, state in d.items():
             getattr(self, name).load_state_dict(state)
-
-    def config(self) -> dict:
-        return asdict(self.cfg)

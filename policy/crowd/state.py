@@ -91,19 +91,20 @@ def to_goal_frame(vxy: np.ndarray, robot: np.ndarray) -> np.ndarray:
     The observation is rotated into this frame, so a policy that acts from it must act in it too:
     a world-frame action is not a function of the observation.
     """
-    c, s = _goal_axes(robot)
+    c, s = goal_axes(robot)
     vx, vy = vxy[..., 0], vxy[..., 1]
     return np.stack([vx * c + vy * s, vy * c - vx * s], axis=-1)
 
 
 def from_goal_frame(uv: np.ndarray, robot: np.ndarray) -> np.ndarray:
     """The inverse of `to_goal_frame`."""
-    c, s = _goal_axes(robot)
+    c, s = goal_axes(robot)
     u, v = uv[..., 0], uv[..., 1]
     return np.stack([u * c - v * s, u * s + v * c], axis=-1)
 
 
-def _goal_axes(robot: np.ndarray):
+def goal_axes(robot: np.ndarray):
+    """cos and sin of the goal direction of each (..., 9) robot state: `joint_state`'s rotation."""
     robot = np.asarray(robot, float)
     rot = np.arctan2(robot[..., 6] - robot[..., 1], robot[..., 5] - robot[..., 0])
     return np.cos(rot), np.sin(rot)
