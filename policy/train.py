@@ -118,7 +118,8 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
     env = CrowdConfig.from_dict(ds.env_config)
     keep_freed_memory()  # ST2 steps allocate MiB-sized buffers: 15-20% faster when glibc keeps them
     digest = file_digest(dataset)
-    run = {"train": asdict(cfg), "dataset_sha256": digest}
+    # What a resumed run must share; --updates may grow, so a flattening curve can be extended.
+    run = {"train": {k: v for k, v in asdict(cfg).items() if k != "updates"}, "dataset_sha256": digest}
     torch.manual_seed(cfg.seed)
     learner = make_learner(cfg, env.human_num)
     for name in ("actor", "q", "q_target", "v"):  # before any optimiser state is loaded onto them
@@ -135,14 +136,18 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
         if not isinstance(saved, dict) or saved.get("resume_version") != RESUME_VERSION:
             raise UserError(f"--resume: {resume_file} is not a resume file of this st2orl version; "
                             "--force starts over")
-        if saved.get("run") != run:
-            what = "dataset" if saved["run"].get("dataset_sha256") != digest else "training config"
+        theirs = saved.get("run", {})
+        theirs = {**theirs, "train": {k: v for k, v in theirs.get("train", {}).items() if k != "updates"}}
+        if theirs != run:
+            what = "dataset" if theirs.get("dataset_sha256") != digest else "training config"
             raise UserError(f"--resume: {resume_file} was made with another {what}; pass the same "
-                            "--algo/--updates/--seed/dataset, or --force to start over")
+                            "--algo/--seed/--frames/dataset (--updates may grow), or --force to start over")
         learner.load_state_dict(saved["learner"])
         rng.bit_generator.state = saved["rng"]
         torch.set_rng_state(saved["torch_rng"])
         update, best = saved["update"], saved["best"]
+        if update > cfg.updates:
+            raise UserError(f"--resume: {resume_file} is at update {update}, past --updates {cfg.updates}")
         if log_file.exists():  # drop lines logged after the checkpoint: they will be logged again
             log_lines = [ln for ln in log_file.read_text().splitlines() if json.loads(ln)["update"] <= update]
     spec = ObsSpec(**cfg.obs)

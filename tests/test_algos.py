@@ -131,5 +131,9 @@ def test_train_refuses_other_scenario_nan_and_changed_config(tiny, tmp_path, cap
     assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b")]) == 2
     assert "not empty" in capsys.readouterr().err
     assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b"),
-                 "--updates", "5", "--resume"]) == 2
+                 "--updates", "2", "--seed", "1", "--resume"]) == 2
     assert "another training config" in capsys.readouterr().err
+    # A flattening run can be extended: more updates on resume.
+    assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b"),
+                 "--updates", "4", "--eval-every", "2", "--resume"]) == 0
+    assert torch.load(tmp_path / "b" / "resume.pt", weights_only=True)["update"] == 4
