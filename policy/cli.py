@@ -168,7 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="st2orl: IQL + ST2 encoders; iql: IQL + MLP on the current frame; bc: ST2 behaviour cloning")
     p.add_argument("--dataset", required=True, help="FILE.h5 from `st2orl collect`")
     p.add_argument("--out", required=True, help="run folder: log.jsonl, policy.pt (best on validation), resume.pt")
-    p.add_argument("--updates", type=count, default=60_000, help="gradient updates (batch 128)")
+    p.add_argument("--updates", type=count, default=20_000, help="gradient updates (batch 128); "
+                   "ST2-ORL's validation success flattens by then")
     p.add_argument("--seed", type=int, default=0, help="network initialisation and batch sampling")
     p.add_argument("--eval-every", type=count, default=5_000, help="updates between validation runs (100 cases)")
     p.add_argument("--frames", type=int, choices=(1, 2, 3), help="frames of the stack the policy sees "

@@ -34,7 +34,7 @@ RESUME_VERSION = 1
 @dataclass
 class TrainConfig:
     algo: str = "st2orl"
-    updates: int = 60_000
+    updates: int = 20_000
     seed: int = 0
     eval_every: int = 5_000
     eval_cases: int = 100          # validation cases 0..N-1 (seeds 0-99)
