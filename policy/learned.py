@@ -43,4 +43,8 @@ class LearnedPolicy(Policy):
         with torch.inference_mode():
             x = self.inputs(obs, self._robot_hist)
             uv = self.actor.act(x, robot_part(x)).cpu().numpy().astype(float)
-        return from_goal_frame(uv, state.robot)
+        return self.to_world(uv, state.robot)
+
+    def to_world(self, action: np.ndarray, robot: np.ndarray) -> np.ndarray:
+        """The network's action is in the goal frame (scripts/ablate.py overrides this)."""
+        return from_goal_frame(action, robot)

@@ -77,9 +77,8 @@ def main():
         if sched:
             sched.step()
         if u % args.eval_every == 0:
-            pol = LearnedPolicy(actor, spec, mean, scale, name=args.name)
-            if args.world_frame:
-                pol.act = _world_act(pol)
+            cls = WorldFramePolicy if args.world_frame else LearnedPolicy
+            pol = cls(actor, spec, mean, scale, name=args.name)
             m = evaluate(pol, cfg, 100, phase="val", progress=False)
             actor.train()
             row = {"update": u, "loss": loss.item(), "val_success": m["success_rate"],
@@ -89,15 +88,11 @@ def main():
             log.flush()
 
 
-def _world_act(pol):
-    def act(state, obs):
-        robot = np.asarray(state.robot, np.float32)
-        from policy.crowd.state import FRAMES
-        pol._robot_hist = (np.repeat(robot[:, None], FRAMES, axis=1) if pol._robot_hist is None else
-                           np.concatenate([pol._robot_hist[:, 1:], robot[:, None]], axis=1))
-        with torch.inference_mode():
-            return pol.actor.act(pol.inputs(obs, pol._robot_hist)).numpy().astype(float)
-    return act
+class WorldFramePolicy(LearnedPolicy):
+    """The world-frame ablation: the network's output is used as it is."""
+
+    def to_world(self, action, robot):
+        return action
 
 
 if __name__ == "__main__":
