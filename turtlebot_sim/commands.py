@@ -73,7 +73,7 @@ def _setup(args):
 def _deploy_line(d: dict) -> str:
     rmse = ("-" if d["tracker_rmse_pos_m"] is None
             else f"{d['tracker_rmse_pos_m']:.3f} m / {d['tracker_rmse_vel_mps']:.3f} m/s")
-    split = ", ".join(f"{name} {frac:.0%}" for name, frac in d["time_split"].items() if frac and frac >= 0.005)
+    split = ", ".join(f"{name} {frac:.0%}" for name, frac in d["time_split"].items() if (frac or 0) >= 0.005)
     return (f"pybullet+{d['perception']} ({d['speed_mode']}, k={d['k']:.4f}): path {d['path_length_all_m']:.2f} m, "
             f"tracker RMSE {rmse}, {d['real_time_factor']:.1f}x real time ({split})")
 
