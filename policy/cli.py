@@ -9,7 +9,7 @@ import os
 import sys
 
 from policy.cli_args import add_world_args, check_count, count, make_run_policy, scenario_config
-from policy.crowd.config import SCENARIOS, CrowdConfig, SEED_CAPACITY
+from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.errors import UserError
 
 
@@ -57,9 +57,9 @@ def cmd_render(args):
         check_writable(args.video)
     cfg = scenario_config(args)
     policies = [make_run_policy(args, cfg, spec)[0] for spec in args.policy]  # all checked before any rollout
-    panels = []
+    world, panels = CrowdWorld(cfg), []
     for policy in policies:
-        ep = run_episode(CrowdWorld(cfg), policy, args.case, record=True)
+        ep = run_episode(world, policy, args.case, record=True)
         panels.append((ep, f"{policy.name}: {ep.event} at {ep.steps * cfg.dt:.2f} s"))
         print(f"{policy.name}: {ep.event} in {ep.steps * cfg.dt:.2f} s")
     title = f"{cfg.scenario} | test case {args.case}"
@@ -100,10 +100,7 @@ def cmd_train(args):
         raise UserError(f"--{next(iter(learner)).replace('_', '-')}: an IQL setting; --algo bc has none")
     cfg = TrainConfig(algo=args.algo, updates=args.updates, seed=args.seed, eval_every=args.eval_every,
                       obs=obs.to_dict(), learner=learner)
-    try:
-        path = train(cfg, args.dataset, args.out, resume=args.resume, force=args.force, device=args.device)
-    except KeyboardInterrupt as e:
-        raise KeyboardInterrupt(str(e)) from None
+    path = train(cfg, args.dataset, args.out, resume=args.resume, force=args.force, device=args.device)
     print(f"best validation checkpoint -> {path}")
 
 

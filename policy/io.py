@@ -9,7 +9,6 @@ from pathlib import Path
 
 from policy.errors import UserError
 
-
 USER_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EROFS, errno.ENOENT}
 
 

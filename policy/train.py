@@ -121,10 +121,7 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
     # What a resumed run must share; --updates may grow, so a flattening curve can be extended.
     run = {"train": {k: v for k, v in asdict(cfg).items() if k != "updates"}, "dataset_sha256": digest}
     torch.manual_seed(cfg.seed)
-    learner = make_learner(cfg, env.human_num)
-    for name in ("actor", "q", "q_target", "v"):  # before any optimiser state is loaded onto them
-        if hasattr(learner, name):
-            getattr(learner, name).to(device)
+    learner = make_learner(cfg, env.human_num).to(device)  # before any optimiser state is loaded
     rng = np.random.default_rng(cfg.seed)
     update, best, log_lines = 0, -1.0, []
     if resume:

@@ -15,17 +15,14 @@ from policy.crowd.state import to_goal_frame
 from policy.data.dataset import load_dataset
 from policy.features import ObsSpec, dataset_robot_history, norm_stats, select
 from policy.learned import LearnedPolicy
+from policy.nets import mlp
 from policy.rollout import evaluate
 
 
 class MLPActor(nn.Module):
     def __init__(self, in_dim, hidden=256, layers=2):
         super().__init__()
-        mods, d = [], in_dim
-        for _ in range(layers):
-            mods += [nn.Linear(d, hidden), nn.ReLU()]
-            d = hidden
-        self.body = nn.Sequential(*mods, nn.Linear(d, 2))
+        self.body = mlp([in_dim, *[hidden] * layers, 2])
 
     def act(self, x, r=None):
         return self.body(x.flatten(1))

@@ -101,7 +101,6 @@ def run_episode(world: BulletWorld, policy: Policy, case: int, phase: str = "tes
                 recorder: VideoRecorder | None = None) -> tuple[Episode, DeployStats]:
     """One case through the common runner; frames are rendered only when a recorder is given."""
     t_start = time.perf_counter()
-    world.capture = False
     video = [VideoObserver(recorder)] if recorder is not None else []
     ep = run_episodes([world], policy, [case_seed(phase, case)], [case], observers=video)[0]
     timers = dict(world.timers)

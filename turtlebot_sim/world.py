@@ -102,10 +102,10 @@ class DeployConfig:
     def __post_init__(self):
         if self.perception not in PERCEPTIONS:
             raise UserError(f"DeployConfig.perception: unknown {self.perception!r}; "
-                             f"choose one of {', '.join(PERCEPTIONS)}")
+                            f"choose one of {', '.join(PERCEPTIONS)}")
         if self.speed_mode not in SPEED_MODES:
             raise UserError(f"DeployConfig.speed_mode: unknown {self.speed_mode!r}; "
-                             f"choose one of {', '.join(SPEED_MODES)}")
+                            f"choose one of {', '.join(SPEED_MODES)}")
         for name in ("physics_hz", "adapter_steps", "frames_per_step"):
             if not _positive_int(getattr(self, name)):
                 raise UserError(f"DeployConfig.{name} must be an int >= 1, got {getattr(self, name)!r}")
@@ -142,10 +142,10 @@ def control_timing(dt: float, v_pref: float, max_speed: float, speed_mode: str, 
         n = round(exact)
         if abs(exact - n) > 1e-9 or n < 1:
             raise UserError(f"CrowdConfig.dt ({dt} s) must be a whole number of physics steps at "
-                             f"DeployConfig.physics_hz={physics_hz} in real speed mode")
+                            f"DeployConfig.physics_hz={physics_hz} in real speed mode")
         if control_steps is not None and control_steps != n:
             raise UserError(f"DeployConfig.control_steps must be {n} (dt * physics_hz) in real speed mode, "
-                             f"got {control_steps}")
+                            f"got {control_steps}")
         return n, 1.0
     if speed_mode != "similarity":
         raise UserError(f"speed_mode: unknown {speed_mode!r}; choose one of {', '.join(SPEED_MODES)}")
@@ -156,7 +156,7 @@ def control_timing(dt: float, v_pref: float, max_speed: float, speed_mode: str, 
         n = int(control_steps)
         if exact / n > k_max + 1e-12:
             raise UserError(f"DeployConfig.control_steps={n} makes k = {exact / n:.4f} > robot max speed / "
-                             f"v_pref = {k_max:.4f}; use at least {math.ceil(exact / k_max - 1e-9)}")
+                            f"v_pref = {k_max:.4f}; use at least {math.ceil(exact / k_max - 1e-9)}")
     return n, exact / n
 
 
@@ -177,7 +177,7 @@ class BulletWorld:
             # The tracker runs in model time: positions are geometry-identical to training, so its
             # velocity estimates come out in model units without rescaling.
             raise UserError(f"DeployConfig.tracker.dt ({deploy.tracker.dt}) must equal CrowdConfig.dt "
-                             f"({cfg.dt}): the tracker runs once per model step")
+                            f"({cfg.dt}): the tracker runs once per model step")
         self.urdf = bodies.check_urdf(bodies.WAFFLE_URDF if deploy.urdf_path is None else deploy.urdf_path)
         self.model = CrowdWorld(cfg)  # the 2D world: its reset spawns the crowd; its Crowd steps it
         self.crowd = self.model.crowd

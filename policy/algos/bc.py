@@ -29,6 +29,10 @@ class BC:
         self.opt.step()
         return {"actor_loss": loss.item()}
 
+    def to(self, device: str) -> "BC":
+        self.actor.to(device)
+        return self
+
     def state_dict(self) -> dict:
         return {"actor": self.actor.state_dict(), "opt": self.opt.state_dict()}
 

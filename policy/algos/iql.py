@@ -78,6 +78,11 @@ class IQL:
         return {"v_loss": v_loss.item(), "q_loss": q_loss.item(), "actor_loss": actor_loss.item(),
                 "adv_mean": adv.mean().item(), "weight_clipped": (weight >= cfg.exp_clip).float().mean().item()}
 
+    def to(self, device: str) -> "IQL":
+        for net in (self.actor, self.q, self.q_target, self.v):
+            net.to(device)
+        return self
+
     def state_dict(self) -> dict:
         return {name: getattr(self, name).state_dict()
                 for name in ("actor", "q", "q_target", "v", "actor_opt", "q_opt", "v_opt")}

@@ -176,16 +176,16 @@ def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int
         shutil.rmtree(folder, ignore_errors=True)  # OUT itself is replaced only when the new one is whole
     elif out.exists() and not folder.exists():
         raise UserError(f"{out} exists; pass --force to overwrite it" +
-                         (" (--resume found nothing left to do)" if resume else ""))
+                        (" (--resume found nothing left to do)" if resume else ""))
     elif folder.exists() and not resume:
         raise UserError(f"{folder} holds an interrupted collection; pass --resume to continue it "
-                         "or --force to start over")
+                        "or --force to start over")
     if folder.exists():
         old = json.loads((folder / "manifest.json").read_text()) if (folder / "manifest.json").exists() else {}
         if old != manifest:
             diff = sorted(k for k in manifest if old.get(k) != manifest[k])
             raise UserError(f"{folder} was collected with other settings ({', '.join(diff)}); "
-                             "pass the same ones to --resume, or --force to start over")
+                            "pass the same ones to --resume, or --force to start over")
     folder.mkdir(exist_ok=True)
     atomic_write(folder / "manifest.json", lambda tmp: tmp.write_text(json.dumps(manifest)))
     for stale in [*folder.glob(".*.tmp"), *out.parent.glob(f".{out.name}.*.tmp")]:
@@ -213,7 +213,7 @@ def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, 
     for first, part in _read_parts(folder):  # resume: what the parts already hold
         if first != episodes_done:
             raise UserError(f"{part}: parts are not contiguous (expected episode {episodes_done}); "
-                             "pass --force to start over")
+                            "pass --force to start over")
         publish(first, _load_part(part))
 
     bar = tqdm(total=transitions, initial=min(writer.n, transitions), unit="tr", unit_scale=True,
@@ -227,14 +227,15 @@ def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, 
         nonlocal next_ep
         args = (cfg, seed, list(range(next_ep, next_ep + batch)), noise_std, safety_space)
         next_ep += batch
-        return pool.apply_async(collect_episodes, args) if pool else _Done(collect_episodes(*args))
+        return pool.apply_async(collect_episodes, args) if pool else collect_episodes(*args)
 
     try:
         steps, pending = writer.n, []
         while steps < transitions:
             while len(inflight) < (IN_FLIGHT_PER_WORKER * workers if pool else 1):
                 inflight.append(submit())
-            for ep in inflight.popleft().get():
+            done = inflight.popleft()
+            for ep in (done.get() if pool else done):
                 pending.append(ep)
                 n = len(ep["rewards"])
                 bar.update(min(n, transitions - steps))
@@ -251,13 +252,3 @@ def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, 
         bar.close()
     attrs["episodes"] = episodes_done
     writer.close(attrs)
-
-
-class _Done:
-    """A finished result with AsyncResult's `get`, for the single-process path."""
-
-    def __init__(self, value):
-        self.value = value
-
-    def get(self):
-        return self.value

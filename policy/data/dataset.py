@@ -24,8 +24,8 @@ import h5py
 import numpy as np
 
 from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT
-from policy.errors import UserError
 from policy.crowd.state import FRAMES, JOINT_DIM
+from policy.errors import UserError
 
 SCHEMA_VERSION = 1
 EVENT_CODES = {RUNNING: 0, SUCCESS: 1, COLLISION: 2, TIMEOUT: 3}
