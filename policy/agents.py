@@ -4,7 +4,8 @@ A policy acts for N episodes at once. `act(state, obs)` gets the world-frame `Cr
 running episodes with a leading batch dimension (robot (N, 9), humans (N, H, 5)) and, if it
 `uses_obs`, their (N, 3, H, 13) feature stack; it returns (N, 2) world-frame (vx, vy). `reset(n)`
 starts n episodes; `keep(mask)` drops the rows whose episodes ended (a recurrent policy drops
-their hidden state). Reaction methods (ORCA) read the state, learned ones the stack.
+their hidden state). Reaction methods (ORCA) and value lookaheads read the state, offline-learned
+actors the stack.
 """
 from __future__ import annotations
 
@@ -28,6 +29,9 @@ class Policy:
 
     def reset(self, n: int) -> None:
         pass
+
+    def attach(self, worlds) -> None:
+        """The runner passes the worlds of the rows (a query_env lookahead reads their crowds)."""
 
     def keep(self, mask: np.ndarray) -> None:
         pass
@@ -85,7 +89,7 @@ class NoisyPolicy(Policy):
 
 
 SHIPPED_DIR = Path(__file__).with_name("checkpoints")
-LEARNED = ("st2orl", "iql", "bc")  # shipped names; each resolves to checkpoints/NAME_SCENARIO.pt
+LEARNED = ("st2orl", "iql", "bc", "cadrl", "lstm_rl", "sarl")  # shipped: checkpoints/NAME_SCENARIO.pt
 
 
 def policy_scenario(spec: str) -> str | None:
@@ -97,9 +101,11 @@ def policy_scenario(spec: str) -> str | None:
     return read_checkpoint(spec)["env_config"]["scenario"]
 
 
-def make_policy(spec: str, cfg: CrowdConfig, safety_space: float = 0.2, device: str = "cpu") -> Policy:
+def make_policy(spec: str, cfg: CrowdConfig, safety_space: float = 0.2, device: str = "cpu",
+                lookahead: str = "cv") -> Policy:
     """`orca`, a shipped name (policy/checkpoints/NAME_SCENARIO.pt) or a checkpoint path, checked
-    against the world it will act in."""
+    against the world it will act in. `lookahead` is how a value network (CADRL, LSTM-RL, SARL)
+    predicts the humans."""
     if spec == "orca":
         return OrcaPolicy(cfg, safety_space)
     from policy.checkpoint import load_policy
@@ -115,4 +121,4 @@ def make_policy(spec: str, cfg: CrowdConfig, safety_space: float = 0.2, device: 
     else:
         raise UserError(f"--policy: unknown {spec!r}; give orca, one of {', '.join(LEARNED)}, "
                         "or a checkpoint path (.pt)")
-    return load_policy(path, cfg, device)
+    return load_policy(path, cfg, device, lookahead)

@@ -5,7 +5,7 @@ A checkpoint holds what acting needs and what a reader needs to trust it:
     schema_version, algo, network {"class", "kwargs", "state_dict"}, obs_spec (ObsSpec dict plus
     frames/H/13 and the feature version), norm {"mean", "scale"}, env_config (CrowdConfig dict),
     train_transitions (for Efficiency), dataset {"attrs", "sha256"} when trained offline,
-    package_version, command
+    value_rl (the trainer's config) when trained online, package_version, command
 
 Optimiser state and RNG states live in the trainer's separate resume file. Loading rebuilds the
 acting network from `policy.nets` by class name; no trainer is imported and no code is run.
@@ -41,16 +41,20 @@ def file_digest(path) -> str:
     return h.hexdigest()
 
 
-def save_checkpoint(path, *, algo: str, actor: torch.nn.Module, spec: ObsSpec, mean: np.ndarray, scale: np.ndarray, cfg: CrowdConfig,
-                    train_transitions: int | None, dataset: dict | None = None, extra: dict | None = None) -> Path:
+def save_checkpoint(path, *, algo: str, actor: torch.nn.Module, cfg: CrowdConfig, train_transitions: int | None,
+                    spec: ObsSpec | None = None, mean: np.ndarray | None = None, scale: np.ndarray | None = None,
+                    dataset: dict | None = None, extra: dict | None = None) -> Path:
+    """`spec`, `mean` and `scale` describe an actor's inputs; a value network reads raw joint rows
+    (spec None: obs_spec keeps only the shape, norm is None)."""
     ckpt = {
         "schema_version": SCHEMA_VERSION,
         "algo": algo,
         "network": {**nets.spec(actor),
                     "state_dict": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()}},
-        "obs_spec": {**spec.to_dict(), "stack": FRAMES, "human_num": cfg.human_num, "joint_dim": JOINT_DIM,
-                     "feature_version": FEATURE_VERSION},
-        "norm": {"mean": torch.as_tensor(mean).clone(), "scale": torch.as_tensor(scale).clone()},
+        "obs_spec": {**(spec.to_dict() if spec else {}), "stack": FRAMES if spec else 1, "human_num": cfg.human_num,
+                     "joint_dim": JOINT_DIM, "feature_version": FEATURE_VERSION},
+        "norm": None if spec is None else {"mean": torch.as_tensor(mean).clone(),
+                                           "scale": torch.as_tensor(scale).clone()},
         "env_config": cfg.to_dict(),
         "train_transitions": None if train_transitions is None else int(train_transitions),
         "dataset": dataset,
@@ -96,17 +100,25 @@ def check_matches(ckpt: dict, cfg: CrowdConfig, path) -> None:
                             f"{getattr(cfg, name)!r}; pick the matching --scenario or checkpoint")
 
 
-def load_policy(path, cfg: CrowdConfig, device: str = "cpu"):
+ACTING = ("GaussianPolicy", *(c.__name__ for c in nets.VALUE_NETS.values()))
+
+
+def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "cv"):
+    """The checkpoint's policy: an actor (offline methods) or a value lookahead (CADRL, LSTM-RL, SARL)."""
     from policy.learned import LearnedPolicy
+    from policy.lookahead import ValuePolicy
 
     ckpt = read_checkpoint(path)
     check_matches(ckpt, cfg, path)
     net = ckpt["network"]
-    if net.get("class") != "GaussianPolicy":
-        raise UserError(f"{path}: holds a {net.get('class')!r}, not an acting network (GaussianPolicy)")
+    if net.get("class") not in ACTING:
+        raise UserError(f"{path}: holds a {net.get('class')!r}, not an acting network ({', '.join(ACTING)})")
     try:
         actor = nets.build(net)
         actor.load_state_dict(net["state_dict"])
+        if net["class"] != "GaussianPolicy":
+            return ValuePolicy(actor, cfg, lookahead, name=ckpt["algo"], train_transitions=ckpt["train_transitions"],
+                               gamma=ckpt["value_rl"]["gamma"])
         spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
         mean, scale = ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy()
         if mean.shape != (JOINT_DIM,) or scale.shape != (JOINT_DIM,):

@@ -12,10 +12,21 @@ from policy.cli_args import add_world_args, check_count, count, make_run_policy,
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.errors import UserError
 
+OFFLINE, ONLINE = ("st2orl", "iql", "bc"), ("cadrl", "lstm_rl", "sarl")
+
+
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a flag's default unless it has none (None, False) or its help already says it."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False) or "default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
 
 class _Parser(argparse.ArgumentParser):
     def __init__(self, *args, **kwargs):
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)  # --help shows defaults
+        kwargs.setdefault("formatter_class", _Help)  # --help shows defaults
         super().__init__(*args, **kwargs)
 
     def error(self, message):  # one line instead of argparse's usage block
@@ -60,13 +71,16 @@ def cmd_render(args):
     world, panels = CrowdWorld(cfg), []
     for policy in policies:
         ep = run_episode(world, policy, args.case, record=True)
-        panels.append((ep, f"{policy.name}: {ep.event} at {ep.steps * cfg.dt:.2f} s"))
+        attention = policy.attention(ep.robot_states, ep.human_states) if hasattr(policy, "attention") else None
+        panels.append((ep, f"{policy.name}: {ep.event} at {ep.steps * cfg.dt:.2f} s"
+                       + (" (labels: attention)" if attention is not None else ""), attention))
         print(f"{policy.name}: {ep.event} in {ep.steps * cfg.dt:.2f} s")
     title = f"{cfg.scenario} | test case {args.case}"
     plot_trajectories(panels, cfg, args.out, title)
     print(f"figure -> {args.out}")
     if args.video:
-        frames = animation_frames(ep, cfg, f"{policies[0].name} | {title} | {panels[0][1]}")
+        frames = animation_frames(ep, cfg, f"{policies[0].name} | {title} | {panels[0][1]}",
+                                  attention=panels[0][2])
         first = next(frames)
         with VideoRecorder(args.video, fps=1 / cfg.dt * args.speed, size=first.shape[1::-1],
                            h264=args.h264) as rec:
@@ -89,18 +103,53 @@ def cmd_collect(args):
 
 
 def cmd_train(args):
+    if args.algo in ONLINE:
+        return _train_online(args)
     from policy.features import ObsSpec
     from policy.train import TrainConfig, train
 
+    if args.dataset is None:
+        raise UserError(f"--algo {args.algo} learns offline: give --dataset FILE.h5 (from `st2orl collect`)")
+    online_only = [f for f, v in (("--episodes", args.episodes), ("--il-episodes", args.il_episodes),
+                                  ("--train-batches", args.train_batches), ("--lookahead", args.lookahead),
+                                  ("--scenario", args.scenario)) if v is not None]
+    if online_only:
+        raise UserError(f"{online_only[0]}: a setting of the online methods ({', '.join(ONLINE)}); "
+                        f"--algo {args.algo} takes its scenario from --dataset")
     frames = args.frames or (1 if args.algo == "iql" else 3)  # the IQL baseline reads the current frame
     obs = ObsSpec(frames=frames, robot_velocity=args.robot_velocity, ego_history=not args.raw_history)
     learner = {k: v for k, v in (("beta", args.beta), ("tau", args.tau), ("gamma", args.gamma),
                                  ("exp_clip", args.exp_clip)) if v is not None}
     if learner and args.algo == "bc":
         raise UserError(f"--{next(iter(learner)).replace('_', '-')}: an IQL setting; --algo bc has none")
-    cfg = TrainConfig(algo=args.algo, updates=args.updates, seed=args.seed, eval_every=args.eval_every,
-                      obs=obs.to_dict(), learner=learner)
+    cfg = TrainConfig(algo=args.algo, updates=args.updates or 20_000, seed=args.seed,
+                      eval_every=args.eval_every or 5_000, obs=obs.to_dict(), learner=learner)
     path = train(cfg, args.dataset, args.out, resume=args.resume, force=args.force, device=args.device)
+    print(f"best validation checkpoint -> {path}")
+
+
+def _train_online(args):
+    import torch
+
+    from policy.algos.value_rl import ValueRLConfig, train_value
+
+    offline_only = [f for f, v in (("--dataset", args.dataset), ("--updates", args.updates),
+                                   ("--frames", args.frames), ("--beta", args.beta), ("--tau", args.tau),
+                                   ("--exp-clip", args.exp_clip)) if v is not None]
+    offline_only += [f for f, v in (("--robot-velocity", args.robot_velocity),
+                                    ("--raw-history", args.raw_history)) if v]
+    if offline_only:
+        raise UserError(f"{offline_only[0]}: a setting of the offline methods; --algo {args.algo} "
+                        "collects its own experience (give --scenario)")
+    if args.device != "cpu":
+        raise UserError(f"--device {args.device}: the value-network methods train on cpu")
+    given = {k: v for k, v in (("rl_episodes", args.episodes), ("il_episodes", args.il_episodes),
+                               ("train_batches", args.train_batches), ("eval_every", args.eval_every),
+                               ("lookahead", args.lookahead), ("gamma", args.gamma)) if v is not None}
+    cfg = ValueRLConfig(algo=args.algo, seed=args.seed, **given)
+    torch.set_num_threads(1)  # small batches: a second thread costs more in sync than it gives
+    env = CrowdConfig(scenario=args.scenario or "simple")
+    path = train_value(cfg, env, args.out, resume=args.resume, force=args.force)
     print(f"best validation checkpoint -> {path}")
 
 
@@ -160,29 +209,42 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--force", action="store_true", help="overwrite FILE and any interrupted collection")
     p.set_defaults(func=cmd_collect)
 
-    p = sub.add_parser("train", help="offline training (ST2-ORL, IQL or BC) on a dataset, selected on validation cases")
-    p.add_argument("--algo", choices=("st2orl", "iql", "bc"), default="st2orl",
-                   help="st2orl: IQL + ST2 encoders; iql: IQL + MLP on the current frame; bc: ST2 behaviour cloning")
-    p.add_argument("--dataset", required=True, help="FILE.h5 from `st2orl collect`")
+    p = sub.add_parser("train", help="train ST2-ORL, IQL or BC offline on a dataset, or CADRL, LSTM-RL or SARL "
+                       "online in the 2D world; selected on validation cases")
+    p.add_argument("--algo", choices=(*OFFLINE, *ONLINE), default="st2orl",
+                   help="offline: st2orl (IQL + ST2 encoders), iql (IQL + MLP on the current frame), bc (ST2 "
+                        "behaviour cloning); online (CrowdNav's value-network RL): cadrl, lstm_rl, sarl")
     p.add_argument("--out", required=True, help="run folder: log.jsonl, policy.pt (best on validation), resume.pt")
-    p.add_argument("--updates", type=count, default=20_000, help="gradient updates (batch 128); "
-                   "ST2-ORL's validation success flattens by then")
-    p.add_argument("--seed", type=int, default=0, help="network initialisation and batch sampling")
-    p.add_argument("--eval-every", type=count, default=5_000, help="updates between validation runs (100 cases)")
-    p.add_argument("--frames", type=int, choices=(1, 2, 3), help="frames of the stack the policy sees "
-                   "(default: 3, and 1 for iql)")
-    p.add_argument("--robot-velocity", action="store_true", help="let the policy see the robot's own velocity "
-                   "(it then copies its previous action; see docs/learning_notes.md)")
-    p.add_argument("--raw-history", action="store_true", help="past frames relative to the past robot "
-                   "positions (the paper's stack) instead of the current one")
-    p.add_argument("--beta", type=float, help="IQL inverse temperature (default: the paper's 100)")
-    p.add_argument("--tau", type=float, help="IQL expectile (default: the paper's 0.8)")
-    p.add_argument("--gamma", type=float, help="discount per 0.25 s step (default 0.9 ** 0.25 = 0.974)")
-    p.add_argument("--exp-clip", type=float, help="clip of exp(beta * advantage) (default 100, as CORL)")
-    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
+    p.add_argument("--seed", type=int, default=0, help="network initialisation and sampling")
+    p.add_argument("--eval-every", type=count, help="between validation runs (100 cases): updates offline "
+                   "(default 5000), RL episodes online (default 1000)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     g.add_argument("--force", action="store_true", help="start over in a non-empty --out")
+    g = p.add_argument_group("offline methods")
+    g.add_argument("--dataset", help="FILE.h5 from `st2orl collect`")
+    g.add_argument("--updates", type=count, help="gradient updates (batch 128; default 20000, where ST2-ORL's "
+                   "validation success flattens)")
+    g.add_argument("--frames", type=int, choices=(1, 2, 3), help="frames of the stack the policy sees "
+                   "(default: 3, and 1 for iql)")
+    g.add_argument("--robot-velocity", action="store_true", help="let the policy see the robot's own velocity "
+                   "(it then copies its previous action; see docs/learning_notes.md)")
+    g.add_argument("--raw-history", action="store_true", help="past frames relative to the past robot "
+                   "positions (the paper's stack) instead of the current one")
+    g.add_argument("--beta", type=float, help="IQL inverse temperature (default: the paper's 100)")
+    g.add_argument("--tau", type=float, help="IQL expectile (default: the paper's 0.8)")
+    g.add_argument("--gamma", type=float, help="discount: per 0.25 s step offline (default 0.9 ** 0.25 = 0.974), "
+                   "per second online (default 0.9, CrowdNav's)")
+    g.add_argument("--exp-clip", type=float, help="clip of exp(beta * advantage) (default 100, as CORL)")
+    g.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
+    g = p.add_argument_group("online methods (CrowdNav's schedule by default)")
+    g.add_argument("--scenario", choices=sorted(SCENARIOS), help="the 2D world to train in (default simple)")
+    g.add_argument("--episodes", type=count, help="RL episodes after imitation (default 10000)")
+    g.add_argument("--il-episodes", type=count, help="ORCA demonstration episodes (default 3000)")
+    g.add_argument("--train-batches", type=count, help="value updates (batch 100) after each RL episode "
+                   "(default 100)")
+    g.add_argument("--lookahead", choices=("query_env", "cv"), help="how the lookahead predicts the humans "
+                   "in training: the world's true next step (default, CrowdNav's) or constant velocity")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("stats", help="Table 1 row of a dataset beside the paper's")

@@ -18,10 +18,18 @@ def count(text: str) -> int:
     return int(value)
 
 
-def add_world_args(p, several: bool = False) -> None:
+def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
+    """`query_env`: the world can answer a value lookahead's query for the crowd's next step (2D only)."""
+    from policy.agents import LEARNED
+
     p.add_argument("--policy", default=["orca"] if several else "orca", nargs="+" if several else None,
-                   help="orca, a shipped learned policy (st2orl, iql, bc) or a checkpoint path (.pt)"
+                   help=f"orca, a shipped learned policy ({', '.join(LEARNED)}) or a checkpoint path (.pt)"
                         + ("; several give one panel each" if several else ""))
+    lookaheads = ("query_env", "cv") if query_env else ("cv",)
+    p.add_argument("--lookahead", choices=lookaheads, default=lookaheads[0],
+                   help="cadrl, lstm_rl, sarl: the humans' next step from the world (query_env, CrowdNav's "
+                        "privileged default) or at constant velocity (cv, deployable)" if query_env else
+                        "cadrl, lstm_rl, sarl: humans at constant velocity (the only mode outside the 2D world)")
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
                    help="default: the checkpoint's own scenario, else simple")
     p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
@@ -43,13 +51,15 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
     from policy.agents import make_policy
 
     spec = args.policy if spec is None else spec
-    policy = make_policy(spec, cfg, args.safety_space)
+    policy = make_policy(spec, cfg, args.safety_space, lookahead=args.lookahead)
     if spec != "orca":
         import torch
         # Acting is many small forwards: threads only add sync cost (batch 1: 27 ms with 2 threads on
         # a loaded 2-core machine, 1.5 ms with one).
         torch.set_num_threads(1)
     extra = {"safety_space": args.safety_space} if spec == "orca" else {"checkpoint": spec}
+    if hasattr(policy, "mode"):  # a value lookahead
+        extra["lookahead"] = policy.mode
     return policy, extra
 
 

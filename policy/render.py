@@ -38,8 +38,9 @@ def _axes(cfg: CrowdConfig, title: str, size=7.0):
     return fig, ax
 
 
-def draw_trajectories(ax, ep: Episode, cfg: CrowdConfig, title: str = ""):
-    """Robot in black, each human its own colour, discs with time labels every 4 s."""
+def draw_trajectories(ax, ep: Episode, cfg: CrowdConfig, title: str = "", attention: np.ndarray | None = None):
+    """Robot in black, each human its own colour, discs with time labels every 4 s; `attention`
+    (T + 1, H), SARL's weights, labels each human's disc."""
     _frame(ax, cfg, title)
     robot = np.asarray(ep.robot_xy)
     humans = np.asarray(ep.humans_xy)  # (T + 1, H, 2)
@@ -50,6 +51,8 @@ def draw_trajectories(ax, ep: Episode, cfg: CrowdConfig, title: str = ""):
         ax.plot(humans[:, h, 0], humans[:, h, 1], color=c, lw=1.0, alpha=0.8)
         for k in marks:
             ax.add_patch(plt.Circle(humans[k, h], cfg.radius, fill=False, color=c, lw=1.0))
+            if attention is not None:
+                ax.text(*humans[k, h], f"{attention[k, h]:.2f}", fontsize=6, ha="center", va="center", color=c)
     ax.plot(robot[:, 0], robot[:, 1], color=ROBOT_COLOR, lw=2.0, label="robot")
     for k in marks:
         ax.add_patch(plt.Circle(robot[k], cfg.radius, fill=True, color=ROBOT_COLOR, alpha=0.6))
@@ -59,11 +62,11 @@ def draw_trajectories(ax, ep: Episode, cfg: CrowdConfig, title: str = ""):
     ax.legend(loc="upper right", fontsize=8)
 
 
-def plot_trajectories(panels: list[tuple[Episode, str]], cfg: CrowdConfig, path, title: str = ""):
-    """One panel per (episode, title), side by side, like the paper's Figs. 3-4."""
+def plot_trajectories(panels: list[tuple], cfg: CrowdConfig, path, title: str = ""):
+    """One panel per (episode, title[, attention]), side by side, like the paper's Figs. 3-4."""
     fig, axes = plt.subplots(1, len(panels), figsize=(6.0 * len(panels), 6.0), dpi=100, squeeze=False)
-    for ax, (ep, panel_title) in zip(axes[0], panels):
-        draw_trajectories(ax, ep, cfg, panel_title)
+    for ax, panel in zip(axes[0], panels):
+        draw_trajectories(ax, panel[0], cfg, *panel[1:])
     if title:
         fig.suptitle(title, fontsize=12)
     fmt = Path(path).suffix.lstrip(".")
@@ -71,14 +74,16 @@ def plot_trajectories(panels: list[tuple[Episode, str]], cfg: CrowdConfig, path,
     plt.close(fig)
 
 
-def animation_frames(ep: Episode, cfg: CrowdConfig, title: str = "", size=6.4):
-    """Yields one RGB frame per step: discs for every agent, the robot's path so far, a clock."""
+def animation_frames(ep: Episode, cfg: CrowdConfig, title: str = "", size=6.4, attention: np.ndarray | None = None):
+    """Yields one RGB frame per step: discs for every agent, the robot's path so far, a clock, and
+    SARL's attention weight on each human if given ((T + 1, H))."""
     robot = np.asarray(ep.robot_xy)
     humans = np.asarray(ep.humans_xy)
     fig, ax = _axes(cfg, title, size)
     ax.plot(0, cfg.circle_radius, marker="*", color="red", markersize=14)
     discs = [ax.add_patch(plt.Circle(p, cfg.radius, color=c, alpha=0.8))
              for p, c in zip(humans[0], _human_colors(humans.shape[1]))]
+    weights = [] if attention is None else [ax.text(*p, "", fontsize=8, ha="center", va="center") for p in humans[0]]
     robot_disc = ax.add_patch(plt.Circle(robot[0], cfg.radius, color=ROBOT_COLOR))
     (trail,) = ax.plot([], [], color=ROBOT_COLOR, lw=1.5)
     clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=10)
@@ -86,6 +91,9 @@ def animation_frames(ep: Episode, cfg: CrowdConfig, title: str = "", size=6.4):
         for k in range(len(robot)):
             for disc, p in zip(discs, humans[k]):
                 disc.center = p
+            for h, label in enumerate(weights):
+                label.set_position(humans[k, h])
+                label.set_text(f"{attention[k, h]:.2f}")
             robot_disc.center = robot[k]
             trail.set_data(robot[: k + 1, 0], robot[: k + 1, 1])
             status = f"  {ep.event}" if k == len(robot) - 1 else ""

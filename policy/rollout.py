@@ -54,6 +54,7 @@ def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: S
     eps = [Episode(c, int(s), robot_xy=[st.robot[:2].tolist()]) for c, s, st in zip(cases, seeds, states)]
     t0 = time.perf_counter()
     policy.reset(n)
+    policy.attach(worlds)
     frames = FrameStack()
     obs = frames.reset(joint_state(batch_states(states))) if policy.uses_obs else None
     share = (time.perf_counter() - t0) / n

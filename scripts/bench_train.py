@@ -1,9 +1,14 @@
-"""Training speed of the offline learners at batch 128 (python scripts/bench_train.py [--threads 1]).
+"""Training speed (python scripts/bench_train.py [--threads 1] [--part offline|online|all]).
 
-For each of st2orl, iql and bc on both scenarios: updates/s of the real learner
-(`policy.train.make_learner`) on random batches of the dataset's shapes, and, in the same run, the
-same IQL update with every ST2 encoder replaced by a naive eager ST2 on nn.MultiheadAttention
-(scripts/bench_nets.py's NaiveST2), with the ratio; then the batch-1 acting latency.
+Offline: for each of st2orl, iql and bc on both scenarios, updates/s of the real learner
+(`policy.train.make_learner`) at batch 128 on random batches of the dataset's shapes, and, in the
+same run, the same IQL update with every ST2 encoder replaced by a naive eager ST2 on
+nn.MultiheadAttention (scripts/bench_nets.py's NaiveST2), with the ratio; then the batch-1 acting latency.
+
+Online (cadrl, lstm_rl, sarl): value updates/s (batch 100), the lookahead's latency per lock-step
+step for 10 worlds (81 actions each, one batched forward) against the same lookahead as a loop over
+rows and actions (one batch-1 forward each, as CrowdNav's predict), and RL episodes/s with the
+query_env lookahead at epsilon 0.3, updates excluded.
 """
 from __future__ import annotations
 
@@ -13,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -47,15 +53,85 @@ def naive(learner):
     return learner
 
 
+def per_action_loop(net, state, nxt, actions, cfg, gamma_bar):
+    """The lookahead row by row and action by action, one batch-1 forward each."""
+    from policy.crowd.state import CrowdState
+    from policy.lookahead import lookahead, q_values
+
+    best = []
+    for i in range(len(state.robot)):
+        row = CrowdState(state.robot[i:i + 1], state.humans[i:i + 1])
+        q = [q_values(net, *lookahead(row, nxt[i:i + 1], actions[k:k + 1], cfg)[:3], gamma_bar).item()
+             for k in range(len(actions))]
+        best.append(int(np.argmax(q)))
+    return best
+
+
+def online(seconds: float):
+    from policy.algos.value_rl import ValueRL, ValueRLConfig
+    from policy.crowd.config import CrowdConfig, case_seed
+    from policy.crowd.world import CrowdWorld
+    from policy.lookahead import ValuePolicy, action_set, constant_velocity, lookahead, q_values
+    from policy.rollout import batch_states, run_episodes
+
+    print(f"{'algo':<8} {'scenario':<8} {'updates/s':>9} {'lookahead ms':>12} {'per-action loop ms':>18} "
+          f"{'ratio':>6} {'RL ep/s':>8}")
+    for scenario in ("simple", "complex"):
+        cfg = CrowdConfig(scenario=scenario)
+        worlds = [CrowdWorld(cfg) for _ in range(10)]
+        for w, i in zip(worlds, range(10)):
+            w.reset(case_seed("val", i))
+            for _ in range(8):
+                w.step((0.0, 0.8))
+        state = batch_states([w.state() for w in worlds])
+        nxt = constant_velocity(state.humans, cfg.dt)
+        actions = action_set(cfg.v_pref)
+        for algo in ("cadrl", "lstm_rl", "sarl"):
+            trainer = ValueRL(ValueRLConfig(algo=algo, capacity=10_000), cfg)
+            trainer.memory.push(np.random.default_rng(0).normal(size=(10_000, cfg.human_num, 13)),
+                                np.zeros(10_000))
+            rng = np.random.default_rng(0)
+            n, t0 = 0, time.perf_counter()
+            while time.perf_counter() - t0 < seconds:
+                trainer.update(torch.from_numpy(rng.integers(0, 10_000, 100)))
+                n += 1
+            updates = n / (time.perf_counter() - t0)
+            net, gb = trainer.net.eval(), 0.9 ** 0.25
+            with torch.inference_mode():
+                reps, t0 = 0, time.perf_counter()
+                while time.perf_counter() - t0 < seconds / 2:
+                    fast = q_values(net, *lookahead(state, nxt, actions, cfg)[:3], gb).argmax(1).tolist()
+                    reps += 1
+                batched = (time.perf_counter() - t0) / reps
+                t0 = time.perf_counter()
+                slow = per_action_loop(net, state, nxt, actions, cfg, gb)
+                loop = time.perf_counter() - t0
+            assert fast == slow, "batched and per-action lookahead disagree"
+            policy = ValuePolicy(net, cfg, "query_env", epsilon=0.3, rng=np.random.default_rng(0))
+            done, t0 = 0, time.perf_counter()
+            while time.perf_counter() - t0 < seconds:
+                run_episodes(worlds, policy, [case_seed("train", done + i) for i in range(10)])
+                done += 10
+            eps = done / (time.perf_counter() - t0)
+            print(f"{algo:<8} {scenario:<8} {updates:>9.0f} {batched * 1e3:>12.2f} {loop * 1e3:>18.1f} "
+                  f"{loop / batched:>5.0f}x {eps:>8.1f}", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--part", choices=("offline", "online", "all"), default="all")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     keep_freed_memory()
     print(f"machine: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
-          f"{args.threads} thread(s), batch 128, {args.seconds:g} s per row")
+          f"{args.threads} thread(s), {args.seconds:g} s per row")
+    if args.part != "offline":
+        online(args.seconds)
+    if args.part == "online":
+        return
+    print("offline learners, batch 128")
     print(f"{'algo':<8} {'scenario':<8} {'updates/s':>10}   (naive MHA ST2: updates/s, speed-up)")
     for scenario, h in (("simple", 6), ("complex", 9)):
         for algo, frames in (("st2orl", 3), ("iql", 1), ("bc", 3)):

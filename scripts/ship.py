@@ -3,7 +3,8 @@
     python scripts/ship.py RUN_DIR NAME
 
 Beside it: NAME_SCENARIO.log.jsonl (the run's validation curve), NAME_SCENARIO.eval.json (test
-cases 0-499, the `st2orl evaluate` metrics) and NAME_SCENARIO.cmd (the commands that made both).
+cases 0-499, the `st2orl evaluate` metrics; for a value method with the query_env lookahead, and
+NAME_SCENARIO.cv.eval.json with cv) and NAME_SCENARIO.cmd (the commands that made them).
 """
 import shutil
 import subprocess
@@ -24,12 +25,19 @@ def main():
     SHIPPED_DIR.mkdir(exist_ok=True)
     shutil.copy(run / "policy.pt", stem.with_suffix(".pt"))
     shutil.copy(run / "log.jsonl", f"{stem}.log.jsonl")
-    evaluate = ["st2orl", "evaluate", "--policy", name, "--scenario", scenario, "--episodes", "500",
-                "--json", f"{stem.relative_to(ROOT)}.eval.json"]
-    subprocess.run([sys.executable, "-m", "policy", *evaluate[1:]], check=True, cwd=ROOT)
+    base = ["st2orl", "evaluate", "--policy", name, "--scenario", scenario, "--episodes", "500"]
+    stem_rel = stem.relative_to(ROOT)
+    if "value_rl" in ck:
+        runs = [base + ["--lookahead", "query_env", "--json", f"{stem_rel}.eval.json"],
+                base + ["--lookahead", "cv", "--json", f"{stem_rel}.cv.eval.json"]]
+        at = f"RL episode {ck['episode']}"
+    else:
+        runs, at = [base + ["--json", f"{stem_rel}.eval.json"]], f"update {ck['update']}"
+    for cmd in runs:
+        subprocess.run([sys.executable, "-m", "policy", *cmd[1:]], check=True, cwd=ROOT)
     Path(f"{stem}.cmd").write_text(
-        f"# trained (update {ck['update']}, validation success {ck['val_success']:.2f}):\n{ck['command']}\n"
-        f"# evaluated on test cases 0-499:\n{' '.join(evaluate)}\n")
+        f"# trained ({at}, validation success {ck['val_success']:.2f}):\n{ck['command']}\n"
+        f"# evaluated on test cases 0-499:\n" + "".join(" ".join(c) + "\n" for c in runs))
 
 
 if __name__ == "__main__":

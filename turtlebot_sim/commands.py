@@ -34,7 +34,7 @@ def _import_pybullet_quietly():
 
 
 def _add_deploy_args(p):
-    add_world_args(p)
+    add_world_args(p, query_env=False)
     p.add_argument("--episodes", type=count, default=500, help="test cases 0..N-1")
     p.add_argument("--json", help="write the metrics here")
     p.add_argument("--speed-mode", default="similarity",

@@ -94,6 +94,16 @@ class Crowd:
         self._renew_goals()
         return self.vel
 
+    def peek(self, robot_pos, robot_vel) -> tuple[list, list]:
+        """The humans' positions and velocities after `step(robot_pos, robot_vel)`, without taking it.
+
+        RVO2's state is only positions and velocities, so stepping and restoring them is exact.
+        """
+        pref = list(map(preferred_velocity, self.pos, self.goal, self.v_pref))
+        nxt = self.orca.step(pref, robot_pos, robot_vel)
+        self.orca.reset(self.pos, self.vel)
+        return nxt
+
     def _renew_goals(self):
         for i, ((px, py), (gx, gy), r) in enumerate(zip(self.pos, self.goal, self.radius)):
             if (px - gx) ** 2 + (py - gy) ** 2 < r * r:  # CrowdNav's reached_destination

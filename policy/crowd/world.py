@@ -89,6 +89,12 @@ class CrowdWorld:
         robot = np.array([*self.robot_pos, *self.robot_vel, cfg.radius, *self.robot_goal, cfg.v_pref, 0.0])
         return CrowdState(robot, self.crowd.observable())
 
+    def peek_humans(self) -> np.ndarray:
+        """(H, 4) [px, py, vx, vy] of the humans after this step, whatever the robot does now: the
+        humans react to the robot's current state only (CrowdNav's query_env lookahead)."""
+        pos, vel = self.crowd.peek(self.robot_pos, self.robot_vel)
+        return np.concatenate([pos, vel], axis=1)
+
     def step(self, action) -> StepResult:
         cfg, crowd, dt = self.cfg, self.crowd, self.cfg.dt
         ax, ay = clip_action(action, cfg.v_pref)
