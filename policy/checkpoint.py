@@ -13,6 +13,7 @@ acting network from `policy.nets` by class name; no trainer is imported and no c
 from __future__ import annotations
 
 import hashlib
+import shlex
 import sys
 import zipfile
 from pathlib import Path
@@ -41,6 +42,13 @@ def file_digest(path) -> str:
     return h.hexdigest()
 
 
+def command_line() -> str:
+    """This run's command as a user types it (`python -m policy` is the `st2orl` entry point)."""
+    prog = Path(sys.argv[0]).name
+    head = "st2orl" if prog in ("__main__.py", "st2orl") else prog
+    return shlex.join([head, *sys.argv[1:]])
+
+
 def save_checkpoint(path, *, algo: str, actor: torch.nn.Module, cfg: CrowdConfig, train_transitions: int | None,
                     spec: ObsSpec | None = None, mean: np.ndarray | None = None, scale: np.ndarray | None = None,
                     dataset: dict | None = None, extra: dict | None = None) -> Path:
@@ -59,7 +67,7 @@ def save_checkpoint(path, *, algo: str, actor: torch.nn.Module, cfg: CrowdConfig
         "train_transitions": None if train_transitions is None else int(train_transitions),
         "dataset": dataset,
         "package_version": __version__,
-        "command": " ".join(sys.argv),
+        "command": command_line(),
         **(extra or {}),
     }
     return atomic_write(path, lambda tmp: torch.save(ckpt, tmp))

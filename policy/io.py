@@ -5,6 +5,7 @@ import errno
 import json
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 from policy.errors import UserError
@@ -49,3 +50,70 @@ def atomic_write(path, write) -> Path:
 
 def write_json(path, data: dict) -> Path:
     return atomic_write(path, lambda tmp: tmp.write_text(json.dumps(data, indent=2) + "\n"))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+@contextmanager
+def output_lock(path, what: str = "run"):
+    """Hold `PATH.lock` (our pid) while a run writes `path`; a second run is refused while the
+    holder lives, and the lock of a killed run is taken over."""
+    lock = Path(f"{path}.lock")
+    for _ in range(3):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and pid != os.getpid() and _alive(pid):
+                raise UserError(f"{path}: another {what} (pid {pid}) is writing it; wait for it to end or "
+                                f"stop it (a lock whose process is gone is taken over)") from None
+            lock.unlink(missing_ok=True)  # stale: its run was killed
+            continue
+        except OSError as e:
+            raise UserError(f"{lock}: cannot create the lock ({e.strerror}); pick another output path") from None
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        break
+    else:
+        raise UserError(f"{path}: could not take the lock {lock}; another run keeps taking it")
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def run_folder(out, resume: bool, force: bool):
+    """A training run's folder, checked before any work: resume needs its resume.pt, a new run an
+    empty folder (or --force), and the folder must be writable. Returns the held `output_lock`."""
+    out = Path(out)
+    if resume and not (out / "resume.pt").is_file():
+        raise UserError(f"--resume: no checkpoint in {out} (resume.pt missing); start without --resume")
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: is a file; give a folder")
+    if not out.parent.is_dir():
+        raise UserError(f"--out {out}: folder {out.parent} does not exist; create it first (mkdir -p {out.parent})")
+    if not resume and out.exists() and any(out.iterdir()) and not force:
+        raise UserError(f"{out} is not empty; pass --resume to continue its run or --force to start over")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / ".write-test").touch()
+        (out / ".write-test").unlink()
+    except OSError as e:
+        raise UserError(f"{out}: not writable ({e.strerror}); pick another --out") from None
+    return output_lock(out / "run", "training run")
+
+
+def replacing(path) -> str:
+    """What a command adds to 'X -> PATH' when it replaces (atomically) a cheap output that was there."""
+    return " (replaced the previous file)" if path and Path(path).is_file() else ""

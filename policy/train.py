@@ -24,7 +24,7 @@ from policy.crowd.state import to_goal_frame
 from policy.data.dataset import OfflineDataset, load_dataset
 from policy.errors import UserError
 from policy.features import ObsSpec, dataset_robot_history, norm_stats, robot_part, select
-from policy.io import atomic_write
+from policy.io import atomic_write, run_folder
 from policy.nets import keep_freed_memory
 
 ALGOS = ("st2orl", "iql", "bc")
@@ -49,6 +49,11 @@ class TrainConfig:
             raise UserError(f"--updates: must be >= 1, got {self.updates}")
         if self.eval_every < 1:
             raise UserError(f"--eval-every: must be >= 1, got {self.eval_every}")
+        if self.seed < 0:
+            raise UserError(f"--seed: must be >= 0, got {self.seed}")
+        from policy.algos.bc import BCConfig
+        from policy.algos.iql import IQLConfig
+        (BCConfig if self.algo == "bc" else IQLConfig)(**self.learner)  # its checks, before any file is made
         if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
             raise UserError(f"eval_cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
 
@@ -100,21 +105,18 @@ def validate(learner, batches: Batches, spec: ObsSpec, env: CrowdConfig, cases: 
 
 def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force: bool = False,
           device: str = "cpu", progress: bool = True) -> Path:
-    out = Path(out)
-    resume_file, log_file, policy_file = out / "resume.pt", out / "log.jsonl", out / "policy.pt"
     if device == "cuda" and not torch.cuda.is_available():
         raise UserError("--device cuda: no CUDA device here; use --device cpu")
-    if resume and not resume_file.is_file():
-        raise UserError(f"--resume: no checkpoint in {out} ({resume_file.name} missing); start without --resume")
-    if not resume and out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
-        raise UserError(f"{out} is not empty; pass --resume to continue its run or --force to start over")
+    if resume and not (Path(out) / "resume.pt").is_file():
+        raise UserError(f"--resume: no checkpoint in {out} (resume.pt missing); start without --resume")
     ds = load_dataset(dataset)  # before anything is created: a bad dataset leaves nothing behind
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / ".write-test").touch()
-        (out / ".write-test").unlink()
-    except OSError as e:
-        raise UserError(f"{out}: not writable ({e.strerror}); pick another --out") from None
+    with run_folder(out, resume, force):
+        return _train(cfg, ds, dataset, Path(out), resume, device, progress)
+
+
+def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume: bool, device: str,
+           progress: bool) -> Path:
+    resume_file, log_file, policy_file = out / "resume.pt", out / "log.jsonl", out / "policy.pt"
     env = CrowdConfig.from_dict(ds.env_config)
     keep_freed_memory()  # ST2 steps allocate MiB-sized buffers: 15-20% faster when glibc keeps them
     digest = file_digest(dataset)

@@ -1,8 +1,9 @@
 """Episode video writer for 2D renders and deployments: mp4v by default, H.264 on request, written atomically.
 
 Frames go to a temp file in the destination folder and are moved onto the final name
-with ``os.replace`` only when the video is complete, so an interrupted run never leaves
-a half file under the final name and never destroys an earlier video.
+with ``os.replace`` only when the video is complete and verified (reopened, every frame decoded
+and counted), so an interrupted run or a full disk never leaves a half file under the final
+name, never destroys an earlier video, and never reports a broken file as written.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from policy.errors import UserError
 from policy.io import check_output
 
 
@@ -57,8 +59,10 @@ class VideoRecorder:
         self._gen = None  # imageio-ffmpeg generator
         try:
             self._open()
-        except BaseException:
+        except BaseException as e:
             self._tmp.unlink(missing_ok=True)
+            if isinstance(e, (OSError, RuntimeError)):  # no encoder, no ffmpeg, a full disk
+                raise UserError(f"{self.path}: cannot write a video here ({_first_line(e)})") from None
             raise
 
     def _open(self):
@@ -91,10 +95,15 @@ class VideoRecorder:
             raise ValueError(
                 f"frame must be ({height}, {width}, 3) uint8 RGB, got {frame_rgb.shape} {frame_rgb.dtype}"
             )
-        if self._gen is not None:
-            self._gen.send(np.ascontiguousarray(frame_rgb))
-        else:
-            self._writer.write(cv2.cvtColor(frame_rgb, cv2.COLOR_RGB2BGR))
+        try:
+            if self._gen is not None:
+                self._gen.send(np.ascontiguousarray(frame_rgb))
+            else:
+                self._writer.write(cv2.cvtColor(frame_rgb, cv2.COLOR_RGB2BGR))
+        except (OSError, RuntimeError) as e:  # ffmpeg died: a closed pipe, a full disk
+            self.abort()
+            raise UserError(f"{self.path}: video writing failed ({_first_line(e)}); "
+                            "the previous file is untouched") from None
         self.frames += 1
 
     def _release(self):
@@ -111,13 +120,20 @@ class VideoRecorder:
             return self.path  # already closed or aborted
         try:
             self._release()
-        except BaseException:
+            if self.frames == 0:
+                # An mp4 with no frames is not a video; keep whatever was at path before.
+                raise RuntimeError(f"no frames were added; {str(self.path)!r} was not written")
+            # cv2's writer reports nothing when the disk fills: only reading the file back shows it.
+            decoded = _decodable_frames(self._tmp)
+            if decoded != self.frames:
+                raise UserError(f"{self.path}: the video did not verify ({decoded} of {self.frames} frames decode; "
+                                "is the disk full?); the previous file is untouched")
+        except BaseException as e:
             self._tmp.unlink(missing_ok=True)
+            if isinstance(e, OSError):
+                raise UserError(f"{self.path}: video writing failed ({_first_line(e)}); "
+                                "the previous file is untouched") from None
             raise
-        if self.frames == 0:
-            # An mp4 with no frames is not a video; keep whatever was at path before.
-            self._tmp.unlink(missing_ok=True)
-            raise RuntimeError(f"no frames were added; {str(self.path)!r} was not written")
         os.chmod(self._tmp, 0o644)  # mkstemp makes 0600; a video should be readable like any output
         os.replace(self._tmp, self.path)
         return self.path
@@ -147,15 +163,27 @@ class VideoRecorder:
                 pass
 
 
-def read_frame_count(path) -> int:
-    """Number of frames decoded from ``path`` (decodes every frame; exact, unlike CAP_PROP_FRAME_COUNT)."""
+def _first_line(e: BaseException) -> str:
+    return (str(e).strip().splitlines() or [type(e).__name__])[0][:160]
+
+
+def _decodable_frames(path) -> int:
+    """Frames cv2 decodes from ``path``; 0 if it does not open (no moov atom, truncated)."""
     cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise ValueError(f"cannot open video {str(path)!r} with cv2.VideoCapture")
     try:
         count = 0
-        while cap.grab():
+        while cap.isOpened() and cap.grab():
             count += 1
         return count
     finally:
         cap.release()
+
+
+def read_frame_count(path) -> int:
+    """Number of frames decoded from ``path`` (decodes every frame; exact, unlike CAP_PROP_FRAME_COUNT)."""
+    cap = cv2.VideoCapture(str(path))
+    opened = cap.isOpened()
+    cap.release()
+    if not opened:
+        raise ValueError(f"cannot open video {str(path)!r} with cv2.VideoCapture")
+    return _decodable_frames(path)

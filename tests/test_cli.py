@@ -33,7 +33,7 @@ def test_cli_typo_is_one_line_exit_2():
     (["evaluate", "--episodes", "0"], "--episodes"),
     (["evaluate", "--policy", "nope", "--episodes", "1"], "--policy"),
     (["evaluate", "--json", "/no/such/dir/m.json", "--episodes", "1"], "does not exist"),
-    (["evaluate", "--safety-space", "-1", "--episodes", "1"], "safety_space"),
+    (["evaluate", "--safety-space", "-1", "--episodes", "1"], "--safety-space"),
     (["render", "--out", "x.txt"], ".png"),
 ])
 def test_user_errors_are_one_line(argv, needle, capsys):

@@ -132,3 +132,37 @@ def test_no_frames_writes_nothing(tmp_path):
         with VideoRecorder(tmp_path / "ep.mp4", fps=10, size=(64, 48)):
             pass
     assert os.listdir(tmp_path) == []
+
+
+FULL_DISK_SCRIPT = """
+import resource, signal, sys
+import numpy as np
+from policy.errors import UserError
+from policy.video import VideoRecorder
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # a write past the limit then fails with EFBIG, as on a full disk
+resource.setrlimit(resource.RLIMIT_FSIZE, (30_000, 30_000))
+rng = np.random.default_rng(0)
+try:
+    with VideoRecorder(sys.argv[1], fps=4, size=(320, 240), h264=sys.argv[2] == "1") as rec:
+        for _ in range(60):
+            rec.add(rng.integers(0, 255, (240, 320, 3), dtype=np.uint8))  # noise: large frames
+except UserError as e:
+    print("USERERROR", e)
+"""
+
+
+@pytest.mark.parametrize("h264", [False, True])
+def test_a_full_disk_is_an_error_and_keeps_the_previous_video(tmp_path, h264):
+    """cv2 says nothing when its writes fail; the reopened file must show it."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "v.mp4"
+    path.write_bytes(b"previous video")
+    r = subprocess.run([sys.executable, "-c", FULL_DISK_SCRIPT, str(path), "1" if h264 else "0"],
+                       capture_output=True, text=True, timeout=120)
+    assert "USERERROR" in r.stdout, r.stdout + r.stderr
+    line = r.stdout.split("USERERROR", 1)[1].strip()
+    assert str(path) in line and "\n" not in line
+    assert path.read_bytes() == b"previous video"
+    assert [p.name for p in tmp_path.iterdir()] == ["v.mp4"]  # no temp file left

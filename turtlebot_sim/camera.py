@@ -15,8 +15,7 @@ import numpy as np
 import pybullet as p
 
 from policy.errors import UserError
-
-CAMERA_NAMES = ("topdown", "chase")
+from turtlebot_sim.options import CAMERA_NAMES
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from policy.cli_args import add_world_args, check_count, count, make_run_policy, scenario_config
 from policy.crowd.config import SEED_CAPACITY
 from policy.errors import UserError
+from turtlebot_sim.options import CAMERA_NAMES, PERCEPTIONS, SPEED_MODES
 
 
 def _import_pybullet_quietly():
@@ -37,8 +38,8 @@ def _add_deploy_args(p):
     add_world_args(p, query_env=False)
     p.add_argument("--episodes", type=count, default=500, help="test cases 0..N-1")
     p.add_argument("--json", help="write the metrics here")
-    p.add_argument("--speed-mode", default="similarity",
-                   help="similarity (default): crowd slowed by k = 0.26 / v_pref; real: 1 m/s humans")
+    p.add_argument("--speed-mode", choices=SPEED_MODES, default="similarity",
+                   help="similarity: crowd slowed by k = 0.26 / v_pref; real: 1 m/s humans")
     p.add_argument("--miss-prob", type=float, default=0.0, help="tracker perception: detection miss probability")
     p.add_argument("--max-range", type=float, default=None, help="tracker perception: detection range, m "
                                                                    "(the LDS reaches 3.5)")
@@ -80,13 +81,14 @@ def _deploy_line(d: dict) -> str:
 
 def cmd_deploy(args):
     _import_pybullet_quietly()
-    from policy.io import write_json
+    from policy.io import replacing, write_json
     from policy.metrics import table_header, table_row
     from turtlebot_sim.episode import evaluate_deploy
     from policy.video import check_writable
 
     if args.video:
         check_writable(args.video)
+    notes = replacing(args.video), replacing(args.json)
     if args.h264 and (args.width % 2 or args.height % 2):
         raise UserError(f"--h264 needs an even --width and --height, got {args.width}x{args.height}")
     deploy = _deploy_config(args, args.perception, args.camera, args.width, args.height,
@@ -99,9 +101,10 @@ def cmd_deploy(args):
     print(_deploy_line(m["deploy"]))
     if args.video:
         v = m["deploy"]["video"]
-        print(f"{v['frames']} frames of case 0 at {v['fps']:g} fps (model time) -> {args.video}")
+        print(f"{v['frames']} frames of case 0 at {v['fps']:g} fps (model time) -> {args.video}{notes[0]}")
     if args.json:
         write_json(args.json, m)
+        print(f"metrics -> {args.json}{notes[1]}")
 
 
 SIM2SIM_ROWS = (("2D", None), ("PyBullet + truth", "truth"), ("PyBullet + tracker", "tracker"))
@@ -127,18 +130,19 @@ def sim2sim_table(results: dict) -> str:
 
 def cmd_sim2sim(args):
     _import_pybullet_quietly()
-    from policy.io import write_json
+    from policy.io import replacing, write_json
     from policy.rollout import evaluate
     from turtlebot_sim.episode import evaluate_deploy
 
+    deploys = {label: _deploy_config(args, perception) for label, perception in SIM2SIM_ROWS if perception}
     cfg, policy, extra = _setup(args)
+    note = replacing(args.json)
     results = {}
     for label, perception in SIM2SIM_ROWS:
         if perception is None:
             results[label] = evaluate(policy, cfg, args.episodes, extra_config=extra)
         else:
-            results[label] = evaluate_deploy(policy, cfg, _deploy_config(args, perception), args.episodes,
-                                             extra_config=extra)
+            results[label] = evaluate_deploy(policy, cfg, deploys[label], args.episodes, extra_config=extra)
     print(f"{policy.name}, {cfg.scenario}, test cases 0..{args.episodes - 1}, speed mode {args.speed_mode}")
     print(sim2sim_table(results))
     for label, perception in SIM2SIM_ROWS[1:]:
@@ -147,16 +151,17 @@ def cmd_sim2sim(args):
         write_json(args.json, {"policy": policy.name, "scenario": cfg.scenario, "episodes": args.episodes,
                                "speed_mode": args.speed_mode, "table": sim2sim_table(results),
                                "results": results})
+        print(f"metrics -> {args.json}{note}")
 
 
 def add_commands(sub):
     """Register the harness's subcommands on the `st2orl` subparsers."""
     p = sub.add_parser("deploy", help="run a policy on the PyBullet TurtleBot3 Waffle (headless)")
     _add_deploy_args(p)
-    p.add_argument("--perception", default="truth",
-                   help="truth (default): true pedestrian states; tracker: noisy detections through the Kalman tracker")
+    p.add_argument("--perception", choices=PERCEPTIONS, default="truth",
+                   help="truth: true pedestrian states; tracker: noisy detections through the Kalman tracker")
     p.add_argument("--video", help="MP4 of the first episode (test case 0)")
-    p.add_argument("--camera", default="topdown", help="topdown or chase")
+    p.add_argument("--camera", choices=CAMERA_NAMES, default="topdown", help="video viewpoint")
     p.add_argument("--width", type=int, default=320, help="video width, pixels")
     p.add_argument("--height", type=int, default=240, help="video height, pixels")
     p.add_argument("--frames-per-step", type=int, default=1,

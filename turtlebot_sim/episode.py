@@ -164,7 +164,9 @@ def evaluate_deploy(policy: Policy, cfg: CrowdConfig, deploy: DeployConfig, epis
                 ep, st = run_episode(world, policy, i)
             eps.append(ep)
             stats.append(st)
-            bar.set_postfix_str(f"{ep.event}, {st.real_time_factor:.0f}x real time")
+            # The run's factor so far, the figure the summary prints at the end (not this episode's).
+            rtf = sum(s.sim_time_s for s in stats) / max(1e-9, sum(s.wall_time_s for s in stats))
+            bar.set_postfix_str(f"{ep.event}, {rtf:.1f}x real time")
         extra = {**(extra_config or {}), "deploy": deploy.to_dict()}
         out = summarize(eps, cfg, policy.name, policy.train_transitions, extra)
         out["deploy"] = deploy_metrics(stats, world)

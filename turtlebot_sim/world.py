@@ -59,10 +59,9 @@ from policy.errors import UserError
 from turtlebot_sim import adapter, bodies
 from turtlebot_sim.adapter import AdapterConfig
 from turtlebot_sim.camera import Camera, CameraConfig
+from turtlebot_sim.options import PERCEPTIONS, SPEED_MODES
 from turtlebot_sim.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
 
-PERCEPTIONS = ("truth", "tracker")
-SPEED_MODES = ("similarity", "real")
 TIMERS = ("physics", "crowd", "tracking", "policy", "rendering")
 GRAVITY = 9.81
 # Radius about base_footprint that holds the whole Waffle (its box corner is 0.238 m away), plus

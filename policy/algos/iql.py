@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import torch
 
+from policy.errors import UserError
 from policy.nets import GaussianPolicy, TwinQ, VNet
 
 
@@ -28,6 +29,14 @@ class IQLConfig:
     batch_size: int = 128
     encoder: dict = field(default_factory=lambda: {"kind": "st2"})
     hidden: int = 256
+
+    def __post_init__(self):
+        for flag, value, ok, bound in (("--tau", self.tau, 0 < self.tau < 1, "in (0, 1)"),
+                                       ("--beta", self.beta, self.beta > 0, "> 0"),
+                                       ("--exp-clip", self.exp_clip, self.exp_clip > 0, "> 0"),
+                                       ("--gamma", self.gamma, 0 < self.gamma < 1, "in (0, 1)")):
+            if not ok:  # NaN fails every comparison, so it lands here too
+                raise UserError(f"{flag}: must be {bound}, got {value}")
 
 
 def expectile_loss(diff: torch.Tensor, tau: float) -> torch.Tensor:

@@ -33,7 +33,7 @@ from policy.crowd.reward import COLLISION, SUCCESS
 from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.errors import UserError
-from policy.io import atomic_write
+from policy.io import atomic_write, run_folder
 from policy.lookahead import LOOKAHEADS, ValuePolicy, discount
 from policy.nets import VALUE_NETS
 from policy.rollout import evaluate, run_episodes
@@ -78,6 +78,8 @@ class ValueRLConfig:
                 raise UserError(f"{flag}: must be >= {low}, got {value}")
         if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
             raise UserError(f"eval_cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
+        if not 0 < self.gamma < 1:  # NaN fails too
+            raise UserError(f"--gamma: must be in (0, 1), got {self.gamma}")
         if not 0 <= self.seed < 2000:
             raise UserError(f"--seed: must be in 0..1999, got {self.seed}")
 
@@ -180,18 +182,12 @@ class ValueRL:
 def train_value(cfg: ValueRLConfig, env: CrowdConfig, out, resume: bool = False, force: bool = False,
                 progress: bool = True) -> Path:
     """Imitation then RL in `out`: log.jsonl, policy.pt (best validation success), resume.pt."""
-    out = Path(out)
+    with run_folder(out, resume, force):
+        return _train(cfg, env, Path(out), resume, progress)
+
+
+def _train(cfg: ValueRLConfig, env: CrowdConfig, out: Path, resume: bool, progress: bool) -> Path:
     resume_file, log_file, policy_file = out / "resume.pt", out / "log.jsonl", out / "policy.pt"
-    if resume and not resume_file.is_file():
-        raise UserError(f"--resume: no checkpoint in {out} ({resume_file.name} missing); start without --resume")
-    if not resume and out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
-        raise UserError(f"{out} is not empty; pass --resume to continue its run or --force to start over")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / ".write-test").touch()
-        (out / ".write-test").unlink()
-    except OSError as e:
-        raise UserError(f"{out}: not writable ({e.strerror}); pick another --out") from None
     # What a resumed run must share; --episodes may grow, so a rising curve can be extended.
     run = {"value_rl": {k: v for k, v in asdict(cfg).items() if k not in ("rl_episodes", "save_every_s")},
            "env_config": env.to_dict()}

@@ -13,7 +13,12 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import os
+import queue
 import shutil
+import signal
+import time
+import traceback
 from collections import deque
 from datetime import datetime, timezone
 from pathlib import Path
@@ -28,7 +33,8 @@ from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
 from policy.errors import UserError
-from policy.io import atomic_write, check_output
+from policy.interrupt import CtrlC
+from policy.io import atomic_write, check_output, output_lock
 from policy.rollout import run_episodes
 
 NOISE_STD, SAFETY_SPACE = 0.1, 0.2  # the paper's Algorithm 1 and "Creating Datasets"
@@ -163,13 +169,28 @@ def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int
             episodes_per_part: int = EPISODES_PER_PART, batch: int = BATCH) -> dict:
     """Collect `transitions` transitions to `out`; returns the file's attributes.
 
-    The file depends on `seed` and the settings only, never on `workers` or `batch`."""
+    The file depends on `seed` and the settings only, never on `workers` or `batch`. Every check
+    comes before the first file is touched; while it runs, `OUT.lock` refuses a second collection."""
     out = Path(out)
     if transitions < 1:
         raise UserError(f"--transitions: must be >= 1, got {transitions}")
     if workers < 1:
         raise UserError(f"--workers: must be >= 1, got {workers}")
+    if seed < 0:
+        raise UserError(f"--seed: must be >= 0, got {seed}")
     check_output(out, (".h5", ".hdf5"))
+    with output_lock(out, "collection"):
+        return _collect_locked(cfg, transitions, out, usable_workers(workers, transitions, batch), seed, resume,
+                               force, noise_std, safety_space, progress, episodes_per_part, batch)
+
+
+def usable_workers(workers: int, transitions: int, batch: int) -> int:
+    """No more workers than CPUs, nor than the job has batches (an episode is 30+ steps)."""
+    return max(1, min(workers, os.cpu_count() or 1, -(-transitions // (batch * 30))))
+
+
+def _collect_locked(cfg, transitions, out: Path, workers, seed, resume, force, noise_std, safety_space, progress,
+                    episodes_per_part, batch) -> dict:
     folder = parts_dir(out)
     manifest = _manifest(cfg, transitions, seed, noise_std, safety_space)
     if force:
@@ -186,17 +207,80 @@ def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int
             diff = sorted(k for k in manifest if old.get(k) != manifest[k])
             raise UserError(f"{folder} was collected with other settings ({', '.join(diff)}); "
                             "pass the same ones to --resume, or --force to start over")
+    fresh = not folder.exists()
     folder.mkdir(exist_ok=True)
-    atomic_write(folder / "manifest.json", lambda tmp: tmp.write_text(json.dumps(manifest)))
     for stale in [*folder.glob(".*.tmp"), *out.parent.glob(f".{out.name}.*.tmp")]:
         stale.unlink()  # files whose writing a kill interrupted
-
     attrs = {**manifest, "package_version": __version__,
              "created": datetime.now(timezone.utc).isoformat(timespec="seconds")}
-    atomic_write(out, lambda tmp: _collect_into(tmp, folder, cfg, transitions, workers, seed, noise_std,
-                                                safety_space, progress, episodes_per_part, batch, attrs))
+    try:
+        atomic_write(folder / "manifest.json", lambda tmp: tmp.write_text(json.dumps(manifest)))
+        atomic_write(out, lambda tmp: _collect_into(tmp, folder, cfg, transitions, workers, seed, noise_std,
+                                                    safety_space, progress, episodes_per_part, batch, attrs))
+    except BaseException:
+        if fresh and not _read_parts(folder):  # nothing worth resuming: leave nothing behind
+            shutil.rmtree(folder, ignore_errors=True)
+        raise
     shutil.rmtree(folder)
     return attrs
+
+
+# --- worker processes ----------------------------------------------------------------------
+STALL_S = 600.0  # no batch finished in this long: a worker is stuck
+
+
+def _work(tasks, results):
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it keeps the parts and stops us
+    while True:
+        key, args = tasks.get()
+        try:
+            results.put((key, True, collect_episodes(*args)))
+        except Exception:  # a bug: hand the traceback to the parent, which shows it
+            results.put((key, False, traceback.format_exc()))
+
+
+class Workers:
+    """Forked processes running `collect_episodes`; results come back by key in any order.
+
+    Unlike multiprocessing.Pool, a dead or stuck worker is detected (never waited on forever) and
+    closing kills the processes at once, so Ctrl-C stops a collection within a second."""
+
+    def __init__(self, n: int):
+        ctx = mp.get_context("fork")
+        self.tasks, self.results, self.done = ctx.SimpleQueue(), ctx.Queue(), {}
+        self.procs = [ctx.Process(target=_work, args=(self.tasks, self.results), daemon=True) for _ in range(n)]
+        for p in self.procs:
+            p.start()
+
+    def submit(self, key, args) -> None:
+        self.tasks.put((key, args))
+
+    def get(self, key, ctrl_c: CtrlC):
+        last = time.monotonic()
+        while key not in self.done:
+            ctrl_c.check()
+            try:
+                k, ok, value = self.results.get(timeout=0.5)
+            except queue.Empty:
+                dead = [p for p in self.procs if not p.is_alive()]
+                if dead:
+                    raise UserError(f"a collection worker died (exit code {dead[0].exitcode}; out of memory?); "
+                                    "completed episodes are kept: run the same command with --resume") from None
+                if time.monotonic() - last > STALL_S:
+                    raise UserError(f"no collection worker finished a batch in {STALL_S:.0f} s; completed "
+                                    "episodes are kept: run the same command with --resume") from None
+                continue
+            if not ok:
+                raise RuntimeError(f"a collection worker failed:\n{value}")
+            self.done[k], last = value, time.monotonic()
+        return self.done.pop(key)
+
+    def close(self) -> None:
+        for p in self.procs:
+            p.kill()
+        for p in self.procs:
+            p.join(timeout=2)
+        self.results.cancel_join_thread()
 
 
 def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, workers: int, seed: int,
@@ -218,7 +302,7 @@ def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, 
 
     bar = tqdm(total=transitions, initial=min(writer.n, transitions), unit="tr", unit_scale=True,
                desc=f"collect {cfg.scenario}", disable=not progress, smoothing=0.05)
-    pool = mp.get_context("fork").Pool(workers) if workers > 1 else None
+    pool = Workers(workers) if workers > 1 else None
     # Batches of episodes are handed out a window ahead, so workers keep going while this process
     # writes; results are taken in episode order, so the file does not depend on scheduling.
     inflight, next_ep = deque(), episodes_done
@@ -226,29 +310,46 @@ def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, 
     def submit():
         nonlocal next_ep
         args = (cfg, seed, list(range(next_ep, next_ep + batch)), noise_std, safety_space)
+        if pool:
+            pool.submit(next_ep, args)
+        inflight.append((next_ep, args))
         next_ep += batch
-        return pool.apply_async(collect_episodes, args) if pool else collect_episodes(*args)
 
+    steps, pending = writer.n, []
     try:
-        steps, pending = writer.n, []
-        while steps < transitions:
-            while len(inflight) < (IN_FLIGHT_PER_WORKER * workers if pool else 1):
-                inflight.append(submit())
-            done = inflight.popleft()
-            for ep in (done.get() if pool else done):
-                pending.append(ep)
-                n = len(ep["rewards"])
-                bar.update(min(n, transitions - steps))
-                steps += n
-                if len(pending) == episodes_per_part or steps >= transitions:
-                    _write_part(folder, episodes_done, pending)
-                    publish(episodes_done, pending)
-                    pending = []
-                if steps >= transitions:
-                    break
+        with CtrlC() as ctrl_c:
+            while steps < transitions:
+                ctrl_c.check()
+                while len(inflight) < (IN_FLIGHT_PER_WORKER * workers if pool else 1):
+                    submit()
+                key, args = inflight.popleft()
+                for ep in (pool.get(key, ctrl_c) if pool else collect_episodes(*args)):
+                    pending.append(ep)
+                    n = len(ep["rewards"])
+                    bar.update(min(n, transitions - steps))
+                    steps += n
+                    if len(pending) == episodes_per_part or steps >= transitions:
+                        _write_part(folder, episodes_done, pending)
+                        publish(episodes_done, pending)
+                        pending = []
+                    if steps >= transitions:
+                        break
+    except KeyboardInterrupt:
+        if pending:  # whole episodes: keep them too
+            _write_part(folder, episodes_done, pending)
+            episodes_done += len(pending)
+        if not episodes_done:
+            raise KeyboardInterrupt("no episode was complete yet; nothing was kept") from None
+        raise KeyboardInterrupt(f"{episodes_done:,} complete episodes ({plural(min(steps, transitions), 'transition')}) "
+                                f"are kept in {folder}; run the same command with --resume") from None
     finally:
         if pool:
-            pool.terminate()
+            pool.close()
         bar.close()
     attrs["episodes"] = episodes_done
     writer.close(attrs)
+
+
+def plural(n: int, noun: str) -> str:
+    """'1 episode', '2,000 episodes'."""
+    return f"{n:,} {noun}" + ("" if n == 1 else "s")

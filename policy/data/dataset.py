@@ -25,6 +25,7 @@ import numpy as np
 
 from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT
 from policy.crowd.state import FRAMES, JOINT_DIM
+from policy.crowd.config import CrowdConfig
 from policy.errors import UserError
 
 SCHEMA_VERSION = 1
@@ -124,10 +125,34 @@ def _fail(path, problem: str, fix: str = ""):
     raise DatasetError(f"{path}: {problem}" + (f"; {fix}" if fix else ""))
 
 
+def _check_episodes(path, arrays: dict) -> None:
+    """What the readers rely on: known event codes, episodes in order with steps 0, 1, 2, ...,
+    an end event only on an episode's last row, and flags that agree with the events."""
+    ids, steps, events = arrays["infos/episode_id"], arrays["infos/step"], arrays["infos/event"]
+    unknown = np.setdiff1d(np.unique(events), list(EVENT_NAMES))
+    if unknown.size:
+        _fail(path, f"infos/event holds unknown code(s) {unknown.tolist()} (known: {EVENT_CODES})", "re-collect it")
+    if np.any(np.diff(ids) < 0):
+        _fail(path, "infos/episode_id decreases; episodes must be stored in order", "re-collect it")
+    new = np.r_[True, ids[1:] != ids[:-1]]
+    expected = np.arange(len(ids)) - np.maximum.accumulate(np.where(new, np.arange(len(ids)), 0))
+    if not np.array_equal(steps, expected):
+        _fail(path, "infos/step does not count 0, 1, 2, ... within each episode", "re-collect it")
+    last = np.r_[new[1:], True]
+    if np.any(events[~last] != EVENT_CODES[RUNNING]):
+        _fail(path, "an episode has an end event before its last row", "re-collect it")
+    terminal = np.isin(events, [EVENT_CODES[SUCCESS], EVENT_CODES[COLLISION]])
+    if not (np.array_equal(arrays["terminals"], terminal)
+            and np.array_equal(arrays["timeouts"], events == EVENT_CODES[TIMEOUT])):
+        _fail(path, "terminals/timeouts disagree with infos/event", "re-collect it")
+
+
 def load_dataset(path, scenario: str | None = None, human_num: int | None = None) -> OfflineDataset:
     """Open and validate a dataset: schema version, keys, shapes, dtypes, finite values, and (when
     given) that its scenario and number of humans match the model's. One-line DatasetError otherwise."""
     path = Path(path)
+    if path.is_dir():
+        _fail(path, "is a folder, not a dataset file", "give the .h5 file `st2orl collect --out` wrote")
     if not path.is_file():
         _fail(path, "no such file", "collect one with `st2orl collect`")
     if not h5py.is_hdf5(path):
@@ -143,9 +168,16 @@ def load_dataset(path, scenario: str | None = None, human_num: int | None = None
                       "re-collect it with this version")
             try:
                 cfg = json.loads(attrs["env_config"])
-            except json.JSONDecodeError:
-                _fail(path, "env_config attribute is not valid JSON")
-            h = int(cfg.get("human_num", -1))
+            except (json.JSONDecodeError, TypeError):
+                _fail(path, "env_config attribute is not valid JSON", "not an st2orl dataset")
+            if not isinstance(cfg, dict):
+                _fail(path, f"env_config attribute is a JSON {type(cfg).__name__}, not an object",
+                      "not an st2orl dataset")
+            try:
+                CrowdConfig.from_dict(cfg)
+            except (UserError, TypeError) as e:
+                _fail(path, f"env_config attribute is not a valid world config ({e})", "re-collect it")
+            h = int(cfg.get("human_num") or -1)
             arrays = {}
             for key, (row_shape, dtype) in _keys(h).items():
                 if key not in f:
@@ -167,6 +199,9 @@ def load_dataset(path, scenario: str | None = None, human_num: int | None = None
             _fail(path, f"'{key}' has {len(a)} rows, 'rewards' has {n}")
         if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
             _fail(path, f"'{key}' contains NaN or infinite values")
+    if n == 0:
+        _fail(path, "holds no transitions", "collect one with `st2orl collect`")
+    _check_episodes(path, arrays)
     if scenario is not None and attrs["scenario"] != scenario:
         _fail(path, f"dataset is for scenario '{attrs['scenario']}', the model is for '{scenario}'")
     if human_num is not None and h != human_num:

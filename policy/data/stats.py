@@ -7,6 +7,7 @@ from policy.crowd.config import CrowdConfig
 from policy.data.dataset import EVENT_NAMES, OfflineDataset
 from policy.metrics import Episode, summarize
 from policy.crowd.reward import crowdnav_reward
+from policy.errors import UserError
 
 # Table 1 of the paper: Success, Collision, Time (s), Reward, Capacity.
 PAPER_TABLE1 = {"simple": (0.927, 0.073, 14.0, 0.779, 500_000),
@@ -32,9 +33,13 @@ def episodes_of(ds: OfflineDataset, cfg: CrowdConfig) -> list[Episode]:
     return out
 
 
-def dataset_stats(ds: OfflineDataset) -> dict:
+def dataset_stats(ds: OfflineDataset, path="dataset") -> dict:
     cfg = CrowdConfig.from_dict(ds.env_config)
-    m = summarize(episodes_of(ds, cfg), cfg, policy=f"dataset (ORCA + N(0, {ds.attrs['noise_std']}))")
+    episodes = episodes_of(ds, cfg)
+    if not episodes:
+        raise UserError(f"{path}: no complete episode (its {len(ds):,} transition(s) belong to one cut by the "
+                        "capacity); collect more transitions")
+    m = summarize(episodes, cfg, policy=f"dataset (ORCA + N(0, {ds.attrs['noise_std']}))")
     m.pop("cases")
     m["capacity"] = len(ds)
     m["complete_episodes"] = m.pop("episodes")
@@ -44,9 +49,11 @@ def dataset_stats(ds: OfflineDataset) -> dict:
 def table1_rows(m: dict) -> list[str]:
     paper = PAPER_TABLE1.get(m["scenario"])
     head = f"{'':<9} {'Success':>8} {'Collision':>9} {'Time':>7} {'Reward':>7} {'Capacity':>10}"
+    time_s = "-" if m["nav_time_s"] is None else f"{m['nav_time_s']:.1f}s"  # no success: no time
     ours = (f"{'measured':<9} {m['success_rate']:>8.1%} {m['collision_rate']:>9.1%} "
-            f"{(m['nav_time_s'] or float('nan')):>6.1f}s {m['reward_crowdnav_g0.99']:>7.3f} {m['capacity']:>10,}")
-    rows = [f"dataset {m['scenario']}: {m['complete_episodes']} complete episodes", head, ours]
+            f"{time_s:>7} {m['reward_crowdnav_g0.99']:>7.3f} {m['capacity']:>10,}")
+    n = m["complete_episodes"]
+    rows = [f"dataset {m['scenario']}: {n:,} complete episode{'' if n == 1 else 's'}", head, ours]
     if paper:
         rows.append(f"{'paper':<9} {paper[0]:>8.1%} {paper[1]:>9.1%} {paper[2]:>6.1f}s {paper[3]:>7.3f} {paper[4]:>10,}")
     return rows

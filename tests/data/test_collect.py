@@ -133,3 +133,48 @@ def test_stats_paths_include_the_last_step(reference):
         if ep.event == "success":  # the path ends within a robot radius of the goal, not a step short
             goal = d.infos["robot_state"][a, 5:7]
             assert np.hypot(*(np.asarray(ep.robot_xy[-1]) - goal)) <= cfg.radius + 1e-5
+
+
+def test_ctrl_c_stops_within_seconds_and_resume_equals_uninterrupted(tmp_path):
+    """SIGINT to the whole process group (a terminal's Ctrl-C) with 2 workers."""
+    n, out = 30_000, tmp_path / "c.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "policy", "collect", "--transitions", str(n), "--out", str(out),
+                             "--workers", "2", "--seed", "3"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    parts = parts_dir(out)
+    deadline = time.time() + 60
+    while not list(parts.glob("part-*.npz")) and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.01)
+    t0 = time.time()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert time.time() - t0 < 5
+    assert proc.returncode == 130, err
+    lines = [ln for ln in err.splitlines() if "collect simple" not in ln and ln.strip()]
+    assert len(lines) == 1 and "--resume" in lines[0] and "Traceback" not in err, err
+    assert not out.exists() and list(parts.glob("part-*.npz"))
+    collect(CrowdConfig(), n, out, workers=2, seed=3, resume=True, progress=False)
+    collect(CrowdConfig(), n, tmp_path / "ref.h5", workers=1, seed=3, progress=False)
+    assert same(load_dataset(out), load_dataset(tmp_path / "ref.h5"))
+
+
+def test_a_running_collection_holds_a_lock(tmp_path):
+    out = tmp_path / "l.h5"
+    holder = subprocess.Popen(["sleep", "30"])
+    try:
+        (tmp_path / "l.h5.lock").write_text(str(holder.pid))
+        with pytest.raises(ValueError, match=f"another collection \\(pid {holder.pid}\\)"):
+            collect(CrowdConfig(), 200, out, seed=3, resume=True, progress=False)
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["l.h5.lock"]  # refused before touching anything
+    finally:
+        holder.kill()
+        holder.wait()
+    collect(CrowdConfig(), 200, out, seed=3, progress=False)  # the lock of a dead process is taken over
+    assert out.exists() and not (tmp_path / "l.h5.lock").exists()
+
+
+def test_a_run_that_fails_its_checks_leaves_nothing(tmp_path):
+    out = tmp_path / "f.h5"
+    with pytest.raises(ValueError, match="--seed"):
+        collect(CrowdConfig(), 200, out, seed=-1, progress=False)
+    assert list(tmp_path.iterdir()) == []
