@@ -9,7 +9,6 @@ an uninterrupted run.
 from __future__ import annotations
 
 import json
-import signal
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -24,6 +23,7 @@ from policy.crowd.state import to_goal_frame
 from policy.data.dataset import OfflineDataset, load_dataset
 from policy.errors import UserError
 from policy.features import ObsSpec, dataset_robot_history, norm_stats, robot_part, select
+from policy.interrupt import CtrlC
 from policy.io import atomic_write, run_folder
 from policy.nets import keep_freed_memory
 
@@ -167,36 +167,34 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
                disable=not progress, smoothing=0.05)
     last_save, t0 = time.monotonic(), time.monotonic()
     batch_size = learner.cfg.batch_size
-    stop = []  # Ctrl-C is taken between updates, so the saved state is always a whole update
-    previous = signal.signal(signal.SIGINT, lambda *_: stop.append(True))
     try:
-        while update < cfg.updates:
-            if stop:
-                save_resume()
-                raise KeyboardInterrupt(f"saved at update {update}; continue with --resume")
-            losses = learner.update(batches.sample(batch_size, rng))
-            update += 1
-            bar.update(1)
-            if update % cfg.eval_every == 0 or update == cfg.updates:
-                m = validate(learner, batches, spec, env, cfg.eval_cases, device)
-                row = {"update": update, **losses, "val_success": m["success_rate"],
-                       "val_collision": m["collision_rate"], "val_time_s": m["nav_time_s"],
-                       "val_reward": m["reward_crowdnav_g0.99"], "wall_s": round(time.monotonic() - t0, 1)}
-                log_lines.append(json.dumps(row))
-                bar.set_postfix_str(f"val success {m['success_rate']:.0%}")
-                if m["success_rate"] > best:
-                    best = m["success_rate"]
-                    save_checkpoint(policy_file, algo=cfg.algo, actor=learner.actor, spec=spec, mean=batches.mean,
-                                    scale=batches.scale, cfg=env, train_transitions=batches.n,
-                                    dataset=dataset_info, extra={"train": asdict(cfg), "update": update,
-                                                                 "val_success": best})
-                save_resume()
-                last_save = time.monotonic()
-            elif time.monotonic() - last_save > cfg.save_every_s:
-                save_resume()
-                last_save = time.monotonic()
+        with CtrlC() as ctrl_c:  # taken between updates: the saved state is always a whole update
+            while update < cfg.updates:
+                if ctrl_c.hit:
+                    save_resume()
+                    raise KeyboardInterrupt(f"saved at update {update}; continue with --resume")
+                losses = learner.update(batches.sample(batch_size, rng))
+                update += 1
+                bar.update(1)
+                if update % cfg.eval_every == 0 or update == cfg.updates:
+                    m = validate(learner, batches, spec, env, cfg.eval_cases, device)
+                    row = {"update": update, **losses, "val_success": m["success_rate"],
+                           "val_collision": m["collision_rate"], "val_time_s": m["nav_time_s"],
+                           "val_reward": m["reward_crowdnav_g0.99"], "wall_s": round(time.monotonic() - t0, 1)}
+                    log_lines.append(json.dumps(row))
+                    bar.set_postfix_str(f"val success {m['success_rate']:.0%}")
+                    if m["success_rate"] > best:
+                        best = m["success_rate"]
+                        save_checkpoint(policy_file, algo=cfg.algo, actor=learner.actor, spec=spec, mean=batches.mean,
+                                        scale=batches.scale, cfg=env, train_transitions=batches.n,
+                                        dataset=dataset_info, extra={"train": asdict(cfg), "update": update,
+                                                                     "val_success": best})
+                    save_resume()
+                    last_save = time.monotonic()
+                elif time.monotonic() - last_save > cfg.save_every_s:
+                    save_resume()
+                    last_save = time.monotonic()
     finally:
-        signal.signal(signal.SIGINT, previous)
         bar.close()
     save_resume()
     return policy_file

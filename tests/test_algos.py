@@ -107,7 +107,8 @@ def test_resume_after_kill_9_reaches_the_same_weights(tiny, tmp_path):
 
 @pytest.mark.parametrize("extra, needle", [
     (["--updates", "0"], "--updates"),
-    (["--out", "/proc/nope/run"], "not writable"),
+    (["--out", "/proc/nope/run"], "does not exist"),
+    (["--out", "/proc/run"], "not writable"),
     (["--resume"], "no checkpoint"),
 ])
 def test_train_bad_input_is_one_line(tiny, tmp_path, capsys, extra, needle):

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import copy
 import json
-import signal
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from policy.crowd.reward import COLLISION, SUCCESS
 from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.errors import UserError
+from policy.interrupt import CtrlC
 from policy.io import atomic_write, run_folder
 from policy.lookahead import LOOKAHEADS, ValuePolicy, discount
 from policy.nets import VALUE_NETS
@@ -243,41 +243,41 @@ def _train(cfg: ValueRLConfig, env: CrowdConfig, out: Path, resume: bool, progre
         """Training episodes first..first+n-1: demonstrations first, then RL; never a val or test case."""
         return [case_seed("train", cfg.seed * EPISODES_PER_SEED + first + i) for i in range(n)]
 
-    stop = []  # Ctrl-C is taken between chunks, so the saved state is always whole episodes and updates
-    previous = signal.signal(signal.SIGINT, lambda *_: stop.append(True))
-    try:
+    with CtrlC() as ctrl_c:  # taken between chunks: the saved state is always whole episodes and updates
         if not s["il_done"]:
-            _imitate(algo, cfg, env, s, seeds, rng, progress)
+            _imitate(algo, cfg, env, s, seeds, rng, progress, ctrl_c)
             algo.target.load_state_dict(algo.net.state_dict())
             algo.set_lr(cfg.rl_lr)
             s["il_done"] = True
             validate("il")
             save_resume()
-        _reinforce(algo, cfg, env, s, seeds, rng, progress, validate, save_resume, stop, clock)
-    finally:
-        signal.signal(signal.SIGINT, previous)
+        _reinforce(algo, cfg, env, s, seeds, rng, progress, validate, save_resume, ctrl_c, clock)
     save_resume()
     return policy_file
 
 
-def _imitate(algo: ValueRL, cfg: ValueRLConfig, env: CrowdConfig, s: dict, seeds, rng, progress: bool) -> None:
+def _imitate(algo: ValueRL, cfg: ValueRLConfig, env: CrowdConfig, s: dict, seeds, rng, progress: bool,
+             ctrl_c: CtrlC) -> None:
+    stopped = "stopped during imitation, before the first checkpoint: run the same command again"
     demo = OrcaPolicy(env, cfg.il_safety_space)
     worlds = [CrowdWorld(env) for _ in range(demo.lockstep)]
     for first in tqdm(range(0, cfg.il_episodes, len(worlds)), desc=f"{cfg.algo} demos", disable=not progress,
                       leave=False):
+        ctrl_c.check(stopped)
         n = min(len(worlds), cfg.il_episodes - first)
         eps = run_episodes(worlds[:n], demo, seeds(first, n), record=True)
         s["transitions"] += sum(ep.steps for ep in eps)
         algo.store(eps, imitation=True)
     size, bs = algo.memory.size, cfg.batch_size
     for epoch in tqdm(range(cfg.il_epochs), desc=f"{cfg.algo} imitation", disable=not progress, leave=False):
+        ctrl_c.check(stopped)
         perm = torch.from_numpy(rng.permutation(size))
         losses = [algo.update(perm[i:i + bs]) for i in range(0, size, bs)]
     s["log"].append({"phase": "il_fit", "epochs": cfg.il_epochs, "memory": size, "loss": float(np.mean(losses)),
                      "transitions": s["transitions"]})
 
 
-def _reinforce(algo: ValueRL, cfg, env, s: dict, seeds, rng, progress, validate, save_resume, stop, clock) -> None:
+def _reinforce(algo: ValueRL, cfg, env, s: dict, seeds, rng, progress, validate, save_resume, ctrl_c, clock) -> None:
     worlds = [CrowdWorld(env) for _ in range(cfg.lockstep)]
     recent, losses = [], []  # since the last log row
     bar = tqdm(total=cfg.rl_episodes, initial=s["episode"], desc=f"train {cfg.algo} {env.scenario}", unit="ep",
@@ -285,7 +285,7 @@ def _reinforce(algo: ValueRL, cfg, env, s: dict, seeds, rng, progress, validate,
     last_save = time.monotonic()
     try:
         while s["episode"] < cfg.rl_episodes:
-            if stop:
+            if ctrl_c.hit:
                 save_resume()
                 raise KeyboardInterrupt(f"saved at RL episode {s['episode']}; continue with --resume")
             ep0 = s["episode"]

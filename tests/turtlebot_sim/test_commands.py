@@ -45,9 +45,7 @@ def _one_line_error(capsys, argv, match):
 @pytest.mark.parametrize("argv,match", [
     (["--video", "/nonexistent-dir/x.mp4"], "does not exist"),
     (["--video", "out.avi"], ".mp4"),
-    (["--camera", "side"], "unknown camera 'side'"),
-    (["--perception", "lidar"], "DeployConfig.perception"),
-    (["--speed-mode", "warp"], "DeployConfig.speed_mode"),
+    (["--miss-prob", "2"], "--miss-prob"),  # the flag, not DetectorConfig's field (choices: tests/test_bad_inputs.py)
     (["--urdf", "/nonexistent.urdf"], "URDF not found"),
     (["--policy", "nope.pt"], "--policy"),
     (["--episodes", "0"], "--episodes"),
