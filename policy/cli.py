@@ -17,8 +17,7 @@ OFFLINE, ONLINE = ("st2orl", "iql", "bc"), ("cadrl", "lstm_rl", "sarl")
 # Config classes name their fields; a user typed the flag. Messages that start with a field say the flag.
 FIELD_FLAGS = {"time_limit": "--time-limit", "safety_space": "--safety-space", "DetectorConfig.miss_prob": "--miss-prob",
                "DetectorConfig.max_range": "--max-range", "CameraConfig.width": "--width",
-               "CameraConfig.height": "--height", "DeployConfig.frames_per_step": "--frames-per-step",
-               "noise std": "--noise-std", "case index": "--case"}
+               "CameraConfig.height": "--height", "DeployConfig.frames_per_step": "--frames-per-step"}
 
 
 def user_message(e: UserError) -> str:

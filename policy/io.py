@@ -5,6 +5,7 @@ import errno
 import json
 import os
 import tempfile
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -62,21 +63,31 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _holder(lock: Path) -> int | None:
+    """The live process holding `lock`, or None if the lock is stale."""
+    try:
+        text, age = lock.read_text().strip(), time.time() - lock.stat().st_mtime
+    except OSError:
+        return None
+    if not text:  # its creator is between creating and writing it, unless that was long ago
+        return -1 if age < 5 else None
+    pid = int(text) if text.isdigit() else 0
+    return pid if pid and pid != os.getpid() and _alive(pid) else None
+
+
 @contextmanager
-def output_lock(path, what: str = "run"):
-    """Hold `PATH.lock` (our pid) while a run writes `path`; a second run is refused while the
-    holder lives, and the lock of a killed run is taken over."""
-    lock = Path(f"{path}.lock")
+def output_lock(path, what: str = "run", lock=None):
+    """Hold `lock` (default PATH.lock; it holds our pid) while a run writes `path`; a second run is
+    refused while the holder lives, and the lock of a killed run is taken over."""
+    lock = Path(lock or f"{path}.lock")
     for _ in range(3):
         try:
             fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and pid != os.getpid() and _alive(pid):
-                raise UserError(f"{path}: another {what} (pid {pid}) is writing it; wait for it to end or "
+            pid = _holder(lock)
+            if pid is not None:
+                who = f"another {what}" + (f" (pid {pid})" if pid > 0 else "")
+                raise UserError(f"{path}: {who} is writing it; wait for it to end or "
                                 f"stop it (a lock whose process is gone is taken over)") from None
             lock.unlink(missing_ok=True)  # stale: its run was killed
             continue
@@ -111,7 +122,7 @@ def run_folder(out, resume: bool, force: bool):
         (out / ".write-test").unlink()
     except OSError as e:
         raise UserError(f"{out}: not writable ({e.strerror}); pick another --out") from None
-    return output_lock(out / "run", "training run")
+    return output_lock(out, "training run", lock=out / "run.lock")
 
 
 def replacing(path) -> str:

@@ -120,3 +120,19 @@ def test_trained_checkpoint_acts_in_both_modes(tmp_path):
         assert m["episodes"] == 3 and m["efficiency"] is not None
     with pytest.raises(UserError, match="trained with scenario .simple."):
         make_policy(str(path), CrowdConfig(scenario="complex"))
+
+
+def test_a_running_training_holds_its_folder(tmp_path):
+    import subprocess
+
+    holder = subprocess.Popen(["sleep", "30"])
+    try:
+        (tmp_path / "run").mkdir()
+        (tmp_path / "run" / "run.lock").write_text(str(holder.pid))
+        with pytest.raises(UserError, match=f"another training run \\(pid {holder.pid}\\)"):
+            train_value(ValueRLConfig(algo="cadrl", **TINY), CrowdConfig(), tmp_path / "run", force=True,
+                        progress=False)
+        assert [p.name for p in (tmp_path / "run").iterdir()] == ["run.lock"]
+    finally:
+        holder.kill()
+        holder.wait()

@@ -178,3 +178,15 @@ def test_a_run_that_fails_its_checks_leaves_nothing(tmp_path):
     with pytest.raises(ValueError, match="--seed"):
         collect(CrowdConfig(), 200, out, seed=-1, progress=False)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_dead_worker_is_reported_not_waited_on(tmp_path, monkeypatch):
+    import policy.data.collect as collect_module
+    from policy.errors import UserError
+
+    monkeypatch.setattr(collect_module, "collect_episodes", lambda *args: os._exit(3))  # as the OOM killer would
+    t0 = time.time()
+    with pytest.raises(UserError, match="worker died .exit code 3"):
+        collect(CrowdConfig(), 5000, tmp_path / "d.h5", workers=2, seed=3, progress=False)
+    assert time.time() - t0 < 10
+    assert list(tmp_path.iterdir()) == []  # no part was complete: nothing to resume, nothing left
