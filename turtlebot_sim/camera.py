@@ -129,18 +129,32 @@ class Camera:
         return np.ascontiguousarray(rgba[:, :, :3])  # contiguous so cv2 can draw on it
 
 
-def overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
-    """A copy of ``frame`` with ``lines`` written top-left, white on a black outline."""
+def overlay(frame: np.ndarray, lines: list[str], banner: str | None = None) -> np.ndarray:
+    """A copy of ``frame`` with ``lines`` top-left on a dark panel (inside the frame at any size) and,
+    if given, ``banner`` large in the centre (the episode's outcome on its last frame)."""
     out = np.array(frame, dtype=np.uint8, copy=True, order="C")
-    height = out.shape[0]
-    scale = 0.4 * height / 240.0  # 0.4 is legible at 240 px; scale with frame height
-    thickness = max(1, round(height / 240.0))
-    line_step = max(8, round(16 * height / 240.0))
+    height, width = out.shape[:2]
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.5 * height / 480.0 * 1.4  # 0.7 at 480 px
+    thickness = max(1, round(height / 300.0))
+    margin = max(4, round(height / 60.0))
+    sizes = [cv2.getTextSize(t, font, scale, thickness)[0] for t in lines]
+    line_h = max((h for _, h in sizes), default=0) + margin
+    if lines:
+        x1 = min(width, 2 * margin + max(w for w, _ in sizes))
+        y1 = min(height, margin + line_h * len(lines))
+        out[:y1, :x1] = (out[:y1, :x1] * 0.45).astype(np.uint8)  # darken: white text reads on any floor
     for i, text in enumerate(lines):
-        org = (4, line_step * (i + 1) - 4)
-        # A thick dark stroke under the white text keeps it readable on any floor colour.
-        cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), thickness + 2, cv2.LINE_AA)
-        cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), thickness, cv2.LINE_AA)
+        cv2.putText(out, text, (margin, line_h * (i + 1)), font, scale, (255, 255, 255), thickness, cv2.LINE_AA)
+    if banner:
+        big = scale * 2
+        (w, h), _ = cv2.getTextSize(banner, font, big, thickness * 2)
+        while w > width - 2 * margin and big > scale:  # keep it inside the frame
+            big *= 0.9
+            (w, h), _ = cv2.getTextSize(banner, font, big, thickness * 2)
+        org = ((width - w) // 2, (height + h) // 2)
+        cv2.rectangle(out, (org[0] - margin, org[1] - h - margin), (org[0] + w + margin, org[1] + margin),
+                      (0, 0, 0), cv2.FILLED)
+        cv2.putText(out, banner, org, font, big, (255, 255, 255), thickness * 2, cv2.LINE_AA)
     return out
 
 

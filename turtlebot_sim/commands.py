@@ -46,7 +46,7 @@ def _add_deploy_args(p):
     p.add_argument("--urdf", default=None, help="robot URDF (default: the packaged turtlebot3_waffle.urdf)")
 
 
-def _deploy_config(args, perception: str, camera: str = "topdown", width: int = 320, height: int = 240,
+def _deploy_config(args, perception: str, camera: str = "topdown", width: int = 640, height: int = 480,
                    frames_per_step: int = 1, overlay: bool = True):
     from turtlebot_sim.camera import CameraConfig
     from turtlebot_sim.tracker import DetectorConfig
@@ -162,8 +162,8 @@ def add_commands(sub):
                    help="truth: true pedestrian states; tracker: noisy detections through the Kalman tracker")
     p.add_argument("--video", help="MP4 of the first episode (test case 0)")
     p.add_argument("--camera", choices=CAMERA_NAMES, default="topdown", help="video viewpoint")
-    p.add_argument("--width", type=int, default=320, help="video width, pixels")
-    p.add_argument("--height", type=int, default=240, help="video height, pixels")
+    p.add_argument("--width", type=int, default=640, help="video width, pixels")
+    p.add_argument("--height", type=int, default=480, help="video height, pixels")
     p.add_argument("--frames-per-step", type=int, default=1,
                    help="video frames per model step (the video plays in model time: fps = this / dt)")
     p.add_argument("--no-overlay", action="store_true", help="no time/event/distance text on the video")

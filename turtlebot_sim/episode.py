@@ -45,13 +45,17 @@ class DeployStats:
 _MARK = (40, 200, 60)  # RGB: the robot's model disc and its goal, drawn over the render
 
 
+_TRAIL = (30, 30, 30)  # RGB: the robot's path so far
+
+
 def _annotate(frame: np.ndarray, world: BulletWorld, t_model: float, event: str, d_min: float | None,
-              pose) -> np.ndarray:
-    """Text (time, event, min distance so far) and marks: the robot's 0.3 m model disc with a heading
-    tick (the Waffle is only a few pixels wide in the top-down view) and a cross on its goal."""
+              pose, trail: list) -> np.ndarray:
+    """Text (time, event, min distance so far), the outcome large on the last frame, and marks: the
+    robot's path so far, its 0.3 m model disc with a heading tick (the Waffle is only a few pixels
+    wide in the top-down view) and a cross on its goal."""
     lines = [f"t {t_model:5.2f} s model, {t_model / world.cfg.dt * world.control_period:5.1f} s real",
              f"{event}", "min dist -" if d_min is None else f"min dist {d_min:+.2f} m"]
-    out = overlay(frame, lines)
+    banner = None if event == RUNNING else f"{event} at {t_model:.2f} s"
     x, y, yaw = pose
     r = world.cfg.radius
     a = np.linspace(0.0, 2 * np.pi, 25)
@@ -59,15 +63,19 @@ def _annotate(frame: np.ndarray, world: BulletWorld, t_model: float, event: str,
     gx, gy = world.robot_goal
     marks = np.vstack([ring, [[x, y, 0.01], [x + r * np.cos(yaw), y + r * np.sin(yaw), 0.01],
                               [gx - 0.2, gy, 0.01], [gx + 0.2, gy, 0.01],
-                              [gx, gy - 0.2, 0.01], [gx, gy + 0.2, 0.01]]])
+                              [gx, gy - 0.2, 0.01], [gx, gy + 0.2, 0.01]],
+                       [(px, py, 0.01) for px, py in trail]])
     uv = project(world.camera, marks, pose)
+    out = np.array(frame, dtype=np.uint8, copy=True, order="C")
     if np.isfinite(uv).all():
         px = np.round(uv).astype(np.int32)
         thick = max(1, frame.shape[0] // 240)
+        if len(trail) > 1:
+            cv2.polylines(out, [px[31:]], False, _TRAIL, thick, cv2.LINE_AA)
         cv2.polylines(out, [px[:25]], True, _MARK, thick, cv2.LINE_AA)
         for i in (25, 27, 29):
             cv2.line(out, tuple(px[i]), tuple(px[i + 1]), _MARK, thick, cv2.LINE_AA)
-    return out
+    return overlay(out, lines, banner)
 
 
 class VideoObserver:
@@ -79,7 +87,7 @@ class VideoObserver:
 
     def on_reset(self, i: int, world: BulletWorld, ep: Episode) -> None:
         world.capture = True
-        self.d_so_far = math.inf
+        self.d_so_far, self.trail = math.inf, []
         frame, pose = world.render()
         self._add(world, frame, 0.0, RUNNING, None, pose)
 
@@ -93,7 +101,9 @@ class VideoObserver:
 
     def _add(self, world, frame, t_model, event, d_min, pose):
         t0 = time.perf_counter()
-        self.recorder.add(_annotate(frame, world, t_model, event, d_min, pose) if world.deploy.overlay else frame)
+        self.trail.append(pose[:2])
+        self.recorder.add(_annotate(frame, world, t_model, event, d_min, pose, self.trail)
+                          if world.deploy.overlay else frame)
         self.seconds += time.perf_counter() - t0  # overlay and encoding belong to the video's cost
 
 
