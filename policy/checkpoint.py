@@ -124,14 +124,18 @@ def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "c
     try:
         actor = nets.build(net)
         actor.load_state_dict(net["state_dict"])
-        if net["class"] != "GaussianPolicy":
-            return ValuePolicy(actor, cfg, lookahead, name=ckpt["algo"], train_transitions=ckpt["train_transitions"],
-                               gamma=ckpt["value_rl"]["gamma"])
-        spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
-        mean, scale = ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy()
-        if mean.shape != (JOINT_DIM,) or scale.shape != (JOINT_DIM,):
-            raise ValueError(f"normalisation of shape {mean.shape}, expected ({JOINT_DIM},)")
+        value_net = net["class"] != "GaussianPolicy"
+        if value_net:
+            gamma = float(ckpt["value_rl"]["gamma"])
+        else:
+            spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
+            mean, scale = ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy()
+            if mean.shape != (JOINT_DIM,) or scale.shape != (JOINT_DIM,):
+                raise ValueError(f"normalisation of shape {mean.shape}, expected ({JOINT_DIM},)")
     except (TypeError, RuntimeError, KeyError, ValueError) as e:
         raise UserError(f"{path}: damaged checkpoint ({str(e).splitlines()[0][:120]}); retrain it") from None
+    if value_net:
+        return ValuePolicy(actor, cfg, lookahead, name=ckpt["algo"], train_transitions=ckpt["train_transitions"],
+                           gamma=gamma)
     return LearnedPolicy(actor, spec, mean, scale,
                          name=ckpt["algo"], train_transitions=ckpt["train_transitions"], device=device)
