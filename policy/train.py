@@ -24,7 +24,8 @@ from policy.data.dataset import OfflineDataset, load_dataset
 from policy.errors import UserError
 from policy.features import ObsSpec, dataset_robot_history, norm_stats, robot_part, select
 from policy.interrupt import CtrlC
-from policy.io import atomic_write, run_folder
+from policy.io import run_folder
+from policy.run_state import Autosave, load_resume, save_run, validation_row
 from policy.nets import keep_freed_memory
 
 ALGOS = ("st2orl", "iql", "bc")
@@ -125,16 +126,9 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
     torch.manual_seed(cfg.seed)
     learner = make_learner(cfg, env.human_num).to(device)  # before any optimiser state is loaded
     rng = np.random.default_rng(cfg.seed)
-    update, best, log_lines = 0, -1.0, []
+    update, best, log = 0, -1.0, []
     if resume:
-        try:
-            saved = torch.load(resume_file, map_location=device, weights_only=True)
-        except Exception as e:
-            raise UserError(f"--resume: {resume_file} is damaged ({str(e).splitlines()[0][:100]}); "
-                            "--force starts over") from None
-        if not isinstance(saved, dict) or saved.get("resume_version") != RESUME_VERSION:
-            raise UserError(f"--resume: {resume_file} is not a resume file of this st2orl version; "
-                            "--force starts over")
+        saved = load_resume(resume_file, RESUME_VERSION, "learner", device)
         theirs = saved.get("run", {})
         theirs = {**theirs, "train": {k: v for k, v in theirs.get("train", {}).items() if k != "updates"}}
         if theirs != run:
@@ -148,7 +142,7 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
         if update > cfg.updates:
             raise UserError(f"--resume: {resume_file} is at update {update}, past --updates {cfg.updates}")
         if log_file.exists():  # drop lines logged after the checkpoint: they will be logged again
-            log_lines = [ln for ln in log_file.read_text().splitlines() if json.loads(ln)["update"] <= update]
+            log = [r for r in map(json.loads, log_file.read_text().splitlines()) if r["update"] <= update]
     spec = ObsSpec(**cfg.obs)
     batches = Batches(ds, env, spec, device)
     dataset_info = {"path": str(dataset), "sha256": digest,
@@ -156,16 +150,13 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
     del ds
 
     def save_resume():
-        state = {"resume_version": RESUME_VERSION, "run": run, "env_config": env.to_dict(),
-                 "transitions": batches.n, "learner": learner.state_dict(),
-                 "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "update": update, "best": best}
-        # The log first: a kill between the two leaves rows past the checkpoint, which resume drops.
-        atomic_write(log_file, lambda tmp: tmp.write_text("".join(ln + "\n" for ln in log_lines)))
-        atomic_write(resume_file, lambda tmp: torch.save(state, tmp))
+        save_run(out, log, {"resume_version": RESUME_VERSION, "run": run, "env_config": env.to_dict(),
+                            "transitions": batches.n, "learner": learner.state_dict(), "rng": rng.bit_generator.state,
+                            "torch_rng": torch.get_rng_state(), "update": update, "best": best})
 
     bar = tqdm(total=cfg.updates, initial=update, desc=f"train {cfg.algo} {env.scenario}", unit="upd",
                disable=not progress, smoothing=0.05)
-    last_save, t0 = time.monotonic(), time.monotonic()
+    t0, autosave = time.monotonic(), Autosave(save_resume, cfg.save_every_s)
     batch_size = learner.cfg.batch_size
     try:
         with CtrlC() as ctrl_c:  # taken between updates: the saved state is always a whole update
@@ -176,12 +167,11 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
                 losses = learner.update(batches.sample(batch_size, rng))
                 update += 1
                 bar.update(1)
-                if update % cfg.eval_every == 0 or update == cfg.updates:
+                validating = update % cfg.eval_every == 0 or update == cfg.updates
+                if validating:
                     m = validate(learner, batches, spec, env, cfg.eval_cases, device)
-                    row = {"update": update, **losses, "val_success": m["success_rate"],
-                           "val_collision": m["collision_rate"], "val_time_s": m["nav_time_s"],
-                           "val_reward": m["reward_crowdnav_g0.99"], "wall_s": round(time.monotonic() - t0, 1)}
-                    log_lines.append(json.dumps(row))
+                    log.append({"update": update, **losses, **validation_row(m),
+                                "wall_s": round(time.monotonic() - t0, 1)})
                     bar.set_postfix_str(f"val success {m['success_rate']:.0%}")
                     if m["success_rate"] > best:
                         best = m["success_rate"]
@@ -189,11 +179,7 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
                                         scale=batches.scale, cfg=env, train_transitions=batches.n,
                                         dataset=dataset_info, extra={"train": asdict(cfg), "update": update,
                                                                      "val_success": best})
-                    save_resume()
-                    last_save = time.monotonic()
-                elif time.monotonic() - last_save > cfg.save_every_s:
-                    save_resume()
-                    last_save = time.monotonic()
+                autosave(now=validating)
     finally:
         bar.close()
     save_resume()

@@ -124,7 +124,7 @@ class VideoRecorder:
                 # An mp4 with no frames is not a video; keep whatever was at path before.
                 raise RuntimeError(f"no frames were added; {str(self.path)!r} was not written")
             # cv2's writer reports nothing when the disk fills: only reading the file back shows it.
-            decoded = _decodable_frames(self._tmp)
+            decoded = _decodable_frames(self._tmp) or 0
             if decoded != self.frames:
                 raise UserError(f"{self.path}: the video did not verify ({decoded} of {self.frames} frames decode; "
                                 "is the disk full?); the previous file is untouched")
@@ -167,12 +167,14 @@ def _first_line(e: BaseException) -> str:
     return (str(e).strip().splitlines() or [type(e).__name__])[0][:160]
 
 
-def _decodable_frames(path) -> int:
-    """Frames cv2 decodes from ``path``; 0 if it does not open (no moov atom, truncated)."""
+def _decodable_frames(path) -> int | None:
+    """Frames cv2 decodes from ``path``; None if it does not open (no moov atom, truncated)."""
     cap = cv2.VideoCapture(str(path))
     try:
+        if not cap.isOpened():
+            return None
         count = 0
-        while cap.isOpened() and cap.grab():
+        while cap.grab():
             count += 1
         return count
     finally:
@@ -181,9 +183,7 @@ def _decodable_frames(path) -> int:
 
 def read_frame_count(path) -> int:
     """Number of frames decoded from ``path`` (decodes every frame; exact, unlike CAP_PROP_FRAME_COUNT)."""
-    cap = cv2.VideoCapture(str(path))
-    opened = cap.isOpened()
-    cap.release()
-    if not opened:
+    count = _decodable_frames(path)
+    if count is None:
         raise ValueError(f"cannot open video {str(path)!r} with cv2.VideoCapture")
-    return _decodable_frames(path)
+    return count

@@ -16,7 +16,6 @@ is counted for Efficiency. Validation cases only select the shipped network.
 from __future__ import annotations
 
 import copy
-import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -33,10 +32,11 @@ from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.errors import UserError
 from policy.interrupt import CtrlC
-from policy.io import atomic_write, run_folder
+from policy.io import run_folder
 from policy.lookahead import LOOKAHEADS, ValuePolicy, discount
 from policy.nets import VALUE_NETS
 from policy.rollout import evaluate, run_episodes
+from policy.run_state import Autosave, load_resume, save_run, validation_row
 
 RESUME_VERSION = 1
 EPISODES_PER_SEED = 1_000_000  # training episode i of seed s is train case s * 1e6 + i
@@ -98,12 +98,12 @@ class ReplayMemory:
         self.capacity, self.pos, self.size = capacity, 0, 0
 
     def push(self, x: np.ndarray, y: np.ndarray) -> None:
-        for xi, yi in zip(np.array_split(x, max(1, -(-len(x) // self.capacity))),
-                          np.array_split(y, max(1, -(-len(y) // self.capacity)))):
-            idx = (self.pos + np.arange(len(xi))) % self.capacity
-            self.x[idx], self.y[idx] = torch.from_numpy(xi.astype(np.float32)), torch.from_numpy(yi.astype(np.float32))
-            self.pos = int((self.pos + len(xi)) % self.capacity)
-            self.size = min(self.capacity, self.size + len(xi))
+        """Append rows, overwriting the oldest; more rows than the capacity keep the newest."""
+        n = len(x)
+        x, y = x[-self.capacity:], y[-self.capacity:]
+        idx = (self.pos + n - len(x) + np.arange(len(x))) % self.capacity
+        self.x[idx], self.y[idx] = torch.from_numpy(x.astype(np.float32)), torch.from_numpy(y.astype(np.float32))
+        self.pos, self.size = (self.pos + n) % self.capacity, min(self.capacity, self.size + n)
 
     def state_dict(self) -> dict:
         return {"x": self.x[:self.size].clone(), "y": self.y[:self.size].clone(), "pos": self.pos}
@@ -187,7 +187,7 @@ def train_value(cfg: ValueRLConfig, env: CrowdConfig, out, resume: bool = False,
 
 
 def _train(cfg: ValueRLConfig, env: CrowdConfig, out: Path, resume: bool, progress: bool) -> Path:
-    resume_file, log_file, policy_file = out / "resume.pt", out / "log.jsonl", out / "policy.pt"
+    resume_file, policy_file = out / "resume.pt", out / "policy.pt"
     # What a resumed run must share; --episodes may grow, so a rising curve can be extended.
     run = {"value_rl": {k: v for k, v in asdict(cfg).items() if k not in ("rl_episodes", "save_every_s")},
            "env_config": env.to_dict()}
@@ -195,14 +195,7 @@ def _train(cfg: ValueRLConfig, env: CrowdConfig, out: Path, resume: bool, progre
     rng = np.random.default_rng(cfg.seed)
     s = {"il_done": False, "episode": 0, "transitions": 0, "best": -1.0, "log": []}
     if resume:
-        try:
-            saved = torch.load(resume_file, map_location="cpu", weights_only=True)
-        except Exception as e:
-            raise UserError(f"--resume: {resume_file} is damaged ({str(e).splitlines()[0][:100]}); "
-                            "--force starts over") from None
-        if not isinstance(saved, dict) or saved.get("resume_version") != RESUME_VERSION or "value_rl" not in saved:
-            raise UserError(f"--resume: {resume_file} is not a value-RL resume file of this st2orl version; "
-                            "--force starts over")
+        saved = load_resume(resume_file, RESUME_VERSION, "value_rl")
         if saved["run"] != run:
             raise UserError(f"--resume: {resume_file} was made with another training config; pass the same "
                             "--algo/--scenario/--lookahead/--seed (--episodes may grow), or --force to start over")
@@ -221,16 +214,12 @@ def _train(cfg: ValueRLConfig, env: CrowdConfig, out: Path, resume: bool, progre
 
     def save_resume():
         s["wall_s"] = clock()
-        atomic_write(log_file, lambda tmp: tmp.write_text("".join(json.dumps(r) + "\n" for r in s["log"])))
-        atomic_write(resume_file, lambda tmp: torch.save(
-            {"resume_version": RESUME_VERSION, "run": run, "value_rl": algo.state_dict(),
-             "rng": rng.bit_generator.state, "state": s}, tmp))
+        save_run(out, s["log"], {"resume_version": RESUME_VERSION, "run": run, "value_rl": algo.state_dict(),
+                                 "rng": rng.bit_generator.state, "state": s})
 
     def validate(phase: str):
         m = evaluate(algo.policy(cfg.lookahead), env, cfg.eval_cases, phase="val", progress=False)
-        row = {"phase": phase, "episode": s["episode"], "transitions": s["transitions"],
-               "val_success": m["success_rate"], "val_collision": m["collision_rate"],
-               "val_time_s": m["nav_time_s"], "val_reward": m["reward_crowdnav_g0.99"],
+        row = {"phase": phase, "episode": s["episode"], "transitions": s["transitions"], **validation_row(m),
                "memory": algo.memory.size, "wall_s": clock()}
         s["log"].append(row)
         if m["success_rate"] > s["best"]:
@@ -282,7 +271,7 @@ def _reinforce(algo: ValueRL, cfg, env, s: dict, seeds, rng, progress, validate,
     recent, losses = [], []  # since the last log row
     bar = tqdm(total=cfg.rl_episodes, initial=s["episode"], desc=f"train {cfg.algo} {env.scenario}", unit="ep",
                disable=not progress, smoothing=0.05)
-    last_save = time.monotonic()
+    autosave = Autosave(save_resume, cfg.save_every_s)
     try:
         while s["episode"] < cfg.rl_episodes:
             if ctrl_c.hit:
@@ -309,13 +298,9 @@ def _reinforce(algo: ValueRL, cfg, env, s: dict, seeds, rng, progress, validate,
                                  "train_success": recent.count(SUCCESS) / len(recent),
                                  "train_collision": recent.count(COLLISION) / len(recent), "wall_s": clock()})
                 recent, losses = [], []
-            if s["episode"] % cfg.eval_every == 0 or s["episode"] == cfg.rl_episodes:
-                row = validate("rl")
-                bar.set_postfix_str(f"val success {row['val_success']:.0%}")
-                save_resume()
-                last_save = time.monotonic()
-            elif time.monotonic() - last_save > cfg.save_every_s:
-                save_resume()
-                last_save = time.monotonic()
+            validating = s["episode"] % cfg.eval_every == 0 or s["episode"] == cfg.rl_episodes
+            if validating:
+                bar.set_postfix_str(f"val success {validate('rl')['val_success']:.0%}")
+            autosave(now=validating)
     finally:
         bar.close()
