@@ -89,7 +89,7 @@ class NoisyPolicy(Policy):
 
 
 SHIPPED_DIR = Path(__file__).with_name("checkpoints")
-LEARNED = ("st2orl", "iql", "bc", "cadrl", "lstm_rl", "sarl")  # shipped: checkpoints/NAME_SCENARIO.pt
+LEARNED = ("st2orl", "iql", "bc", "cadrl", "lstm_rl", "sarl", "dsrnn")  # shipped: checkpoints/NAME_SCENARIO.pt
 
 
 def policy_scenario(spec: str) -> str | None:

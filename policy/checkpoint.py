@@ -108,12 +108,13 @@ def check_matches(ckpt: dict, cfg: CrowdConfig, path) -> None:
                             f"{getattr(cfg, name)!r}; pick the matching --scenario or checkpoint")
 
 
-ACTING = ("GaussianPolicy", *(c.__name__ for c in nets.VALUE_NETS.values()))
+ACTING = ("GaussianPolicy", "DSRNN", *(c.__name__ for c in nets.VALUE_NETS.values()))
 
 
 def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "cv"):
-    """The checkpoint's policy: an actor (offline methods) or a value lookahead (CADRL, LSTM-RL, SARL)."""
-    from policy.learned import LearnedPolicy
+    """The checkpoint's policy: an actor (offline methods), a value lookahead (CADRL, LSTM-RL, SARL)
+    or a recurrent actor (DS-RNN)."""
+    from policy.learned import LearnedPolicy, RecurrentPolicy
     from policy.lookahead import ValuePolicy
 
     ckpt = read_checkpoint(path)
@@ -121,20 +122,22 @@ def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "c
     net = ckpt["network"]
     if net.get("class") not in ACTING:
         raise UserError(f"{path}: holds a {net.get('class')!r}, not an acting network ({', '.join(ACTING)})")
+    kind = net["class"]
     try:
         actor = nets.build(net)
         actor.load_state_dict(net["state_dict"])
-        value_net = net["class"] != "GaussianPolicy"
-        if value_net:
-            gamma = float(ckpt["value_rl"]["gamma"])
-        else:
+        if kind == "GaussianPolicy":
             spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
             mean, scale = ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy()
             if mean.shape != (JOINT_DIM,) or scale.shape != (JOINT_DIM,):
                 raise ValueError(f"normalisation of shape {mean.shape}, expected ({JOINT_DIM},)")
+        elif kind != "DSRNN":
+            gamma = float(ckpt["value_rl"]["gamma"])
     except (TypeError, RuntimeError, KeyError, ValueError) as e:
         raise UserError(f"{path}: damaged checkpoint ({str(e).splitlines()[0][:120]}); retrain it") from None
-    if value_net:
+    if kind == "DSRNN":
+        return RecurrentPolicy(actor, name=ckpt["algo"], train_transitions=ckpt["train_transitions"])
+    if kind != "GaussianPolicy":
         return ValuePolicy(actor, cfg, lookahead, name=ckpt["algo"], train_transitions=ckpt["train_transitions"],
                            gamma=gamma)
     return LearnedPolicy(actor, spec, mean, scale,

@@ -13,7 +13,7 @@ from policy.cli_args import add_world_args, check_count, count, make_run_policy,
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.errors import UserError
 
-OFFLINE, ONLINE = ("st2orl", "iql", "bc"), ("cadrl", "lstm_rl", "sarl")
+OFFLINE, ONLINE, PPO_ALGOS = ("st2orl", "iql", "bc"), ("cadrl", "lstm_rl", "sarl"), ("dsrnn",)
 # Config classes name their fields; a user typed the flag. Messages that start with a field say the flag.
 FIELD_FLAGS = {"time_limit": "--time-limit", "safety_space": "--safety-space", "DetectorConfig.miss_prob": "--miss-prob",
                "DetectorConfig.max_range": "--max-range", "CameraConfig.width": "--width",
@@ -122,7 +122,7 @@ def cmd_collect(args):
 
 
 def cmd_train(args):
-    if args.algo in ONLINE:
+    if args.algo in ONLINE + PPO_ALGOS:
         return _train_online(args)
     from policy.features import ObsSpec
     from policy.train import TrainConfig, train
@@ -131,9 +131,9 @@ def cmd_train(args):
         raise UserError(f"--algo {args.algo} learns offline: give --dataset FILE.h5 (from `st2orl collect`)")
     online_only = [f for f, v in (("--episodes", args.episodes), ("--il-episodes", args.il_episodes),
                                   ("--train-batches", args.train_batches), ("--lookahead", args.lookahead),
-                                  ("--scenario", args.scenario)) if v is not None]
+                                  ("--scenario", args.scenario), ("--env-steps", args.env_steps)) if v is not None]
     if online_only:
-        raise UserError(f"{online_only[0]}: a setting of the online methods ({', '.join(ONLINE)}); "
+        raise UserError(f"{online_only[0]}: a setting of the online methods ({', '.join(ONLINE + PPO_ALGOS)}); "
                         f"--algo {args.algo} takes its scenario from --dataset")
     frames = args.frames or (1 if args.algo == "iql" else 3)  # the IQL baseline reads the current frame
     obs = ObsSpec(frames=frames, robot_velocity=args.robot_velocity, ego_history=not args.raw_history)
@@ -151,8 +151,6 @@ def cmd_train(args):
 def _train_online(args):
     import torch
 
-    from policy.algos.value_rl import ValueRLConfig, train_value
-
     offline_only = [f for f, v in (("--dataset", args.dataset), ("--updates", args.updates),
                                    ("--frames", args.frames), ("--beta", args.beta), ("--tau", args.tau),
                                    ("--exp-clip", args.exp_clip)) if v is not None]
@@ -162,14 +160,30 @@ def _train_online(args):
         raise UserError(f"{offline_only[0]}: a setting of the offline methods; --algo {args.algo} "
                         "collects its own experience (give --scenario)")
     if args.device != "cpu":
-        raise UserError(f"--device {args.device}: the value-network methods train on cpu")
-    given = {k: v for k, v in (("rl_episodes", args.episodes), ("il_episodes", args.il_episodes),
-                               ("train_batches", args.train_batches), ("eval_every", args.eval_every),
-                               ("lookahead", args.lookahead), ("gamma", args.gamma)) if v is not None}
-    cfg = ValueRLConfig(algo=args.algo, seed=args.seed, **given)
+        raise UserError(f"--device {args.device}: the online methods train on cpu")
+    value_only = (("--episodes", args.episodes), ("--il-episodes", args.il_episodes),
+                  ("--train-batches", args.train_batches), ("--lookahead", args.lookahead))
+    ppo_only = (("--env-steps", args.env_steps),)
+    wrong = [f for f, v in (ppo_only if args.algo in ONLINE else value_only) if v is not None]
+    if wrong:
+        kind = f"value-network methods ({', '.join(ONLINE)})" if args.algo in PPO_ALGOS else "PPO method (dsrnn)"
+        raise UserError(f"{wrong[0]}: a setting of the {kind}, not of --algo {args.algo}")
     torch.set_num_threads(1)  # small batches: a second thread costs more in sync than it gives
     env = CrowdConfig(scenario=args.scenario or "simple")
-    path = train_value(cfg, env, args.out, resume=args.resume, force=args.force)
+    if args.algo in PPO_ALGOS:
+        from policy.algos.ppo import PPOConfig, train_ppo
+
+        given = {k: v for k, v in (("env_steps", args.env_steps), ("eval_every", args.eval_every),
+                                   ("gamma", args.gamma)) if v is not None}
+        path = train_ppo(PPOConfig(seed=args.seed, **given), env, args.out, resume=args.resume, force=args.force)
+    else:
+        from policy.algos.value_rl import ValueRLConfig, train_value
+
+        given = {k: v for k, v in (("rl_episodes", args.episodes), ("il_episodes", args.il_episodes),
+                                   ("train_batches", args.train_batches), ("eval_every", args.eval_every),
+                                   ("lookahead", args.lookahead), ("gamma", args.gamma)) if v is not None}
+        path = train_value(ValueRLConfig(algo=args.algo, seed=args.seed, **given), env, args.out,
+                           resume=args.resume, force=args.force)
     print(f"best validation checkpoint -> {path}")
 
 
@@ -234,15 +248,17 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--force", action="store_true", help="overwrite FILE and any interrupted collection")
     p.set_defaults(func=cmd_collect)
 
-    p = sub.add_parser("train", help="train ST2-ORL, IQL or BC offline on a dataset, or CADRL, LSTM-RL or SARL "
-                       "online in the 2D world; selected on validation cases")
-    p.add_argument("--algo", choices=(*OFFLINE, *ONLINE), default="st2orl",
+    p = sub.add_parser("train", help="train ST2-ORL, IQL or BC offline on a dataset, or CADRL, LSTM-RL, SARL or "
+                       "DS-RNN online in the 2D world; selected on validation cases")
+    p.add_argument("--algo", choices=(*OFFLINE, *ONLINE, *PPO_ALGOS), default="st2orl",
                    help="offline: st2orl (IQL + ST2 encoders), iql (IQL + MLP on the current frame), bc (ST2 "
-                        "behaviour cloning); online (CrowdNav's value-network RL): cadrl, lstm_rl, sarl")
+                        "behaviour cloning); online: cadrl, lstm_rl, sarl (CrowdNav's value-network RL), "
+                        "dsrnn (structural RNN, PPO)")
     p.add_argument("--out", required=True, help="run folder: log.jsonl, policy.pt (best on validation), resume.pt")
     p.add_argument("--seed", type=int, default=0, help="network initialisation and sampling")
     p.add_argument("--eval-every", type=count, help="between validation runs (100 cases): updates offline "
-                   "(default 5000), RL episodes online (default 1000)")
+                   "(default 5000), RL episodes for the value methods (default 1000), env steps for dsrnn "
+                   "(default 50000)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     g.add_argument("--force", action="store_true", help="start over in a non-empty --out")
@@ -258,11 +274,12 @@ def build_parser() -> argparse.ArgumentParser:
                    "positions (the paper's stack) instead of the current one")
     g.add_argument("--beta", type=float, help="IQL inverse temperature (default: the paper's 100)")
     g.add_argument("--tau", type=float, help="IQL expectile (default: the paper's 0.8)")
-    g.add_argument("--gamma", type=float, help="discount: per 0.25 s step offline (default 0.9 ** 0.25 = 0.974), "
-                   "per second online (default 0.9, CrowdNav's)")
+    g.add_argument("--gamma", type=float, help="discount: per 0.25 s step offline (default 0.9 ** 0.25 = 0.974) "
+                   "and for dsrnn (default 0.99, the authors'), per second for the value methods (default 0.9, "
+                   "CrowdNav's)")
     g.add_argument("--exp-clip", type=float, help="clip of exp(beta * advantage) (default 100, as CORL)")
     g.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
-    g = p.add_argument_group("online methods (CrowdNav's schedule by default)")
+    g = p.add_argument_group("online methods (their authors' schedules by default)")
     g.add_argument("--scenario", choices=sorted(SCENARIOS), help="the 2D world to train in (default simple)")
     g.add_argument("--episodes", type=count, help="RL episodes after imitation (default 10000)")
     g.add_argument("--il-episodes", type=count, help="ORCA demonstration episodes (default 3000)")
@@ -270,6 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default 100)")
     g.add_argument("--lookahead", choices=("query_env", "cv"), help="how the lookahead predicts the humans "
                    "in training: the world's true next step (default, CrowdNav's) or constant velocity")
+    g.add_argument("--env-steps", type=count, help="dsrnn: environment transitions to train for (default "
+                   "1000000, the paper's budget)")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("stats", help="Table 1 row of a dataset beside the paper's")

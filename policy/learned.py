@@ -5,7 +5,7 @@ import numpy as np
 import torch
 
 from policy.agents import Policy
-from policy.crowd.state import FRAMES, CrowdState, from_goal_frame
+from policy.crowd.state import FRAMES, CrowdState, from_goal_frame, joint_state
 from policy.features import ObsSpec, robot_part, select
 
 
@@ -48,3 +48,28 @@ class LearnedPolicy(Policy):
     def to_world(self, action: np.ndarray, robot: np.ndarray) -> np.ndarray:
         """The network's action is in the goal frame (scripts/ablate.py overrides this)."""
         return from_goal_frame(action, robot)
+
+
+class RecurrentPolicy(Policy):
+    """A recurrent actor-critic (DS-RNN) acting with its mean action; one hidden state per row.
+
+    It reads the world-frame state (its joint rows, not the frame stack): its memory is the RNN's.
+    """
+
+    uses_obs = False
+
+    def __init__(self, net: torch.nn.Module, name: str = "dsrnn", train_transitions: int | None = None):
+        self.net, self.name, self.train_transitions = net.eval(), name, train_transitions
+        self.hidden = None
+
+    def reset(self, n: int) -> None:
+        self.hidden = self.net.initial_hidden(n)
+
+    def keep(self, mask: np.ndarray) -> None:
+        self.hidden = self.hidden[torch.from_numpy(np.asarray(mask, bool))]
+
+    def act(self, state: CrowdState, obs=None) -> np.ndarray:
+        joint = torch.from_numpy(joint_state(state).astype(np.float32))[None]
+        with torch.inference_mode():
+            mean, _, self.hidden = self.net(joint, self.hidden, torch.ones(1, len(joint[0])))
+        return from_goal_frame(mean[0].numpy().astype(float), state.robot)

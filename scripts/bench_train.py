@@ -1,4 +1,4 @@
-"""Training speed (python scripts/bench_train.py [--threads 1] [--part offline|online|all]).
+"""Training speed (python scripts/bench_train.py [--threads 1] [--part offline|online|ppo|all]).
 
 Offline: for each of st2orl, iql and bc on both scenarios, updates/s of the real learner
 (`policy.train.make_learner`) at batch 128 on random batches of the dataset's shapes, and, in the
@@ -9,6 +9,10 @@ Online (cadrl, lstm_rl, sarl): value updates/s (batch 100), the lookahead's late
 step for 10 worlds (81 actions each, one batched forward) against the same lookahead as a loop over
 rows and actions (one batch-1 forward each, as CrowdNav's predict), and RL episodes/s with the
 query_env lookahead at epsilon 0.3, updates excluded.
+
+PPO (dsrnn): the 16 lock-step worlds' steps/s alone, then real rollouts and updates: collection
+steps/s (worlds + batched DS-RNN forward + sampling), seconds per update (5 epochs x 2 minibatches
+of 30-step sequences), and the minutes a 1 M-step run takes, at our sizes and the authors'.
 """
 from __future__ import annotations
 
@@ -117,19 +121,52 @@ def online(seconds: float):
                   f"{loop / batched:>5.0f}x {eps:>8.1f}", flush=True)
 
 
+def ppo(seconds: float):
+    """DS-RNN + PPO: collection steps/s (the world alone beside it), update time, minutes per 1 M
+    steps, at our sizes and the authors' (edge RNN 256, output 256)."""
+    from policy.algos.ppo import PPO, PPOConfig
+    from policy.crowd.config import CrowdConfig
+
+    print(f"{'dsrnn sizes':<16} {'scenario':<8} {'world steps/s':>13} {'collect steps/s':>15} "
+          f"{'update s':>8} {'min per 1M':>10}")
+    for scenario in ("simple", "complex"):
+        cfg = CrowdConfig(scenario=scenario)
+        for label, net in (("ours (128/128)", {}), ("authors' (256)", dict(edge_rnn=256, output=256))):
+            algo = PPO(PPOConfig(net=net), cfg)
+            steps, t0 = 0, time.perf_counter()
+            while time.perf_counter() - t0 < seconds / 2:  # the worlds alone, the same lock-step loop
+                algo.envs.step(np.tile([0.0, 0.5], (algo.cfg.n_envs, 1)))
+                steps += algo.cfg.n_envs
+            world = steps / (time.perf_counter() - t0)
+            collect = update = 0.0
+            rollouts = 0
+            while collect + update < seconds:
+                t0 = time.perf_counter()
+                buf = algo.rollout()
+                t1 = time.perf_counter()
+                algo.update(buf)
+                collect, update, rollouts = collect + t1 - t0, update + time.perf_counter() - t1, rollouts + 1
+            per_rollout = algo.cfg.n_envs * algo.cfg.n_steps
+            print(f"{label:<16} {scenario:<8} {world:>13.0f} {rollouts * per_rollout / collect:>15.0f} "
+                  f"{update / rollouts:>8.3f} {(collect + update) / rollouts / per_rollout * 1e6 / 60:>10.1f}",
+                  flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seconds", type=float, default=8.0)
-    ap.add_argument("--part", choices=("offline", "online", "all"), default="all")
+    ap.add_argument("--part", choices=("offline", "online", "ppo", "all"), default="all")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     keep_freed_memory()
     print(f"machine: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
           f"{args.threads} thread(s), {args.seconds:g} s per row")
-    if args.part != "offline":
+    if args.part in ("ppo", "all"):
+        ppo(args.seconds)
+    if args.part in ("online", "all"):
         online(args.seconds)
-    if args.part == "online":
+    if args.part in ("online", "ppo"):
         return
     print("offline learners, batch 128")
     print(f"{'algo':<8} {'scenario':<8} {'updates/s':>10}   (naive MHA ST2: updates/s, speed-up)")

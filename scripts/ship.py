@@ -32,7 +32,8 @@ def main():
                 base + ["--lookahead", "cv", "--json", f"{stem_rel}.cv.eval.json"]]
         at = f"RL episode {ck['episode']}"
     else:
-        runs, at = [base + ["--json", f"{stem_rel}.eval.json"]], f"update {ck['update']}"
+        runs = [base + ["--json", f"{stem_rel}.eval.json"]]
+        at = f"{ck['train_transitions']} env steps" if "ppo" in ck else f"update {ck['update']}"
     for cmd in runs:
         subprocess.run([sys.executable, "-m", "policy", *cmd[1:]], check=True, cwd=ROOT)
     Path(f"{stem}.cmd").write_text(

@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from policy.agents import OrcaPolicy
 from policy.checkpoint import save_checkpoint
-from policy.crowd.config import SEED_CAPACITY, CrowdConfig, case_seed
+from policy.crowd.config import SEED_CAPACITY, CrowdConfig, train_seed
 from policy.crowd.reward import COLLISION, SUCCESS
 from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
@@ -39,7 +39,6 @@ from policy.rollout import evaluate, run_episodes
 from policy.run_state import Autosave, load_resume, save_run, validation_row
 
 RESUME_VERSION = 1
-EPISODES_PER_SEED = 1_000_000  # training episode i of seed s is train case s * 1e6 + i
 
 
 @dataclass
@@ -230,7 +229,7 @@ def _train(cfg: ValueRLConfig, env: CrowdConfig, out: Path, resume: bool, progre
 
     def seeds(first: int, n: int) -> list[int]:
         """Training episodes first..first+n-1: demonstrations first, then RL; never a val or test case."""
-        return [case_seed("train", cfg.seed * EPISODES_PER_SEED + first + i) for i in range(n)]
+        return [train_seed(cfg.seed, first + i) for i in range(n)]
 
     with CtrlC() as ctrl_c:  # taken between chunks: the saved state is always whole episodes and updates
         if not s["il_done"]:

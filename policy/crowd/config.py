@@ -80,3 +80,11 @@ def case_seed(phase: str, index: int) -> int:
     if not 0 <= index < SEED_CAPACITY[phase]:
         raise UserError(f"case index: {phase} has cases 0..{SEED_CAPACITY[phase] - 1}, got {index}")
     return SEED_OFFSETS[phase] + index
+
+
+EPISODES_PER_SEED = 1_000_000  # an online trainer's episode i under --seed s is train case s * 1e6 + i
+
+
+def train_seed(run_seed: int, episode: int) -> int:
+    """The seed of an online trainer's `episode`-th training episode: never a val or test case."""
+    return case_seed("train", run_seed * EPISODES_PER_SEED + episode)

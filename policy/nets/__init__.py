@@ -1,4 +1,4 @@
-"""Networks: ST2-ORL and IQL encoders (ST2, MLP) and pi / Q / V heads; CrowdNav's value networks.
+"""Networks: ST2-ORL and IQL encoders (ST2, MLP) and pi / Q / V heads; CrowdNav's value networks; DS-RNN.
 
 Checkpoints store `spec(net)` = {"class": ..., "kwargs": ...}; `build(spec)` rebuilds.
 """
@@ -8,12 +8,13 @@ from torch import nn
 
 from policy.nets.heads import ENCODERS, GaussianPolicy, QNet, TwinQ, VNet, build_encoder
 from policy.nets.mlp import MLPEncoder, mlp
+from policy.nets.dsrnn import DSRNN
 from policy.nets.perf import keep_freed_memory
 from policy.nets.st2 import AxialBlock, ST2Encoder, attend, compile_attention
 from policy.nets.value import VALUE_NETS, CADRLValue, LSTMValue, SARLValue
 
 NETS: dict[str, type[nn.Module]] = {c.__name__: c for c in (GaussianPolicy, QNet, VNet, TwinQ, ST2Encoder, MLPEncoder,
-                                                           CADRLValue, LSTMValue, SARLValue)}
+                                                           CADRLValue, LSTMValue, SARLValue, DSRNN)}
 
 
 def spec(net: nn.Module) -> dict:
@@ -26,6 +27,6 @@ def build(net_spec: dict) -> nn.Module:
     return NETS[net_spec["class"]](**net_spec["kwargs"])
 
 
-__all__ = ["AxialBlock", "CADRLValue", "ENCODERS", "GaussianPolicy", "LSTMValue", "MLPEncoder", "NETS", "QNet",
+__all__ = ["AxialBlock", "CADRLValue", "DSRNN", "ENCODERS", "GaussianPolicy", "LSTMValue", "MLPEncoder", "NETS", "QNet",
            "SARLValue", "ST2Encoder", "TwinQ", "VALUE_NETS", "VNet", "attend", "build", "build_encoder",
            "compile_attention", "keep_freed_memory", "mlp", "spec"]

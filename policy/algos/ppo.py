@@ -1,0 +1,328 @@
+"""DS-RNN trained with PPO in the 2D world (the authors' pytorch-a2c-ppo-acktr recipe).
+
+`n_envs` worlds run in lock-step for `n_steps` steps; a world whose episode ends starts the next
+training episode at once, and its row's hidden state is zeroed at that step (mask 0), in acting
+and in the update alike. Then GAE(lambda), advantages normalised over the rollout, and `epochs`
+passes of PPO's clipped objective with the authors' clipped value loss; each minibatch is whole
+`n_steps` sequences of a subset of the envs, replayed from the hidden state the rollout started
+with. The reward is the paper's eq. 5, shared by every method; a timeout ends the episode as in
+the authors' code (no bootstrap).
+
+Every environment transition is counted (for Efficiency); validation episodes are not. The run
+folder gets policy.pt (best validation success), log.jsonl and resume.pt, saved at rollout
+boundaries. Resume is exact: each world's running episode is rebuilt by replaying its seed and
+actions, and the hidden states, optimiser and generator come back as they were.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from policy.checkpoint import save_checkpoint
+from policy.crowd.config import SEED_CAPACITY, CrowdConfig, train_seed
+from policy.crowd.reward import COLLISION, SUCCESS
+from policy.crowd.state import from_goal_frame, joint_state
+from policy.crowd.world import CrowdWorld
+from policy.errors import UserError
+from policy.interrupt import CtrlC
+from policy.io import run_folder
+from policy.learned import RecurrentPolicy
+from policy.nets.dsrnn import DSRNN
+from policy.rollout import batch_states, evaluate
+from policy.run_state import Autosave, load_resume, save_run, validation_row
+
+RESUME_VERSION = 1
+LOG_EVERY = 20  # rollouts between log rows
+
+
+@dataclass
+class PPOConfig:
+    env_steps: int = 1_000_000   # the paper's Efficiency budget (Reward 0.905 / Efficiency 0.090)
+    n_envs: int = 16             # the authors' help text: 16 processes
+    n_steps: int = 30            # the authors' rollout and sequence length
+    epochs: int = 5
+    minibatches: int = 2
+    lr: float = 3e-4             # the authors' 4e-5 is for 1e7 steps; see docs/deviations.md
+    adam_eps: float = 1e-5
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip: float = 0.2
+    value_coef: float = 0.5
+    entropy_coef: float = 0.0
+    max_grad_norm: float = 0.5
+    eval_every: int = 50_000     # env steps between validation runs
+    eval_cases: int = 100
+    seed: int = 0
+    save_every_s: float = 120.0
+    net: dict = field(default_factory=dict)  # DSRNN kwargs beyond human_num
+
+    def __post_init__(self):
+        for flag, value, low in (("--env-steps", self.env_steps, 1), ("--eval-every", self.eval_every, 1),
+                                 ("n_envs", self.n_envs, 1), ("n_steps", self.n_steps, 1),
+                                 ("epochs", self.epochs, 1), ("minibatches", self.minibatches, 1)):
+            if value < low:
+                raise UserError(f"{flag}: must be >= {low}, got {value}")
+        if self.minibatches > self.n_envs:
+            raise UserError(f"minibatches ({self.minibatches}) cannot exceed n_envs ({self.n_envs})")
+        if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
+            raise UserError(f"eval_cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
+        if not 0 < self.gamma < 1:  # NaN fails too
+            raise UserError(f"--gamma: must be in (0, 1), got {self.gamma}")
+        if not 0 <= self.seed < 2000:
+            raise UserError(f"--seed: must be in 0..1999, got {self.seed}")
+
+
+# --- the maths, pure functions -------------------------------------------------------------------
+def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, last_value: np.ndarray, gamma: float,
+        lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Advantages and returns (T, N) of a rollout; dones[t] is True where step t ended an episode
+    (nothing is bootstrapped across it) and last_value is V of the state after the last step."""
+    adv = np.zeros_like(rewards)
+    running = np.zeros_like(last_value)
+    for t in range(len(rewards) - 1, -1, -1):
+        next_value = last_value if t == len(rewards) - 1 else values[t + 1]
+        alive = 1.0 - dones[t]
+        delta = rewards[t] + gamma * next_value * alive - values[t]
+        running = delta + gamma * lam * alive * running
+        adv[t] = running
+    return adv, adv + values
+
+
+def ppo_losses(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor, value: torch.Tensor,
+               value_old: torch.Tensor, returns: torch.Tensor, clip: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """PPO's clipped surrogate (to minimise) and the authors' clipped value loss."""
+    ratio = torch.exp(logp - logp_old)
+    policy = -torch.min(ratio * adv, ratio.clamp(1 - clip, 1 + clip) * adv).mean()
+    value_clipped = value_old + (value - value_old).clamp(-clip, clip)
+    value_loss = 0.5 * torch.max((value - returns) ** 2, (value_clipped - returns) ** 2).mean()
+    return policy, value_loss
+
+
+def gaussian_logp(mean: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    return (-0.5 * ((action - mean) / log_std.exp()) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+
+# --- the worlds ----------------------------------------------------------------------------------
+class VecCrowd:
+    """`n` 2D worlds; one whose episode ends starts the next training episode of the run at once.
+
+    Each world remembers its episode's seed and actions, so `load_state_dict` rebuilds it exactly
+    by replaying them (RVO2's simulator cannot be pickled).
+    """
+
+    def __init__(self, env: CrowdConfig, n: int, run_seed: int):
+        self.worlds = [CrowdWorld(env) for _ in range(n)]
+        self.run_seed, self.next_episode = run_seed, 0
+        self.episode, self.actions = [0] * n, [[] for _ in range(n)]
+
+    def _start(self, i: int) -> None:
+        self.episode[i], self.actions[i] = self.next_episode, []
+        self.next_episode += 1
+        self.worlds[i].reset(train_seed(self.run_seed, self.episode[i]))
+
+    def reset(self) -> None:
+        for i in range(len(self.worlds)):
+            self._start(i)
+
+    def states(self):
+        return batch_states([w.state() for w in self.worlds])
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """World-frame (n, 2) actions -> rewards (n,), dones (n,), and the events of the episodes that ended."""
+        rewards, dones, events = np.zeros(len(self.worlds)), np.zeros(len(self.worlds)), []
+        for i, (w, a) in enumerate(zip(self.worlds, actions.tolist())):
+            res = w.step(a)
+            self.actions[i].append(a)
+            rewards[i] = res.reward
+            if res.done:
+                dones[i] = 1.0
+                events.append(res.event)
+                self._start(i)
+        return rewards, dones, events
+
+    def state_dict(self) -> dict:
+        return {"next_episode": self.next_episode, "episode": list(self.episode),
+                "actions": [list(a) for a in self.actions]}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.next_episode, self.episode = d["next_episode"], list(d["episode"])
+        self.actions = [list(a) for a in d["actions"]]
+        for w, ep, actions in zip(self.worlds, self.episode, self.actions):
+            w.reset(train_seed(self.run_seed, ep))
+            for a in actions:
+                w.step(a)
+
+
+# --- the trainer ---------------------------------------------------------------------------------
+class PPO:
+    """The network, its optimiser, the worlds and their running hidden states."""
+
+    def __init__(self, cfg: PPOConfig, env: CrowdConfig):
+        self.cfg, self.env = cfg, env
+        torch.manual_seed(cfg.seed)
+        self.net = DSRNN(env.human_num, **cfg.net)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.envs = VecCrowd(env, cfg.n_envs, cfg.seed)
+        self.envs.reset()
+        self.hidden = self.net.initial_hidden(cfg.n_envs)
+        self.masks = torch.ones(cfg.n_envs)  # 0 where a row's episode starts at the next step
+
+    def observe(self):
+        state = self.envs.states()
+        return state, torch.from_numpy(joint_state(state).astype(np.float32))
+
+    def rollout(self) -> dict:
+        """`n_steps` lock-step steps of every world with sampled actions; the buffer of the update."""
+        cfg, net = self.cfg, self.net
+        T, N = cfg.n_steps, cfg.n_envs
+        buf = {"obs": [], "masks": [], "actions": [], "logp": [], "values": [], "rewards": np.zeros((T, N)),
+               "dones": np.zeros((T, N)), "hidden0": self.hidden, "events": []}
+        net.eval()
+        with torch.no_grad():
+            for t in range(T):
+                state, joint = self.observe()
+                mean, value, self.hidden = net(joint[None], self.hidden, self.masks[None])
+                noise = torch.from_numpy(self.rng.standard_normal((N, 2)).astype(np.float32))
+                action = mean[0] + net.log_std.exp() * noise
+                world_action = from_goal_frame(action.numpy().astype(float), state.robot)
+                buf["rewards"][t], buf["dones"][t], events = self.envs.step(world_action)
+                buf["events"] += events
+                for key, x in (("obs", joint), ("masks", self.masks), ("actions", action), ("values", value[0]),
+                               ("logp", gaussian_logp(mean[0], net.log_std, action))):
+                    buf[key].append(x)
+                self.masks = torch.from_numpy(1.0 - buf["dones"][t]).float()
+            _, joint = self.observe()
+            _, last_value, _ = net(joint[None], self.hidden, self.masks[None])
+        for key in ("obs", "masks", "actions", "logp", "values"):
+            buf[key] = torch.stack(buf[key])
+        adv, ret = gae(buf["rewards"], buf["values"].numpy().astype(float), buf["dones"],
+                       last_value[0].numpy().astype(float), cfg.gamma, cfg.gae_lambda)
+        buf["returns"] = torch.from_numpy(ret).float()
+        buf["adv"] = torch.from_numpy((adv - adv.mean()) / (adv.std() + 1e-5)).float()
+        return buf
+
+    def update(self, buf: dict) -> dict:
+        cfg, net = self.cfg, self.net
+        net.train()
+        stats = []
+        for _ in range(cfg.epochs):
+            for rows in np.array_split(self.rng.permutation(cfg.n_envs), cfg.minibatches):
+                rows = torch.from_numpy(rows)
+                mean, value, _ = net(buf["obs"][:, rows], buf["hidden0"][rows], buf["masks"][:, rows])
+                logp = gaussian_logp(mean, net.log_std, buf["actions"][:, rows])
+                policy_loss, value_loss = ppo_losses(logp, buf["logp"][:, rows], buf["adv"][:, rows], value,
+                                                     buf["values"][:, rows], buf["returns"][:, rows], cfg.clip)
+                entropy = (net.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
+                loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                self.opt.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.max_grad_norm)
+                self.opt.step()
+                stats.append((policy_loss.item(), value_loss.item()))
+        return {"policy_loss": float(np.mean([s[0] for s in stats])), "value_loss": float(np.mean([s[1] for s in stats]))}
+
+    def policy(self, transitions: int | None = None) -> RecurrentPolicy:
+        return RecurrentPolicy(self.net, name="dsrnn", train_transitions=transitions)
+
+    def state_dict(self) -> dict:
+        return {"net": self.net.state_dict(), "opt": self.opt.state_dict(), "rng": self.rng.bit_generator.state,
+                "envs": self.envs.state_dict(), "hidden": self.hidden, "masks": self.masks}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.net.load_state_dict(d["net"])
+        self.opt.load_state_dict(d["opt"])
+        self.rng.bit_generator.state = d["rng"]
+        self.envs.load_state_dict(d["envs"])
+        self.hidden, self.masks = d["hidden"], d["masks"]
+
+
+def train_ppo(cfg: PPOConfig, env: CrowdConfig, out, resume: bool = False, force: bool = False,
+              progress: bool = True) -> Path:
+    """PPO in `out`: log.jsonl, policy.pt (best validation success), resume.pt."""
+    with run_folder(out, resume, force):
+        return _train(cfg, env, Path(out), resume, progress)
+
+
+def _train(cfg: PPOConfig, env: CrowdConfig, out: Path, resume: bool, progress: bool) -> Path:
+    resume_file, policy_file = out / "resume.pt", out / "policy.pt"
+    # What a resumed run must share; --env-steps may grow, so a rising curve can be extended.
+    run = {"ppo": {k: v for k, v in asdict(cfg).items() if k not in ("env_steps", "save_every_s")},
+           "env_config": env.to_dict()}
+    algo = PPO(cfg, env)
+    s = {"rollouts": 0, "transitions": 0, "best": -1.0, "next_eval": cfg.eval_every, "log": []}
+    if resume:
+        saved = load_resume(resume_file, RESUME_VERSION, "ppo")
+        if saved["run"] != run:
+            raise UserError(f"--resume: {resume_file} was made with another training config; pass the same "
+                            "--scenario/--seed/--gamma (--env-steps may grow), or --force to start over")
+        if saved["state"]["transitions"] > cfg.env_steps:
+            raise UserError(f"--resume: {resume_file} is at {saved['state']['transitions']} env steps, "
+                            f"past --env-steps {cfg.env_steps}")
+        algo.load_state_dict(saved["ppo"])
+        s = saved["state"]
+    t0 = time.monotonic() - s.get("wall_s", 0.0)
+
+    def clock() -> float:
+        return round(time.monotonic() - t0, 1)
+
+    def save_resume():
+        s["wall_s"] = clock()
+        save_run(out, s["log"], {"resume_version": RESUME_VERSION, "run": run, "ppo": algo.state_dict(), "state": s})
+
+    def validate() -> dict:
+        m = evaluate(algo.policy(), env, cfg.eval_cases, phase="val", progress=False)
+        row = {"phase": "val", "rollouts": s["rollouts"], "transitions": s["transitions"], **validation_row(m),
+               "std": [round(x, 4) for x in algo.net.log_std.exp().tolist()], "wall_s": clock()}
+        s["log"].append(row)
+        if m["success_rate"] > s["best"]:
+            s["best"] = m["success_rate"]
+            save_checkpoint(policy_file, algo="dsrnn", actor=algo.net, cfg=env, train_transitions=s["transitions"],
+                            extra={"ppo": asdict(cfg), "rollouts": s["rollouts"], "val_success": s["best"]})
+        return row
+
+    recent, losses, steps_per_rollout = [], [], cfg.n_envs * cfg.n_steps
+    timers = {"collect_s": 0.0, "update_s": 0.0}
+    bar = tqdm(total=cfg.env_steps, initial=min(s["transitions"], cfg.env_steps), desc=f"train dsrnn {env.scenario}",
+               unit="step", unit_scale=True, disable=not progress, smoothing=0.05)
+    autosave = Autosave(save_resume, cfg.save_every_s)
+    try:
+        with CtrlC() as ctrl_c:  # taken between rollouts: the saved state is always whole updates
+            while s["transitions"] < cfg.env_steps:
+                if ctrl_c.hit:
+                    save_resume()
+                    raise KeyboardInterrupt(f"saved at {s['transitions']} env steps; continue with --resume")
+                t1 = time.perf_counter()
+                buf = algo.rollout()
+                t2 = time.perf_counter()
+                losses.append(algo.update(buf))
+                timers["collect_s"] += t2 - t1
+                timers["update_s"] += time.perf_counter() - t2
+                recent += buf["events"]
+                s["rollouts"] += 1
+                s["transitions"] += steps_per_rollout
+                bar.update(steps_per_rollout)
+                if s["rollouts"] % LOG_EVERY == 0:
+                    s["log"].append({"phase": "train", "rollouts": s["rollouts"], "transitions": s["transitions"],
+                                     "episodes": len(recent),
+                                     "train_success": recent.count(SUCCESS) / max(1, len(recent)),
+                                     "train_collision": recent.count(COLLISION) / max(1, len(recent)),
+                                     **{k: float(np.mean([x[k] for x in losses])) for k in losses[0]},
+                                     "collect_steps_per_s": round(len(losses) * steps_per_rollout / timers["collect_s"]),
+                                     "update_s": round(timers["update_s"], 2), "wall_s": clock()})
+                    recent, losses, timers = [], [], dict.fromkeys(timers, 0.0)
+                validating = s["transitions"] >= s["next_eval"] or s["transitions"] >= cfg.env_steps
+                if validating:
+                    s["next_eval"] += cfg.eval_every
+                    bar.set_postfix_str(f"val success {validate()['val_success']:.0%}")
+                autosave(now=validating)
+    finally:
+        bar.close()
+    save_resume()
+    return policy_file
