@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from policy.agents import make_policy
-from policy.algos.ppo import PPO, PPOConfig, gae, gaussian_logp, ppo_losses, train_ppo
+from policy.algos.ppo import PPO, PPOConfig, dsrnn_reward, gae, gaussian_logp, ppo_losses, train_ppo
 from policy.crowd.config import CrowdConfig
 from policy.errors import UserError
 from policy.nets.dsrnn import DSRNN, masked_gru
@@ -110,3 +110,10 @@ def test_trained_checkpoint_acts_through_the_runner(tmp_path):
     assert m["episodes"] == 4 and m["efficiency"] is not None
     with pytest.raises(UserError, match="trained with scenario .simple."):
         make_policy(str(path), CrowdConfig(scenario="complex"))
+
+
+def test_the_authors_reward_on_a_hand_case():
+    assert dsrnn_reward("collision", -0.1, 0.2, 0.25) == -20.0
+    assert dsrnn_reward("success", 0.5, 0.2, 0.25) == 10.0
+    assert dsrnn_reward("running", 0.15, 0.2, 0.25) == pytest.approx(10 * 0.25 * -0.1)  # discomfort first
+    assert dsrnn_reward("running", 0.5, 0.2, 0.25) == pytest.approx(0.4)

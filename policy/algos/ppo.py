@@ -5,8 +5,9 @@ training episode at once, and its row's hidden state is zeroed at that step (mas
 and in the update alike. Then GAE(lambda), advantages normalised over the rollout, and `epochs`
 passes of PPO's clipped objective with the authors' clipped value loss; each minibatch is whole
 `n_steps` sequences of a subset of the envs, replayed from the hidden state the rollout started
-with. The reward is the paper's eq. 5, shared by every method; a timeout ends the episode as in
-the authors' code (no bootstrap).
+with. The reward is the paper's eq. 5, shared by every method (`reward="dsrnn"` gives the DS-RNN
+authors' instead, for the ablation in docs/learning_notes.md); a timeout ends the episode as in the
+authors' code (no bootstrap).
 
 Every environment transition is counted (for Efficiency); validation episodes are not. The run
 folder gets policy.pt (best validation success), log.jsonl and resume.pt, saved at rollout
@@ -39,6 +40,7 @@ from policy.run_state import Autosave, load_resume, save_run, validation_row
 
 RESUME_VERSION = 1
 LOG_EVERY = 20  # rollouts between log rows
+REWARDS = ("paper", "dsrnn")
 
 
 @dataclass
@@ -56,6 +58,7 @@ class PPOConfig:
     value_coef: float = 0.5
     entropy_coef: float = 0.0
     max_grad_norm: float = 0.5
+    reward: str = "paper"        # paper: eq. 5 | dsrnn: the DS-RNN authors' (+10 / -20 / discomfort / 2 x progress)
     eval_every: int = 50_000     # env steps between validation runs
     eval_cases: int = 100
     seed: int = 0
@@ -76,6 +79,8 @@ class PPOConfig:
             raise UserError(f"--gamma: must be in (0, 1), got {self.gamma}")
         if not 0 <= self.seed < 2000:
             raise UserError(f"--seed: must be in 0..1999, got {self.seed}")
+        if self.reward not in REWARDS:
+            raise UserError(f"reward: unknown {self.reward!r}; choose one of {', '.join(REWARDS)}")
 
 
 # --- the maths, pure functions -------------------------------------------------------------------
@@ -104,6 +109,18 @@ def ppo_losses(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor, va
     return policy, value_loss
 
 
+def dsrnn_reward(event: str, d_min: float, progress: float, dt: float) -> float:
+    """The DS-RNN authors' reward (crowd_nav/configs/config.py): collision -20, goal +10, discomfort
+    10 * dt * (d_min - 0.25) within 0.25 m, else twice the progress towards the goal."""
+    if event == COLLISION:
+        return -20.0
+    if event == SUCCESS:
+        return 10.0
+    if d_min < 0.25:
+        return 10.0 * dt * (d_min - 0.25)
+    return 2.0 * progress
+
+
 def gaussian_logp(mean: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
     return (-0.5 * ((action - mean) / log_std.exp()) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
 
@@ -116,9 +133,9 @@ class VecCrowd:
     by replaying them (RVO2's simulator cannot be pickled).
     """
 
-    def __init__(self, env: CrowdConfig, n: int, run_seed: int):
+    def __init__(self, env: CrowdConfig, n: int, run_seed: int, reward: str = "paper"):
         self.worlds = [CrowdWorld(env) for _ in range(n)]
-        self.run_seed, self.next_episode = run_seed, 0
+        self.run_seed, self.reward, self.next_episode = run_seed, reward, 0
         self.episode, self.actions = [0] * n, [[] for _ in range(n)]
 
     def _start(self, i: int) -> None:
@@ -137,9 +154,11 @@ class VecCrowd:
         """World-frame (n, 2) actions -> rewards (n,), dones (n,), and the events of the episodes that ended."""
         rewards, dones, events = np.zeros(len(self.worlds)), np.zeros(len(self.worlds)), []
         for i, (w, a) in enumerate(zip(self.worlds, actions.tolist())):
+            dg = w.goal_distance()
             res = w.step(a)
             self.actions[i].append(a)
-            rewards[i] = res.reward
+            rewards[i] = (res.reward if self.reward == "paper"
+                          else dsrnn_reward(res.event, res.d_min, dg - w.goal_distance(), w.cfg.dt))
             if res.done:
                 dones[i] = 1.0
                 events.append(res.event)
@@ -169,7 +188,7 @@ class PPO:
         self.net = DSRNN(env.human_num, **cfg.net)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
         self.rng = np.random.default_rng(cfg.seed)
-        self.envs = VecCrowd(env, cfg.n_envs, cfg.seed)
+        self.envs = VecCrowd(env, cfg.n_envs, cfg.seed, cfg.reward)
         self.envs.reset()
         self.hidden = self.net.initial_hidden(cfg.n_envs)
         self.masks = torch.ones(cfg.n_envs)  # 0 where a row's episode starts at the next step
