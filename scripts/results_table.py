@@ -2,7 +2,8 @@
 
 Reads docs/results/orca_SCENARIO.json and policy/checkpoints/NAME_SCENARIO.eval.json, each written
 by `st2orl evaluate --policy NAME --scenario SCENARIO --episodes 500 --json ...`; for the value
-methods (CADRL, LSTM-RL, SARL) also NAME_SCENARIO.cv.eval.json, the deployable lookahead.
+methods (CADRL, LSTM-RL, SARL) also NAME_SCENARIO.cv.eval.json, the deployable lookahead; for
+DS-RNN also dsrnn_2m_SCENARIO.eval.json where a 2 M-step continuation was run.
 """
 import json
 from pathlib import Path
@@ -21,6 +22,7 @@ PAPER = {  # Success, Collision, Time (s), Reward, Efficiency (Tables 2-3)
 LABEL = {"orca": "ORCA", "bc": "BC", "iql": "IQL", "st2orl": "ST2-ORL", "cadrl": "CADRL", "lstm_rl": "LSTM-RL",
          "sarl": "SARL", "dsrnn": "DS-RNN"}
 VALUE_METHODS = ("cadrl", "lstm_rl", "sarl")
+LONGER = {"dsrnn": ("dsrnn_2m", "DS-RNN (2 M steps)")}  # a second row where the 1 M curve still rose
 
 
 def ours(name, scenario, kind="eval"):
@@ -46,6 +48,9 @@ def table(scenario):
         cv = ours(name, scenario, "cv.eval") if name in VALUE_METHODS else None
         if cv:
             rows.append((f"{LABEL[name]} (cv)", cv, ""))
+        longer = ours(LONGER[name][0], scenario) if name in LONGER else None
+        if longer:
+            rows.append((LONGER[name][1], longer, ""))
         for label, r, p_cell in rows:
             lines.append(f"| {label} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | "
                          f"{cell(r['nav_time_s'], '{:.1f} s')} | {r['reward_crowdnav_g0.99']:.3f} | "
