@@ -35,6 +35,10 @@ def test_cli_typo_is_one_line_exit_2():
     (["evaluate", "--json", "/no/such/dir/m.json", "--episodes", "1"], "does not exist"),
     (["evaluate", "--safety-space", "-1", "--episodes", "1"], "--safety-space"),
     (["render", "--out", "x.txt"], ".png"),
+    (["train", "--algo", "dsrnn", "--out", "r", "--episodes", "5"], "--episodes: a setting of the value-network"),
+    (["train", "--algo", "sarl", "--out", "r", "--env-steps", "5"], "--env-steps: a setting of the PPO method"),
+    (["train", "--algo", "st2orl", "--dataset", "d.h5", "--out", "r", "--env-steps", "5"], "--env-steps: a setting"),
+    (["train", "--algo", "dsrnn", "--out", "r", "--dataset", "d.h5"], "--dataset: a setting of the offline"),
 ])
 def test_user_errors_are_one_line(argv, needle, capsys):
     assert main(argv) == 2
