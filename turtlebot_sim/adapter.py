@@ -29,6 +29,12 @@ body, ~`offset` metres, which is small compared with a pedestrian radius.
 Limits are applied with a single scale factor for v and omega so that the
 path curvature omega / v (the direction the offset point moves in) is kept.
 
+A gain on omega would add nothing: v does not depend on the offset, so
+omega = gain * lateral / offset is the law with offset / gain. The offset is the
+one gain. `turn_first` (off by default) turns in place, at the angular limit,
+while the heading error to the command exceeds that many radians. Both were
+tried on the sim-to-sim ladder (docs/deviations.md).
+
 Units: SI, radians.  Defaults are the TurtleBot3 Waffle's (turtlebot_sim.waffle).
 """
 
@@ -37,6 +43,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from policy.errors import UserError
+from turtlebot_sim.options import DEFAULT_OFFSET, DEFAULT_TURN_FIRST
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION
 
 
@@ -94,29 +102,43 @@ def limit_unicycle(v: float, omega: float, max_v: float = MAX_LINEAR, max_omega:
 
 @dataclass(frozen=True)
 class AdapterConfig:
-    """Adapter constants (TurtleBot3 Waffle defaults); all must be > 0."""
+    """Adapter constants (TurtleBot3 Waffle defaults); all numbers must be > 0."""
 
-    offset: float = 0.1         # m, look-ahead of the tracked point
+    offset: float = DEFAULT_OFFSET  # m, look-ahead of the tracked point
     max_v: float = MAX_LINEAR
     max_omega: float = MAX_ANGULAR
     max_wheel: float = MAX_WHEEL_SPEED  # per wheel
     wheel_radius: float = WHEEL_RADIUS
     separation: float = WHEEL_SEPARATION
     allow_reverse: bool = True
+    turn_first: float | None = DEFAULT_TURN_FIRST  # rad: heading error above which it turns in place; None: never
 
     def __post_init__(self):
         for f in fields(self):
-            if f.name == "allow_reverse":
+            if f.name in ("allow_reverse", "turn_first"):
                 continue
             value = getattr(self, f.name)
             ok = isinstance(value, (int, float)) and not isinstance(value, bool)
             if not (ok and math.isfinite(value) and value > 0):
-                raise ValueError(f"AdapterConfig.{f.name} must be a finite number > 0, got {value!r}")
+                raise UserError(f"AdapterConfig.{f.name} must be a finite number > 0, got {value!r}")
+        t = self.turn_first
+        if t is not None and not (isinstance(t, (int, float)) and not isinstance(t, bool) and 0 < t <= math.pi):
+            raise UserError(f"AdapterConfig.turn_first must be None or in (0, pi] rad, got {t!r}")
+
+
+def unicycle_command(config: AdapterConfig, vx: float, vy: float, yaw: float) -> tuple[float, float]:
+    """Holonomic world-frame (vx, vy) at heading `yaw` -> (v, omega) before the robot's limits."""
+    if config.turn_first is not None and (vx or vy):
+        error = math.remainder(math.atan2(vy, vx) - yaw, math.tau)
+        if abs(error) > config.turn_first:
+            return 0.0, math.copysign(config.max_omega, error)
+    v, omega = holonomic_to_unicycle(vx, vy, yaw, config.offset, config.allow_reverse)
+    return v, omega
 
 
 def command(config: AdapterConfig, vx: float, vy: float, yaw: float) -> tuple[float, float]:
     """Holonomic world-frame (vx, vy) at heading `yaw` -> limited (left, right) rad/s."""
-    v, omega = holonomic_to_unicycle(vx, vy, yaw, config.offset, config.allow_reverse)
+    v, omega = unicycle_command(config, vx, vy, yaw)
     v, omega = limit_unicycle(v, omega, config.max_v, config.max_omega, config.max_wheel,
                               config.wheel_radius, config.separation)
     return unicycle_to_wheels(v, omega, config.wheel_radius, config.separation)

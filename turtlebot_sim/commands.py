@@ -8,10 +8,14 @@ from __future__ import annotations
 
 # No module-level import of pybullet (via turtlebot_sim.world): building the `st2orl` parser must
 # stay cheap for every other command. DeployConfig validates --perception and --speed-mode.
+import time
+
 from policy.cli_args import add_world_args, check_count, count, make_run_policy, scenario_config
 from policy.crowd.config import SEED_CAPACITY
 from policy.errors import UserError
-from turtlebot_sim.options import CAMERA_NAMES, PERCEPTIONS, SPEED_MODES
+from turtlebot_sim.options import (CAMERA_NAMES, DEFAULT_OFFSET, DEFAULT_PHYSICS_HZ,
+                                   DEFAULT_ROBOT_VELOCITY, DEFAULT_SOLVER_ITERATIONS, DEFAULT_SPEED_FRACTION,
+                                   DEFAULT_TURN_FIRST, PERCEPTIONS, ROBOT_VELOCITIES, SPEED_MODES)
 
 
 def _import_pybullet_quietly():
@@ -36,23 +40,62 @@ def _import_pybullet_quietly():
 
 def _add_deploy_args(p):
     add_world_args(p, query_env=False)
-    p.add_argument("--episodes", type=count, default=500, help="test cases 0..N-1")
+    p.add_argument("--episodes", type=count, default=500, help="cases 0..N-1")
+    p.add_argument("--phase", choices=("test", "val"), default="test",
+                   help="test cases (seeds 1000+) or validation cases (seeds 0-99, for tuning the harness)")
     p.add_argument("--json", help="write the metrics here")
+    p.add_argument("--workers", type=count, default=1,
+                   help="processes for the PyBullet cases, one PyBullet client each (the episodes are the same "
+                        "for any number)")
     p.add_argument("--speed-mode", choices=SPEED_MODES, default="similarity",
-                   help="similarity: crowd slowed by k = 0.26 / v_pref; real: 1 m/s humans")
+                   help="similarity: crowd slowed by k = speed fraction x 0.26 / v_pref; real: 1 m/s humans")
     p.add_argument("--miss-prob", type=float, default=0.0, help="tracker perception: detection miss probability")
     p.add_argument("--max-range", type=float, default=None, help="tracker perception: detection range, m "
                                                                    "(the LDS reaches 3.5)")
     p.add_argument("--urdf", default=None, help="robot URDF (default: the packaged turtlebot3_waffle.urdf)")
+    g = p.add_argument_group("the robot's control (defaults: docs/deviations.md)")
+    g.add_argument("--physics-hz", type=count, default=DEFAULT_PHYSICS_HZ, help="PyBullet steps per real second")
+    g.add_argument("--solver-iterations", type=count, default=DEFAULT_SOLVER_ITERATIONS,
+                   help="PyBullet constraint-solver iterations per step")
+    g.add_argument("--robot-velocity", choices=ROBOT_VELOCITIES, default=DEFAULT_ROBOT_VELOCITY,
+                   help="the robot's own velocity in the policy's state: odometry's mean over the last step, "
+                        "or the holonomic command (as in the 2D world)")
+    g.add_argument("--speed-fraction", type=float, default=DEFAULT_SPEED_FRACTION,
+                   help="similarity: v_pref maps to this share of the Waffle's 0.26 m/s, leaving the wheels "
+                        "headroom to turn at speed")
+    g.add_argument("--adapter-offset", type=float, default=DEFAULT_OFFSET,
+                   help="m, distance of the adapter's tracked point ahead of the axle (its only gain: "
+                        "omega = lateral speed / offset)")
+    g.add_argument("--turn-first", type=float, default=DEFAULT_TURN_FIRST,
+                   help="rad: turn in place while the heading error to the command exceeds this (default: never)")
+
+
+def _check_control_args(args) -> None:
+    import math
+
+    if not (math.isfinite(args.adapter_offset) and args.adapter_offset > 0):
+        raise UserError(f"--adapter-offset: must be a finite number > 0, got {args.adapter_offset}")
+    if not (math.isfinite(args.speed_fraction) and 0 < args.speed_fraction <= 1):
+        raise UserError(f"--speed-fraction: must be in (0, 1], got {args.speed_fraction}")
+    if args.turn_first is not None and not 0 < args.turn_first <= math.pi:
+        raise UserError(f"--turn-first: must be in (0, pi] rad, got {args.turn_first}")
+    check_count("--physics-hz", args.physics_hz, 1)
+    check_count("--solver-iterations", args.solver_iterations, 1)
+    check_count("--workers", args.workers, 1)
 
 
 def _deploy_config(args, perception: str, camera: str = "topdown", width: int = 640, height: int = 480,
                    frames_per_step: int = 1, overlay: bool = True):
+    from turtlebot_sim.adapter import AdapterConfig
     from turtlebot_sim.camera import CameraConfig
     from turtlebot_sim.tracker import DetectorConfig
     from turtlebot_sim.world import DeployConfig
 
-    return DeployConfig(perception=perception, speed_mode=args.speed_mode,
+    _check_control_args(args)
+    adapter = AdapterConfig(offset=args.adapter_offset, turn_first=args.turn_first)
+    return DeployConfig(perception=perception, speed_mode=args.speed_mode, physics_hz=args.physics_hz,
+                        solver_iterations=args.solver_iterations,
+                        robot_velocity=args.robot_velocity, speed_fraction=args.speed_fraction, adapter=adapter,
                         detector=DetectorConfig(miss_prob=args.miss_prob, max_range=args.max_range),
                         camera=CameraConfig(name=camera, width=width, height=height),
                         frames_per_step=frames_per_step, overlay=overlay, urdf_path=args.urdf)
@@ -63,7 +106,7 @@ def _setup(args):
     from policy.io import check_output
     from turtlebot_sim.bodies import WAFFLE_URDF, check_urdf
 
-    check_count("--episodes", args.episodes, 1, SEED_CAPACITY["test"])
+    check_count("--episodes", args.episodes, 1, SEED_CAPACITY[args.phase])
     if args.json:
         check_output(args.json, (".json",))
     check_urdf(WAFFLE_URDF if args.urdf is None else args.urdf)
@@ -95,7 +138,7 @@ def cmd_deploy(args):
                             args.frames_per_step, not args.no_overlay)
     cfg, policy, extra = _setup(args)
     m = evaluate_deploy(policy, cfg, deploy, args.episodes, video=args.video, h264=args.h264,
-                        extra_config=extra)
+                        extra_config=extra, phase=args.phase, workers=args.workers)
     print(table_header())
     print(table_row(m))
     print(_deploy_line(m["deploy"]))
@@ -110,47 +153,53 @@ def cmd_deploy(args):
 SIM2SIM_ROWS = (("2D", None), ("PyBullet + truth", "truth"), ("PyBullet + tracker", "tracker"))
 
 
-def sim2sim_table(results: dict) -> str:
-    """Markdown table: one row per world, the paper's columns plus Disc overlap.
+def sim2sim_table(results: dict, first: str = "world") -> str:
+    """Markdown table, one row per world (see `turtlebot_sim.ladder.rows_table`)."""
+    from turtlebot_sim.ladder import rows_table
 
-    Collision in 2D is the 0.3 m model discs overlapping; in PyBullet it is body contact, and the
-    Waffle is smaller than its disc. Disc overlap applies the 2D test in every world (in 2D it
-    equals Collision), so the two definitions can be compared.
-    """
-    lines = ["| world | Success | Collision | Timeout | Time (s) | Reward | Disc overlap |",
-             "|---|---|---|---|---|---|---|"]
-    for label, _ in SIM2SIM_ROWS:
-        m = results[label]
-        t = "-" if m["nav_time_s"] is None else f"{m['nav_time_s']:.2f}"
-        overlap = m["deploy"]["model_overlap_rate"] if "deploy" in m else m["collision_rate"]
-        lines.append(f"| {label} | {m['success_rate']:.2f} | {m['collision_rate']:.2f} | {m['timeout_rate']:.2f} "
-                     f"| {t} | {m['reward_crowdnav_g0.99']:.3f} | {overlap:.2f} |")
-    return "\n".join(lines)
+    return rows_table(results, first)
+
+
+def _check_ladder_args(args) -> None:
+    if not args.ladder:
+        return
+    for flag, value, default in (("--miss-prob", args.miss_prob, 0.0), ("--max-range", args.max_range, None)):
+        if value != default:
+            raise UserError(f"{flag}: --ladder fixes its tracker rungs (5: no misses, unlimited range; 6: 10% "
+                            f"missed, 3.5 m); drop {flag} or drop --ladder")
 
 
 def cmd_sim2sim(args):
     _import_pybullet_quietly()
     from policy.io import replacing, write_json
-    from policy.rollout import evaluate
-    from turtlebot_sim.episode import evaluate_deploy
+    from turtlebot_sim.ladder import LADDER, Rung, flip_lines, flips, run_rows
 
-    deploys = {label: _deploy_config(args, perception) for label, perception in SIM2SIM_ROWS if perception}
+    _check_ladder_args(args)
+    base = _deploy_config(args, "truth")
     cfg, policy, extra = _setup(args)
     note = replacing(args.json)
-    results = {}
-    for label, perception in SIM2SIM_ROWS:
-        if perception is None:
-            results[label] = evaluate(policy, cfg, args.episodes, extra_config=extra)
-        else:
-            results[label] = evaluate_deploy(policy, cfg, deploys[label], args.episodes, extra_config=extra)
-    print(f"{policy.name}, {cfg.scenario}, test cases 0..{args.episodes - 1}, speed mode {args.speed_mode}")
-    print(sim2sim_table(results))
-    for label, perception in SIM2SIM_ROWS[1:]:
-        print(_deploy_line(results[label]["deploy"]))
+    rows = LADDER if args.ladder else [Rung(label, "2d") if perception is None else Rung(label, "pybullet", perception)
+                                       for label, perception in SIM2SIM_ROWS]
+    t0 = time.perf_counter()
+    results = run_rows(rows, policy, cfg, base, args.episodes, args.phase, args.workers, extra)
+    elapsed = time.perf_counter() - t0
+    table = sim2sim_table(results, "rung" if args.ladder else "world")
+    print(f"{policy.name}, {cfg.scenario}, {args.phase} cases 0..{args.episodes - 1}, speed mode {args.speed_mode}, "
+          f"{args.workers} worker(s), {elapsed / 60:.1f} min")
+    print(table)
+    for label, m in results.items():
+        if "perception" in m.get("deploy", {}):
+            print(f"{label}: {_deploy_line(m['deploy'])}")
+    changed = flip_lines(results)
+    if args.ladder:
+        print("\n".join(changed))
     if args.json:
-        write_json(args.json, {"policy": policy.name, "scenario": cfg.scenario, "episodes": args.episodes,
-                               "speed_mode": args.speed_mode, "table": sim2sim_table(results),
-                               "results": results})
+        write_json(args.json, {"policy": policy.name, "scenario": cfg.scenario, "phase": args.phase,
+                               "episodes": args.episodes, "speed_mode": args.speed_mode, "workers": args.workers,
+                               "elapsed_s": elapsed, "deploy": base.to_dict(), "table": table,
+                               "rows": [{"label": r.label, "world": r.world, "perception": r.perception}
+                                        for r in rows],
+                               "results": results, "flips": flips(results)})
         print(f"metrics -> {args.json}{note}")
 
 
@@ -170,7 +219,11 @@ def add_commands(sub):
     p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
     p.set_defaults(func=cmd_deploy)
 
-    p = sub.add_parser("sim2sim", help="the same test cases in 2D, PyBullet + truth and PyBullet + tracker")
+    p = sub.add_parser("sim2sim", help="the same test cases in 2D, PyBullet + truth and PyBullet + tracker "
+                       "(--ladder: six rungs that each add one thing)")
     _add_deploy_args(p)
+    p.add_argument("--ladder", action="store_true",
+                   help="six rungs: 2D holonomic, 2D unicycle, + wheels and control period, PyBullet + truth, "
+                        "+ tracker, + 3.5 m range and 10%% missed detections; lists the cases that flip")
     p.set_defaults(func=cmd_sim2sim)
 

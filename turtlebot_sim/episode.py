@@ -2,7 +2,8 @@
 
 `run_episode` returns the 2D world's `policy.metrics.Episode` record (so `summarize` gives the same
 metrics JSON) plus a `DeployStats` with what only a deployment has: simulated real seconds, wall
-time and its split, tracker errors. `evaluate_deploy` runs the test cases and merges both.
+time and its split, tracker errors. `evaluate_deploy` runs the cases (in worker processes if asked, see
+`turtlebot_sim.workers`) and merges both.
 """
 
 from __future__ import annotations
@@ -13,15 +14,15 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from policy.agents import Policy
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.reward import RUNNING
+from policy.crowd.reward import RUNNING, discounted_return
 from policy.metrics import Episode, summarize
 from policy.rollout import run_episodes
 from policy.video import VideoRecorder
 from turtlebot_sim.camera import overlay, project
+from turtlebot_sim.workers import Job, run_jobs
 from turtlebot_sim.world import TIMERS, BulletWorld, DeployConfig
 
 
@@ -123,20 +124,21 @@ def run_episode(world: BulletWorld, policy: Policy, case: int, phase: str = "tes
     return ep, stats
 
 
-def deploy_metrics(stats: list[DeployStats], world: BulletWorld) -> dict:
+def deploy_metrics(stats: list[DeployStats], cfg: CrowdConfig, deploy: DeployConfig) -> dict:
     """The deployment-only figures over many episodes (see DeployStats)."""
+    n_steps, k = deploy.timing(cfg)
     sim = sum(s.sim_time_s for s in stats)
     wall = sum(s.wall_time_s for s in stats)
     parts = {name: sum(s.timers[name] for s in stats) for name in TIMERS}
     parts["other"] = max(0.0, wall - sum(parts.values()))
     n_track = sum(s.track_n for s in stats)
-    tracked = world.tracker is not None and n_track > 0
+    tracked = deploy.perception == "tracker" and n_track > 0
     return {
-        "perception": world.deploy.perception,
-        "speed_mode": world.deploy.speed_mode,
-        "k": world.k,
-        "control_period_s": world.control_period,
-        "physics_steps_per_control": world.steps_per_control,
+        "perception": deploy.perception,
+        "speed_mode": deploy.speed_mode,
+        "k": k,
+        "control_period_s": n_steps / deploy.physics_hz,
+        "physics_steps_per_control": n_steps,
         "path_length_all_m": float(np.mean([s.path_length_m for s in stats])),
         "tracker_rmse_pos_m": math.sqrt(sum(s.track_sq_pos for s in stats) / n_track) if tracked else None,
         # Velocity errors are in model units (what the policy sees); real-world errors are k times these.
@@ -146,6 +148,7 @@ def deploy_metrics(stats: list[DeployStats], world: BulletWorld) -> dict:
         # Episodes whose model discs overlapped (2D's collision test); collision_rate counts body contact.
         "model_overlap_rate": float(np.mean([s.model_overlap for s in stats])),
         "sim_time_s": sim,
+        # Summed over episodes: with several workers this is CPU-like time, not the run's elapsed time.
         "wall_time_s": wall,
         "real_time_factor": sim / wall if wall > 0 else None,
         "time_split_s": parts,
@@ -153,33 +156,38 @@ def deploy_metrics(stats: list[DeployStats], world: BulletWorld) -> dict:
     }
 
 
+def deploy_summary(results: list, policy: Policy, cfg: CrowdConfig, deploy: DeployConfig,
+                   extra_config: dict | None = None) -> dict:
+    """`summarize()`'s metrics of (Episode, DeployStats, ...) results plus a "deploy" block; each
+    case also gets its return and whether the model discs overlapped."""
+    eps, stats = [r[0] for r in results], [r[1] for r in results]
+    out = summarize(eps, cfg, policy.name, policy.train_transitions,
+                    {**(extra_config or {}), "deploy": deploy.to_dict()})
+    for row, ep, st in zip(out["cases"], eps, stats):
+        row["reward"] = discounted_return(ep.rewards_crowdnav, 0.99, cfg.dt, cfg.v_pref)
+        row["disc_overlap"] = st.model_overlap
+    out["deploy"] = deploy_metrics(stats, cfg, deploy)
+    return out
+
+
+def deploy_jobs(deploy: DeployConfig, episodes: int, phase: str = "test", video: str | None = None,
+                h264: bool = False) -> list[Job]:
+    """Cases 0..episodes-1 of `phase`; the video (if any) records the first one only: one case is
+    what a reader watches, and rendering every episode would dominate the run time."""
+    case_seed(phase, episodes - 1)  # the range is checked before any work
+    return [Job(deploy, phase, i, video if i == 0 else None, h264) for i in range(episodes)]
+
+
 def evaluate_deploy(policy: Policy, cfg: CrowdConfig, deploy: DeployConfig, episodes: int,
                     video: str | None = None, h264: bool = False, progress: bool = True,
-                    extra_config: dict | None = None) -> dict:
-    """Test cases 0..episodes-1 in PyBullet; `summarize()`'s metrics plus a "deploy" block.
-
-    The video (if any) records the first episode only: one case is what a reader watches, and
-    rendering every episode would dominate the run time.
-    """
-    eps, stats = [], []
-    with BulletWorld(cfg, deploy) as world:
-        bar = tqdm(range(episodes), desc=f"{policy.name} {cfg.scenario} pybullet+{deploy.perception}",
-                   unit="ep", disable=not progress, leave=False)
-        for i in bar:
-            if i == 0 and video is not None:
-                with VideoRecorder(video, fps=deploy.frames_per_step / cfg.dt,
-                                   size=(deploy.camera.width, deploy.camera.height), h264=h264) as rec:
-                    ep, st = run_episode(world, policy, i, recorder=rec)
-            else:
-                ep, st = run_episode(world, policy, i)
-            eps.append(ep)
-            stats.append(st)
-            # The run's factor so far, the figure the summary prints at the end (not this episode's).
-            rtf = sum(s.sim_time_s for s in stats) / max(1e-9, sum(s.wall_time_s for s in stats))
-            bar.set_postfix_str(f"{ep.event}, {rtf:.1f}x real time")
-        extra = {**(extra_config or {}), "deploy": deploy.to_dict()}
-        out = summarize(eps, cfg, policy.name, policy.train_transitions, extra)
-        out["deploy"] = deploy_metrics(stats, world)
+                    extra_config: dict | None = None, phase: str = "test", workers: int = 1) -> dict:
+    """Cases 0..episodes-1 of `phase` in PyBullet on `workers` processes (the same episodes for any
+    number); `summarize()`'s metrics plus a "deploy" block."""
+    jobs = deploy_jobs(deploy, episodes, phase, video, h264)
+    results, _ = run_jobs(jobs, policy, cfg, workers, desc=f"{policy.name} {cfg.scenario} pybullet+{deploy.perception}",
+                          progress=progress)
+    out = deploy_summary(results, policy, cfg, deploy, extra_config)
     if video is not None:
-        out["deploy"]["video"] = {"path": str(video), "frames": rec.frames, "fps": rec.fps, "case": 0}
+        out["deploy"]["video"] = {"path": str(video), "frames": results[0][2], "fps": deploy.frames_per_step / cfg.dt,
+                                  "case": 0}
     return out

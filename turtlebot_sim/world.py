@@ -6,22 +6,27 @@ test case i here is test case i in 2D (same spawns, same goals, same ORCA steps)
 bodies only replay that model; the robot is the only thing PyBullet really simulates.
 
 One control step is one model step (dt = 0.25 s of model time): the policy acts once, the crowd
-model advances once, and the physics runs `steps_per_control` steps at 240 Hz.
+model advances once, and the physics runs `steps_per_control` steps at `physics_hz` (120 Hz and 20
+solver iterations by default, chosen against 240 Hz and 50 on validation cases: docs/deviations.md),
+updating the adapter every `adapter_steps` of them (ADAPTER_HZ, 30 Hz, at any rate).
 
 Speed modes
 -----------
 The policy was trained at v_pref = 1 m/s among 1 m/s humans; the Waffle tops out at 0.26 m/s.
 
-* ``similarity`` (default): dynamic similarity. k = robot max speed / v_pref. The crowd model runs
-  unchanged in model time; PyBullet plays it back with every velocity scaled by k, so one model
-  step lasts dt / k real seconds. That period is rounded up to an integer number of physics steps
-  and k is recomputed from it (k = 0.2597 <= 0.26 at 240 Hz: 231 steps = 0.9625 s). Observed
+* ``similarity`` (default): dynamic similarity. k = speed_fraction x robot max speed / v_pref.
+  The crowd model runs unchanged in model time; PyBullet plays it back with every velocity scaled
+  by k, so one model step lasts dt / k real seconds. That period is rounded up to an integer
+  number of physics steps and k is recomputed from it (default speed_fraction 0.75: k = 0.1948 at
+  120 Hz, 154 steps = 1.283 s; at speed_fraction 1 and 240 Hz, k = 0.2597, 231 steps). Observed
   velocities are divided by k before the policy sees them and its action is multiplied by k before
   the adapter, so the geometry, and every state the policy sees, is as in training (up to the
-  unicycle's own motion). Times in the metrics are model time, comparable with 2D; real time is
-  model time / k.
+  unicycle's own motion). A speed_fraction below 1 leaves the wheels headroom to turn while
+  driving at v_pref: at 0.26 m/s the Waffle's 8.06 rad/s wheels cannot turn at all. Times in the
+  metrics are model time, comparable with 2D; real time is model time / k.
 * ``real``: humans at their real 1 m/s, control period dt = 0.25 s, and the policy's action goes
   through the robot's limits (0.26 m/s, 1.82 rad/s, 8.06 rad/s per wheel). This shows the gap.
+  speed_fraction does not apply.
 
 Either way the frame stack holds states one model step (the training dt) apart.
 
@@ -30,14 +35,16 @@ Tracker perception runs the detector and `Tracker` once per model step, in model
 reset it first sees the still crowd `tracker_warmup` times (default confirm - 1), so the tracks
 are confirmed at t = 0.
 
-The robot's position is base_footprint (the axle midpoint, what odometry reports); its velocity
-in the state is its mean velocity over the last step in model units. Distances for the reward and
-the metrics are the 2D world's swept surface distances with the model radius (0.3 m) for robot and
-humans, evaluated piecewise between the adapter updates on the robot's true positions. Collision
-is PyBullet contact between the robot's and a pedestrian's bodies (ground truth). The model disc
-covers the Waffle (its covering radius about the axle midpoint is 0.238 m), so a contact always
-has d_min <= 0, but d_min <= 0 without contact is possible; such a step is rewarded as the
-deepest discomfort, not as a collision (see `policy.crowd.world.score_step`).
+The robot's position is base_footprint (the axle midpoint, what odometry reports). Its velocity in
+the state is, by `robot_velocity`, the commanded holonomic velocity (default: what the 2D world,
+and so every dataset, holds) or its measured mean velocity over the last step, in model units.
+Distances for the reward and the metrics are the 2D world's swept surface distances with the model
+radius (0.3 m) for robot and humans, evaluated piecewise between the adapter updates on the
+robot's true positions. Collision is PyBullet contact between the robot's and a pedestrian's
+bodies (ground truth). The model disc covers the Waffle (its covering radius about the axle
+midpoint is 0.238 m), so a contact always has d_min <= 0, but d_min <= 0 without contact is
+possible; such a step is rewarded as the deepest discomfort, not as a collision (see
+`policy.crowd.world.score_step`).
 """
 
 from __future__ import annotations
@@ -59,7 +66,8 @@ from policy.errors import UserError
 from turtlebot_sim import adapter, bodies
 from turtlebot_sim.adapter import AdapterConfig
 from turtlebot_sim.camera import Camera, CameraConfig
-from turtlebot_sim.options import PERCEPTIONS, SPEED_MODES
+from turtlebot_sim.options import (DEFAULT_PHYSICS_HZ, DEFAULT_ROBOT_VELOCITY, DEFAULT_SOLVER_ITERATIONS,
+                                   DEFAULT_SPEED_FRACTION, PERCEPTIONS, ROBOT_VELOCITIES, SPEED_MODES)
 from turtlebot_sim.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
 
 TIMERS = ("physics", "crowd", "tracking", "policy", "rendering")
@@ -68,6 +76,7 @@ GRAVITY = 9.81
 # 12 mm: a pedestrian centre farther than radius + this cannot touch the robot, so contact is only
 # queried when one is nearer.
 ROBOT_REACH = 0.25
+ADAPTER_HZ = 30  # adapter updates per real second (8 physics steps at 240 Hz)
 _PERCEPTION_STREAM = 1  # the detector's rng is seeded by (case seed, this), apart from the crowd's
 
 
@@ -81,15 +90,20 @@ class DeployConfig:
 
     perception: str = "truth"          # truth | tracker
     speed_mode: str = "similarity"     # similarity | real (see the module docstring)
-    physics_hz: int = 240
+    physics_hz: int = DEFAULT_PHYSICS_HZ
+    solver_iterations: int = DEFAULT_SOLVER_ITERATIONS  # PyBullet's constraint-solver iterations per step
     control_steps: int | None = None   # physics steps per model step; None: from the speed mode
-    adapter_steps: int = 8             # physics steps between adapter updates (30 Hz at 240 Hz)
+    adapter_steps: int | None = None   # physics steps between adapter updates; None: ADAPTER_HZ at any rate
+    robot_velocity: str = DEFAULT_ROBOT_VELOCITY  # the robot's velocity in the state (ROBOT_VELOCITIES)
+    speed_fraction: float = DEFAULT_SPEED_FRACTION  # similarity: v_pref maps to this share of the top speed
     wheel_ramp: bool = True            # limit wheel acceleration so the tyres do not slip
     adapter: AdapterConfig = AdapterConfig()
     detector: DetectorConfig = DetectorConfig()
     # ORCA humans change velocity at once every model step; TrackerConfig's 0.1 (tuned on smooth
     # synthetic walkers) lags them. ORCA robot, test cases 0-29, success truth / q 0.1 / 0.3 / 1 / 3:
     # simple 0.93 / - / 0.87 / 0.97 / 0.93, complex 0.87 / 0.63 / 0.73 / 0.77 / 0.70.
+    # model="imm" nearly halves the velocity RMSE (0.163 vs 0.295 m/s) but costs ORCA 9-13 points
+    # of success on validation cases 0-99 (docs/deviations.md, Tracker): q = 1 stays.
     tracker: TrackerConfig = TrackerConfig(process_noise=1.0)
     camera: CameraConfig = CameraConfig()
     frames_per_step: int = 1           # video frames per model step, when recording
@@ -105,9 +119,14 @@ class DeployConfig:
         if self.speed_mode not in SPEED_MODES:
             raise UserError(f"DeployConfig.speed_mode: unknown {self.speed_mode!r}; "
                             f"choose one of {', '.join(SPEED_MODES)}")
-        for name in ("physics_hz", "adapter_steps", "frames_per_step"):
+        for name in ("physics_hz", "solver_iterations", "frames_per_step"):
             if not _positive_int(getattr(self, name)):
                 raise UserError(f"DeployConfig.{name} must be an int >= 1, got {getattr(self, name)!r}")
+        if self.adapter_steps is not None and not _positive_int(self.adapter_steps):
+            raise UserError(f"DeployConfig.adapter_steps must be None or an int >= 1, got {self.adapter_steps!r}")
+        if self.robot_velocity not in ROBOT_VELOCITIES:
+            raise UserError(f"DeployConfig.robot_velocity: unknown {self.robot_velocity!r}; "
+                            f"choose one of {', '.join(ROBOT_VELOCITIES)}")
         w = self.tracker_warmup
         if w is not None and not (isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 0):
             raise UserError(f"DeployConfig.tracker_warmup must be None or an int >= 0, got {w!r}")
@@ -117,15 +136,33 @@ class DeployConfig:
                           ("tracker", TrackerConfig), ("camera", CameraConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise UserError(f"DeployConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+        f = self.speed_fraction
+        if not (isinstance(f, (int, float)) and not isinstance(f, bool) and 0 < f <= 1):
+            raise UserError(f"DeployConfig.speed_fraction must be in (0, 1], got {f!r}")
         h = self.pedestrian_height
         if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
             raise UserError(f"DeployConfig.pedestrian_height must be a finite number > 0, got {h!r}")
+
+    def timing(self, cfg: CrowdConfig) -> tuple[int, float]:
+        """(physics steps per model step, speed scale k) of this deployment in world `cfg`."""
+        return control_timing(cfg.dt, cfg.v_pref, self.adapter.max_v * self.speed_fraction, self.speed_mode,
+                              self.physics_hz, self.control_steps)
+
+    @property
+    def adapter_steps_at_rate(self) -> int:
+        """Physics steps between adapter updates: adapter_steps, or ADAPTER_HZ at this physics rate."""
+        return self.adapter_steps or max(1, round(self.physics_hz / ADAPTER_HZ))
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     def replace(self, **changes) -> "DeployConfig":
         return dataclasses.replace(self, **changes)
+
+
+def adapter_blocks(n: int, m: int) -> list[int]:
+    """Physics steps of each adapter update in a control period of n steps, one every m steps."""
+    return [min(m, n - j0) for j0 in range(0, n, m)]
 
 
 def control_timing(dt: float, v_pref: float, max_speed: float, speed_mode: str, physics_hz: int,
@@ -169,9 +206,7 @@ class BulletWorld:
     def __init__(self, cfg: CrowdConfig | None = None, deploy: DeployConfig | None = None):
         self.cfg = cfg = cfg or CrowdConfig()
         self.deploy = deploy = deploy or DeployConfig()
-        self.steps_per_control, self.k = control_timing(cfg.dt, cfg.v_pref, deploy.adapter.max_v,
-                                                        deploy.speed_mode, deploy.physics_hz,
-                                                        deploy.control_steps)
+        self.steps_per_control, self.k = deploy.timing(cfg)
         if deploy.perception == "tracker" and not math.isclose(deploy.tracker.dt, cfg.dt):
             # The tracker runs in model time: positions are geometry-identical to training, so its
             # velocity estimates come out in model units without rescaling.
@@ -238,7 +273,8 @@ class BulletWorld:
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
         p.setTimeStep(self.physics_dt, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=self.deploy.solver_iterations,
+                                    physicsClientId=c)
         self.plane = p.loadURDF(f"{pybullet_data.getDataPath()}/plane.urdf", physicsClientId=c)
 
         self.model.reset(seed)
@@ -338,7 +374,7 @@ class BulletWorld:
             bodies.set_pedestrian_velocity(c, b, xy, (vx * k, vy * k))
         disp = [(vx * cfg.dt, vy * cfg.dt) for vx, vy in human_vel]  # model-step displacement
 
-        n, m, acfg = self.steps_per_control, self.deploy.adapter_steps, self.deploy.adapter
+        n, m, acfg = self.steps_per_control, self.deploy.adapter_steps_at_rate, self.deploy.adapter
         ramp_dt = m * self.physics_dt if self.deploy.wheel_ramp else None
         render_at = ({round(n * (i + 1) / self.deploy.frames_per_step) for i in range(self.deploy.frames_per_step)}
                      if self.capture else set())
@@ -373,17 +409,18 @@ class BulletWorld:
         samples.append((1.0, x, y))
         self.timers["physics"] += time.perf_counter() - t1 - render_s
 
-        d_min = _swept_distance(start, disp, samples, self._radii_sum)
+        d_min = swept_distance(start, disp, samples, self._radii_sum)
         dg_prev = self.goal_distance()
         self.robot_pos, self.yaw = (x, y), yaw
-        self.robot_vel = ((x - x0) / cfg.dt, (y - y0) / cfg.dt)  # mean velocity, model units
+        self.robot_vel = ((ax, ay) if self.deploy.robot_velocity == "commanded"
+                          else ((x - x0) / cfg.dt, (y - y0) / cfg.dt))  # mean velocity, model units
         self.steps += 1
         self._perceive()
         return score_step(cfg, d_min, dg_prev, self.goal_distance(), self.steps, self.contact,
                           self._discomfort_scale)
 
 
-def _swept_distance(start, disp, samples, radii_sum) -> float:
+def swept_distance(start, disp, samples, radii_sum) -> float:
     """Closest robot-human surface distance over the step, as the 2D world measures it.
 
     Humans move on straight lines start -> start + disp (as their bodies do); the robot is taken
@@ -396,3 +433,6 @@ def _swept_distance(start, disp, samples, radii_sum) -> float:
         best = min(best, min(swept_surface_distance(rel_pos, rel_disp, 1.0, radii_sum)))
     return best
 
+
+
+_swept_distance = swept_distance  # the name the world's tests know

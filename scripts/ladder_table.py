@@ -1,0 +1,37 @@
+"""One table of sim-to-sim ladders: Success / disc overlap per rung, one row per JSON written by
+`st2orl sim2sim --ladder --json ...` (python scripts/ladder_table.py FILE.json [...]).
+
+With no arguments it reads docs/results/ladder_{orca,st2orl,dsrnn}_{simple,complex}.json (test cases).
+"""
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cells(m: dict) -> str:
+    overlap = m["deploy"]["model_overlap_rate"] if "deploy" in m else m["collision_rate"]
+    return f"{m['success_rate']:.2f} / {overlap:.2f}"
+
+
+def main():
+    files = [Path(a) for a in sys.argv[1:]] or [ROOT / f"docs/results/ladder_{p}_{s}.json"
+                                                 for p in ("orca", "st2orl", "dsrnn") for s in ("simple", "complex")]
+    header = None
+    for f in files:
+        if not f.exists():
+            continue
+        d = json.loads(f.read_text())
+        rungs = list(d["results"])
+        if header is None:
+            header = rungs
+            print("| policy | scenario | cases | " + " | ".join(rungs) + " | wall (2 workers) |")
+            print("|---|---|---|" + "---|" * len(rungs) + "---|")
+        row = " | ".join(cells(d["results"][r]) for r in rungs)
+        print(f"| {d['policy']} | {d['scenario']} | {d['phase']} 0–{d['episodes'] - 1} | {row} "
+              f"| {d['elapsed_s'] / 60:.1f} min |")
+
+
+if __name__ == "__main__":
+    main()
