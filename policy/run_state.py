@@ -25,6 +25,16 @@ def load_resume(path: Path, version: int, key: str, map_location: str = "cpu") -
     return saved
 
 
+def load_matching(path: Path, version: int, key: str, run: dict, same: str) -> dict:
+    """`load_resume`, refused unless the file's `run` (what a resumed run must share) equals `run`;
+    `same` names the flags to repeat."""
+    saved = load_resume(path, version, key)
+    if saved["run"] != run:
+        raise UserError(f"--resume: {path} was made with another training config; pass the same {same}, "
+                        "or --force to start over")
+    return saved
+
+
 def save_run(folder: Path, log: list[dict], state: dict) -> None:
     """The log first: a kill between the two leaves rows past the checkpoint, which resume drops."""
     atomic_write(folder / "log.jsonl", lambda tmp: tmp.write_text("".join(json.dumps(r) + "\n" for r in log)))

@@ -36,7 +36,7 @@ from policy.io import run_folder
 from policy.learned import RecurrentPolicy
 from policy.nets.dsrnn import DSRNN
 from policy.rollout import batch_states, evaluate
-from policy.run_state import Autosave, load_resume, save_run, validation_row
+from policy.run_state import Autosave, load_matching, save_run, validation_row
 
 RESUME_VERSION = 1
 LOG_EVERY = 20  # rollouts between log rows
@@ -277,10 +277,8 @@ def _train(cfg: PPOConfig, env: CrowdConfig, out: Path, resume: bool, progress: 
     algo = PPO(cfg, env)
     s = {"rollouts": 0, "transitions": 0, "best": -1.0, "next_eval": cfg.eval_every, "log": []}
     if resume:
-        saved = load_resume(resume_file, RESUME_VERSION, "ppo")
-        if saved["run"] != run:
-            raise UserError(f"--resume: {resume_file} was made with another training config; pass the same "
-                            "--scenario/--seed/--gamma (--env-steps may grow), or --force to start over")
+        saved = load_matching(resume_file, RESUME_VERSION, "ppo", run,
+                              "--scenario/--seed/--gamma (--env-steps may grow)")
         if saved["state"]["transitions"] > cfg.env_steps:
             raise UserError(f"--resume: {resume_file} is at {saved['state']['transitions']} env steps, "
                             f"past --env-steps {cfg.env_steps}")

@@ -36,7 +36,7 @@ from policy.io import run_folder
 from policy.lookahead import LOOKAHEADS, ValuePolicy, discount
 from policy.nets import VALUE_NETS
 from policy.rollout import evaluate, run_episodes
-from policy.run_state import Autosave, load_resume, save_run, validation_row
+from policy.run_state import Autosave, load_matching, save_run, validation_row
 
 RESUME_VERSION = 1
 
@@ -194,10 +194,8 @@ def _train(cfg: ValueRLConfig, env: CrowdConfig, out: Path, resume: bool, progre
     rng = np.random.default_rng(cfg.seed)
     s = {"il_done": False, "episode": 0, "transitions": 0, "best": -1.0, "log": []}
     if resume:
-        saved = load_resume(resume_file, RESUME_VERSION, "value_rl")
-        if saved["run"] != run:
-            raise UserError(f"--resume: {resume_file} was made with another training config; pass the same "
-                            "--algo/--scenario/--lookahead/--seed (--episodes may grow), or --force to start over")
+        saved = load_matching(resume_file, RESUME_VERSION, "value_rl", run,
+                              "--algo/--scenario/--lookahead/--seed (--episodes may grow)")
         if saved["state"]["episode"] > cfg.rl_episodes:
             raise UserError(f"--resume: {resume_file} is at RL episode {saved['state']['episode']}, "
                             f"past --episodes {cfg.rl_episodes}")
