@@ -5,7 +5,7 @@ A checkpoint holds what acting needs and what a reader needs to trust it:
     schema_version, algo, network {"class", "kwargs", "state_dict"}, obs_spec (ObsSpec dict plus
     frames/H/13 and the feature version), norm {"mean", "scale"}, env_config (CrowdConfig dict),
     train_transitions (for Efficiency), dataset {"attrs", "sha256"} when trained offline,
-    value_rl (the trainer's config) when trained online, package_version, command
+    value_rl (the trainer's config) when trained online, package_version, command, threads
 
 Optimiser state and RNG states live in the trainer's separate resume file. Loading rebuilds the
 acting network from `policy.nets` by class name; no trainer is imported and no code is run.
@@ -68,6 +68,7 @@ def save_checkpoint(path, *, algo: str, actor: torch.nn.Module, cfg: CrowdConfig
         "dataset": dataset,
         "package_version": __version__,
         "command": command_line(),
+        "threads": torch.get_num_threads(),  # the trainer's: results depend on it in the last bits
         **(extra or {}),
     }
     return atomic_write(path, lambda tmp: torch.save(ckpt, tmp))

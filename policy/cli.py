@@ -9,7 +9,7 @@ import os
 import signal
 import sys
 
-from policy.cli_args import add_world_args, check_count, count, make_run_policy, scenario_config
+from policy.cli_args import add_threads_arg, add_world_args, check_count, count, make_run_policy, scenario_config
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.errors import UserError
 
@@ -125,6 +125,7 @@ def cmd_train(args):
     if args.algo in ONLINE + PPO_ALGOS:
         return _train_online(args)
     from policy.features import ObsSpec
+    from policy.threads import DEFAULT_THREADS
     from policy.train import TrainConfig, train
 
     if args.dataset is None:
@@ -141,17 +142,17 @@ def cmd_train(args):
                                  ("exp_clip", args.exp_clip)) if v is not None}
     if learner and args.algo == "bc":
         raise UserError(f"--{next(iter(learner)).replace('_', '-')}: an IQL setting; --algo bc has none")
-    cfg = TrainConfig(algo=args.algo, updates=20_000 if args.updates is None else args.updates, seed=args.seed,
-                      eval_every=5_000 if args.eval_every is None else args.eval_every, obs=obs.to_dict(),
-                      learner=learner)
+    given = {k: v for k, v in (("updates", args.updates), ("eval_every", args.eval_every),
+                               ("eval_cases", args.eval_cases)) if v is not None}
+    cfg = TrainConfig(algo=args.algo, seed=args.seed, obs=obs.to_dict(), learner=learner,
+                      threads=args.threads or DEFAULT_THREADS, **given)
     path = train(cfg, args.dataset, args.out, resume=args.resume, force=args.force, device=args.device)
     print(f"best validation checkpoint -> {path}")
 
 
 def _train_online(args):
-    import torch
-
     offline_only = [f for f, v in (("--dataset", args.dataset), ("--updates", args.updates),
+                                   ("--eval-cases", args.eval_cases),
                                    ("--frames", args.frames), ("--beta", args.beta), ("--tau", args.tau),
                                    ("--exp-clip", args.exp_clip)) if v is not None]
     offline_only += [f for f, v in (("--robot-velocity", args.robot_velocity),
@@ -168,7 +169,6 @@ def _train_online(args):
     if wrong:
         kind = f"value-network methods ({', '.join(ONLINE)})" if args.algo in PPO_ALGOS else "PPO method (dsrnn)"
         raise UserError(f"{wrong[0]}: a setting of the {kind}, not of --algo {args.algo}")
-    torch.set_num_threads(1)  # small batches: a second thread costs more in sync than it gives
     env = CrowdConfig(scenario=args.scenario or "simple")
     if args.algo in PPO_ALGOS:
         from policy.algos.ppo import PPOConfig, train_ppo
@@ -222,8 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_world_args(p)
     p.add_argument("--episodes", type=count, default=500, help="cases 0..N-1")
     p.add_argument("--phase", choices=("test", "val"), default="test",
-                   help="test cases (seeds 1000+) or validation cases (seeds 0-99, for model selection)")
+                   help="test cases (seeds 1000+) or validation cases (seeds 0-999, for model selection)")
     p.add_argument("--json", help="write the metrics here")
+    add_threads_arg(p)
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("render", help="trajectory figure (one panel per policy) and MP4 of one test case in 2D")
@@ -233,6 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", help="also write an MP4 animation here")
     p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
+    add_threads_arg(p)
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("collect", help="Algorithm 1: ORCA + N(0, 0.1) noise transitions to HDF5")
@@ -256,16 +258,17 @@ def build_parser() -> argparse.ArgumentParser:
                         "dsrnn (structural RNN, PPO)")
     p.add_argument("--out", required=True, help="run folder: log.jsonl, policy.pt (best on validation), resume.pt")
     p.add_argument("--seed", type=int, default=0, help="network initialisation and sampling")
-    p.add_argument("--eval-every", type=count, help="between validation runs (100 cases): updates offline "
-                   "(default 5000), RL episodes for the value methods (default 1000), env steps for dsrnn "
+    p.add_argument("--eval-every", type=count, help="between validation runs: updates offline "
+                   "(default 2500), RL episodes for the value methods (default 1000), env steps for dsrnn "
                    "(default 50000)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     g.add_argument("--force", action="store_true", help="start over in a non-empty --out")
     g = p.add_argument_group("offline methods")
     g.add_argument("--dataset", help="FILE.h5 from `st2orl collect`")
-    g.add_argument("--updates", type=count, help="gradient updates (batch 128; default 20000, where ST2-ORL's "
-                   "validation success flattens)")
+    g.add_argument("--updates", type=count, help="gradient updates (batch 128; default 20000)")
+    g.add_argument("--eval-cases", type=count, help="validation cases 0..N-1 (seeds 0..N-1, never a test "
+                   "case or a training episode) behind each selection (default 500)")
     g.add_argument("--frames", type=int, choices=(1, 2, 3), help="frames of the stack the policy sees "
                    "(default: 3, and 1 for iql)")
     g.add_argument("--robot-velocity", action="store_true", help="let the policy see the robot's own velocity "
@@ -289,6 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "in training: the world's true next step (default, CrowdNav's) or constant velocity")
     g.add_argument("--env-steps", type=count, help="dsrnn: environment transitions to train for (default "
                    "1000000, the paper's budget)")
+    add_threads_arg(p)
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("stats", help="Table 1 row of a dataset beside the paper's")
@@ -313,6 +317,10 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     args = build_parser().parse_args(argv)
     try:
+        if "threads" in args:  # the commands that run torch
+            from policy.threads import use_threads
+
+            use_threads(args.threads)
         args.func(args)
     except UserError as e:
         if os.environ.get("ST2ORL_DEBUG"):

@@ -52,15 +52,17 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
 
     spec = args.policy if spec is None else spec
     policy = make_policy(spec, cfg, args.safety_space, lookahead=args.lookahead)
-    if spec != "orca":
-        import torch
-        # Acting is many small forwards: threads only add sync cost (batch 1: 27 ms with 2 threads on
-        # a loaded 2-core machine, 1.5 ms with one).
-        torch.set_num_threads(1)
     extra = {"safety_space": args.safety_space} if spec == "orca" else {"checkpoint": spec}
     if hasattr(policy, "mode"):  # a value lookahead
         extra["lookahead"] = policy.mode
     return policy, extra
+
+
+def add_threads_arg(p) -> None:
+    """Every command that runs torch takes --threads, under the rule of policy.threads."""
+    p.add_argument("--threads", type=count, default=None,
+                   help="torch threads for this process (default 1: never oversubscribes a shared machine; "
+                        "at most the usable cores)")
 
 
 def check_count(flag: str, value: int, low: int = 1, high: int | None = None) -> None:

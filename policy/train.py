@@ -9,6 +9,7 @@ an uninterrupted run.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -26,10 +27,11 @@ from policy.features import ObsSpec, dataset_robot_history, norm_stats, robot_pa
 from policy.interrupt import CtrlC
 from policy.io import run_folder
 from policy.run_state import Autosave, load_resume, save_run, validation_row
+from policy.threads import DEFAULT_THREADS, check_threads, usable_cores, use_threads
 from policy.nets import keep_freed_memory
 
 ALGOS = ("st2orl", "iql", "bc")
-RESUME_VERSION = 1
+RESUME_VERSION = 2  # 2: one Adam over pi, V and Q (was three), the torch thread count in the run
 
 
 @dataclass
@@ -37,9 +39,10 @@ class TrainConfig:
     algo: str = "st2orl"
     updates: int = 20_000
     seed: int = 0
-    eval_every: int = 5_000
-    eval_cases: int = 100          # validation cases 0..N-1 (seeds 0-99)
+    eval_every: int = 2_500
+    eval_cases: int = 500          # validation cases 0..N-1 (seeds 0-499): a standard error of about 1 point
     save_every_s: float = 120.0
+    threads: int = DEFAULT_THREADS  # part of the run: the count changes the numbers in the last bits
     obs: dict = field(default_factory=lambda: ObsSpec(frames=3).to_dict())  # iql reads frames=1
     learner: dict = field(default_factory=dict)  # overrides of the algorithm's config
 
@@ -52,11 +55,18 @@ class TrainConfig:
             raise UserError(f"--eval-every: must be >= 1, got {self.eval_every}")
         if self.seed < 0:
             raise UserError(f"--seed: must be >= 0, got {self.seed}")
+        check_threads(self.threads)
         from policy.algos.bc import BCConfig
         from policy.algos.iql import IQLConfig
         (BCConfig if self.algo == "bc" else IQLConfig)(**self.learner)  # its checks, before any file is made
         if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
-            raise UserError(f"eval_cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
+            raise UserError(f"--eval-cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
+
+
+def _flag(field: str) -> str:
+    """The flag that sets a TrainConfig field (obs and learner hold several: --frames, --beta, ...)."""
+    return {"obs": "--frames/--robot-velocity/--raw-history", "learner": "--beta/--tau/--gamma/--exp-clip",
+            "save_every_s": "save_every_s"}.get(field, "--" + field.replace("_", "-"))
 
 
 def make_learner(cfg: TrainConfig, human_num: int):
@@ -132,9 +142,15 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
         theirs = saved.get("run", {})
         theirs = {**theirs, "train": {k: v for k, v in theirs.get("train", {}).items() if k != "updates"}}
         if theirs != run:
-            what = "dataset" if theirs.get("dataset_sha256") != digest else "training config"
-            raise UserError(f"--resume: {resume_file} was made with another {what}; pass the same "
-                            "--algo/--seed/--frames/dataset (--updates may grow), or --force to start over")
+            if theirs.get("dataset_sha256") != digest:
+                what = f"dataset (SHA-256 {str(theirs.get('dataset_sha256'))[:12]}..., this one {digest[:12]}...)"
+            else:
+                mine, old = run["train"], theirs["train"]
+                what = "training config (" + ", ".join(f"{_flag(k)}: {old.get(k)!r} there, {mine.get(k)!r} now"
+                                                      for k in sorted(mine.keys() | old.keys())
+                                                      if mine.get(k) != old.get(k)) + ")"
+            raise UserError(f"--resume: {resume_file} was made with another {what}; pass the same flags and "
+                            "dataset (--updates may grow), or --force to start over")
         learner.load_state_dict(saved["learner"])
         rng.bit_generator.state = saved["rng"]
         torch.set_rng_state(saved["torch_rng"])
@@ -143,6 +159,10 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
             raise UserError(f"--resume: {resume_file} is at update {update}, past --updates {cfg.updates}")
         if log_file.exists():  # drop lines logged after the checkpoint: they will be logged again
             log = [r for r in map(json.loads, log_file.read_text().splitlines()) if r["update"] <= update]
+    threads = use_threads(cfg.threads)
+    if progress:
+        print(f"train {cfg.algo}: {threads} torch thread(s) (--threads; at most {usable_cores()} here)",
+              file=sys.stderr)
     spec = ObsSpec(**cfg.obs)
     batches = Batches(ds, env, spec, device)
     dataset_info = {"path": str(dataset), "sha256": digest,

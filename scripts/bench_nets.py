@@ -1,14 +1,15 @@
 """Speed of the ST2 encoder on one CPU thread (python scripts/bench_nets.py, ~20 s).
 
-1. attention only, fwd+bwd at batch 128: policy.nets.attend (batch-last broadcast) against
-   bmm-softmax-bmm on the same Q/K/V in the usual (B*T*heads, H, dk) layout;
+1. attention only, fwd+bwd at batch 128: policy.nets.attend (batch-last, a loop over the keys with a
+   hand-written backward) against the same layout broadcast over all (query, key) pairs at once with
+   autograd's backward (the previous implementation), and against bmm-softmax-bmm on the same Q/K/V in
+   the usual (B*T*heads, H, dk) layout;
 2. whole encoder, fwd+bwd at batch 128: this package's ST2Encoder against a naive eager ST2
    built on nn.MultiheadAttention (same sizes) and against the textbook-layout reference
    (tests/nets/reference.py: same maths and weights, F.scaled_dot_product_attention),
    before and after policy.nets.keep_freed_memory();
 3. batch-1 forward latency of GaussianPolicy(ST2).act in inference mode (target <= 0.5 ms).
 --sweep: encoder step time over d x heads x d_ff (used to pick the defaults; +40 s);
---compile: policy.nets.compile_attention() against eager (~50 s of compiling per shape unless cached).
 Times are the best of 5 interleaved rounds: the CPU is shared with other jobs.
 """
 from __future__ import annotations
@@ -23,7 +24,7 @@ import torch
 from torch import nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from policy.nets import GaussianPolicy, ST2Encoder, compile_attention, keep_freed_memory, st2  # noqa: E402
+from policy.nets import GaussianPolicy, ST2Encoder, attend, keep_freed_memory  # noqa: E402
 from tests.nets.reference import forward_std  # noqa: E402
 
 
@@ -75,20 +76,31 @@ def step_fn(model, x, r):
     return step
 
 
+def broadcast_attend(q, k, v, seq_dim):
+    """All (query, key) pairs in one 6-d broadcast, autograd's backward: the previous `attend`."""
+    i, j = seq_dim, seq_dim + 1
+    w = torch.softmax((q.unsqueeze(j) * k.unsqueeze(i)).sum(1) / math.sqrt(q.shape[1]), dim=seq_dim)
+    return (w.unsqueeze(1) * v.unsqueeze(i)).sum(j), w
+
+
 def bench_attention(b: int, h: int, heads: int = 4, dk: int = 8) -> None:
     fast = [torch.randn(heads, dk, 3, h, b, requires_grad=True) for _ in range(3)]
     std = [torch.randn(b * 3 * heads, h, dk, requires_grad=True) for _ in range(3)]
 
     def fast_step():
-        st2.attend(*fast, 3)[0].sum().backward()
+        attend(*fast, 3)[0].sum().backward()
+
+    def broadcast_step():
+        broadcast_attend(*fast, 3)[0].sum().backward()
 
     def bmm_step():
         q, k, v = std
         w = torch.softmax(q @ k.transpose(1, 2) / math.sqrt(dk), -1)
         (w @ v).sum().backward()
 
-    t_fast, t_bmm = timeit(fast_step, bmm_step)
-    print(f"spatial attention H={h}: batch-last {t_fast:.2f}  bmm {t_bmm:.2f} ({t_bmm / t_fast:.1f}x)")
+    t_fast, t_broad, t_bmm = timeit(fast_step, broadcast_step, bmm_step)
+    print(f"spatial attention H={h}: per-key {t_fast:.2f}  broadcast {t_broad:.2f} ({t_broad / t_fast:.1f}x)  "
+          f"bmm {t_bmm:.2f} ({t_bmm / t_fast:.1f}x)")
 
 
 def bench_encoders(b: int, humans: list[int], tag: str) -> None:
@@ -106,7 +118,6 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=128)
     ap.add_argument("--humans", type=int, nargs="+", default=[6, 9])
     ap.add_argument("--sweep", action="store_true")
-    ap.add_argument("--compile", action="store_true")
     args = ap.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
@@ -117,27 +128,6 @@ def main() -> None:
     bench_encoders(b, args.humans, "default malloc")
     keep_freed_memory()
     bench_encoders(b, args.humans, "keep_freed_memory")
-    if args.compile:  # policy.nets.compile_attention(): the attention function only
-        compile_attention(True)
-        compiled = st2._attend
-        compile_attention(False)
-        for h in args.humans:
-            x, r = torch.randn(b, 3, h, 13), torch.randn(b, 6)
-            enc = ST2Encoder()
-
-            def step_with(impl):
-                def step():
-                    st2._attend = impl  # interleaved timing: set the implementation per call
-                    enc(x, r).sum().backward()
-                return step
-
-            t0 = time.perf_counter()
-            step_with(compiled)()
-            t_first = time.perf_counter() - t0
-            t_comp, t_eager = timeit(step_with(compiled), step_with(st2.attend))
-            print(f"encoder H={h}: compiled attention {t_comp:.2f}  eager {t_eager:.2f} ({t_eager / t_comp:.2f}x; "
-                  f"first call {t_first:.0f} s incl. compile, less when cached)")
-        st2._attend = st2.attend
     if args.sweep:
         x, r = torch.randn(b, 3, 9, 13), torch.randn(b, 6)
         cfgs = [(d, hd, ff) for d in (16, 32, 64) for hd in (1, 2, 4, 8) for ff in (d, 2 * d, 4 * d) if d // hd >= 4]

@@ -27,8 +27,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from policy.nets import keep_freed_memory  # noqa: E402
+from policy.algos.iql import expectile_loss  # noqa: E402
+from policy.nets import st2  # noqa: E402
 from policy.train import TrainConfig, make_learner  # noqa: E402
-from scripts.bench_nets import NaiveST2  # noqa: E402
+from scripts.bench_nets import NaiveST2, broadcast_attend  # noqa: E402
 
 
 def batch(h: int, frames: int, n: int = 128) -> dict:
@@ -37,23 +39,88 @@ def batch(h: int, frames: int, n: int = 128) -> dict:
             "done": torch.zeros(n), "x2": x.clone(), "r2": x[:, -1, 0, :6].clone()}
 
 
-def rate(learner, b: dict, seconds: float) -> float:
-    for _ in range(3):
-        learner.update(b)
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        learner.update(b)
-        n += 1
-    return n / (time.perf_counter() - t0)
+class PreviousIQL:
+    """The IQL update as it was before the fast path (main at fa3d399), on the same networks: three
+    Adams stepped one tensor at a time, three backward passes, a Polyak loop per tensor, and the
+    attention broadcast over all (query, key) pairs with autograd's backward."""
+
+    def __init__(self, learner):
+        self.cfg, self.actor, self.q, self.q_target, self.v = (learner.cfg, learner.actor, learner.q,
+                                                               learner.q_target, learner.v)
+        self.opts = [torch.optim.Adam(n.parameters(), lr=learner.cfg.lr, foreach=False)
+                     for n in (self.v, self.q, self.actor)]
+
+    def update(self, b: dict) -> None:
+        st2.attend = broadcast_attend  # interleaved timing: each update picks its attention
+        try:
+            self._update(b)
+        finally:
+            st2.attend = ATTEND
+
+    def _update(self, b: dict) -> None:
+        cfg, (v_opt, q_opt, actor_opt) = self.cfg, self.opts
+        x, r, a = b["x"], b["r"], b["a"]
+        with torch.no_grad():
+            q_t = torch.min(*self.q_target(x, r, a))
+            target = b["rew"] + (1.0 - b["done"]) * cfg.gamma * self.v(b["x2"], b["r2"])
+        adv = q_t - self.v(x, r)
+        v_opt.zero_grad(set_to_none=True)
+        expectile_loss(adv, cfg.tau).backward()
+        v_opt.step()
+        q1, q2 = self.q(x, r, a)
+        q_opt.zero_grad(set_to_none=True)
+        (0.5 * ((q1 - target).square().mean() + (q2 - target).square().mean())).backward()
+        q_opt.step()
+        with torch.no_grad():
+            for p, pt in zip(self.q.parameters(), self.q_target.parameters()):
+                pt.lerp_(p, cfg.polyak)
+        weight = torch.exp(cfg.beta * adv.detach()).clamp(max=cfg.exp_clip)
+        actor_opt.zero_grad(set_to_none=True)
+        (-(weight * self.actor.log_prob(x, r, a)).mean()).backward()
+        actor_opt.step()
+
+
+class PreviousBC:
+    """BC as it was: Adam one tensor at a time, broadcast attention."""
+
+    def __init__(self, learner):
+        self.actor = learner.actor
+        self.opt = torch.optim.Adam(self.actor.parameters(), lr=learner.cfg.lr, foreach=False)
+
+    def update(self, b: dict) -> None:
+        st2.attend = broadcast_attend
+        try:
+            loss = -self.actor.log_prob(b["x"], b["r"], b["a"]).mean()
+            self.opt.zero_grad(set_to_none=True)
+            loss.backward()
+            self.opt.step()
+        finally:
+            st2.attend = ATTEND
+
+
+ATTEND = st2.attend
+
+
+def rates(learners: list, b: dict, seconds: float, rounds: int = 5) -> list[float]:
+    """updates/s of each learner, interleaved in `rounds` so that all see the same load."""
+    for learner in learners:
+        for _ in range(3):
+            learner.update(b)
+    counts, spent = [0] * len(learners), [0.0] * len(learners)
+    for _ in range(rounds):
+        for i, learner in enumerate(learners):
+            t0 = time.perf_counter()
+            while time.perf_counter() - t0 < seconds / rounds:
+                learner.update(b)
+                counts[i] += 1
+            spent[i] += time.perf_counter() - t0
+    return [c / t for c, t in zip(counts, spent)]
 
 
 def naive(learner):
     """The same learner with each network's ST2 encoder swapped for the naive one."""
     for net in (learner.actor, learner.v, learner.q.q1, learner.q.q2, learner.q_target.q1, learner.q_target.q2):
         net.encoder = NaiveST2()
-    learner.actor_opt = torch.optim.Adam(learner.actor.parameters(), lr=5e-4)
-    learner.q_opt = torch.optim.Adam(learner.q.parameters(), lr=5e-4)
-    learner.v_opt = torch.optim.Adam(learner.v.parameters(), lr=5e-4)
     return learner
 
 
@@ -168,19 +235,22 @@ def main():
         online(args.seconds)
     if args.part in ("online", "ppo"):
         return
-    print("offline learners, batch 128")
-    print(f"{'algo':<8} {'scenario':<8} {'updates/s':>10}   (naive MHA ST2: updates/s, speed-up)")
+    print("offline learners, batch 128, updates/s: this package, the previous update (fa3d399) on the same "
+          "networks, and for st2orl a naive nn.MultiheadAttention ST2 under the previous update")
+    print(f"{'algo':<8} {'scenario':<8} {'now':>8} {'previous':>9} {'speed-up':>9}   (naive MHA, speed-up)")
     for scenario, h in (("simple", 6), ("complex", 9)):
         for algo, frames in (("st2orl", 3), ("iql", 1), ("bc", 3)):
             cfg = TrainConfig(algo=algo, obs={"frames": frames, "robot_velocity": False, "ego_history": True,
                                               "sort_humans": True})
             torch.manual_seed(0)
             b = batch(h, frames)
-            r = rate(make_learner(cfg, h), b, args.seconds)
-            line = f"{algo:<8} {scenario:<8} {r:>10.1f}"
+            now = make_learner(cfg, h)
+            previous = (PreviousBC if algo == "bc" else PreviousIQL)(make_learner(cfg, h))
+            learners = [now, previous] + ([PreviousIQL(naive(make_learner(cfg, h)))] if algo == "st2orl" else [])
+            r = rates(learners, b, args.seconds)
+            line = f"{algo:<8} {scenario:<8} {r[0]:>8.1f} {r[1]:>9.1f} {r[0] / r[1]:>8.2f}x"
             if algo == "st2orl":
-                rn = rate(naive(make_learner(cfg, h)), b, args.seconds)
-                line += f"   ({rn:.1f}, {r / rn:.2f}x)"
+                line += f"   ({r[2]:.1f}, {r[0] / r[2]:.2f}x)"
             print(line, flush=True)
     from policy.nets import GaussianPolicy
     for h in (6, 9):

@@ -138,3 +138,61 @@ def test_train_refuses_other_scenario_nan_and_changed_config(tiny, tmp_path, cap
     assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b"),
                  "--updates", "4", "--eval-every", "2", "--resume"]) == 0
     assert torch.load(tmp_path / "b" / "resume.pt", weights_only=True)["update"] == 4
+
+
+def test_one_backward_gives_each_network_its_own_gradient():
+    """IQL.update sums the three losses for one backward: each network's gradient must equal that of
+    its own loss alone, with the other networks untouched by it."""
+    torch.manual_seed(0)
+    iql = IQL(IQLConfig(encoder=TINY_ST2, hidden=16))
+    b, cfg = _batch(n=16), iql.cfg
+    with torch.no_grad():
+        q_t = torch.min(*iql.q_target(b["x"], b["r"], b["a"]))
+        target = b["rew"] + (1.0 - b["done"]) * cfg.gamma * iql.v(b["x2"], b["r2"])
+    adv = q_t - iql.v(b["x"], b["r"])
+    q1, q2 = iql.q(b["x"], b["r"], b["a"])
+    losses = {"v": expectile_loss(adv, cfg.tau),
+              "q": 0.5 * ((q1 - target).square().mean() + (q2 - target).square().mean()),
+              "actor": -(torch.exp(cfg.beta * adv.detach()).clamp(max=cfg.exp_clip)
+                         * iql.actor.log_prob(b["x"], b["r"], b["a"])).mean()}
+    nets = {"v": iql.v, "q": iql.q, "actor": iql.actor}
+    alone = {k: torch.autograd.grad(losses[k], list(nets[k].parameters()), retain_graph=True) for k in nets}
+    summed = torch.autograd.grad(sum(losses.values()), [p for k in nets for p in nets[k].parameters()])
+    flat = [g for k in nets for g in alone[k]]
+    assert len(flat) == len(summed)
+    for a, s in zip(flat, summed):
+        torch.testing.assert_close(a, s, rtol=0, atol=1e-7)
+
+
+def test_the_same_command_gives_the_same_run(tiny, tmp_path):
+    """Same config, dataset and thread count: an identical log (but for wall time) and identical weights."""
+    cfg = TrainConfig(algo="st2orl", updates=40, eval_every=20, eval_cases=2, learner={"encoder": TINY_ST2,
+                                                                                      "hidden": 16})
+    runs = [train(cfg, tiny, tmp_path / name, progress=False).parent for name in ("a", "b")]
+    logs = [[{k: v for k, v in json.loads(x).items() if k != "wall_s"}
+             for x in (run / "log.jsonl").read_text().splitlines()] for run in runs]
+    assert logs[0] == logs[1] and len(logs[0]) == 2
+    states = [torch.load(run / "resume.pt", weights_only=True)["learner"] for run in runs]
+    for net in ("actor", "q", "q_target", "v"):
+        for k, v in states[0][net].items():
+            assert torch.equal(v, states[1][net][k]), (net, k)
+    policies = [torch.load(run / "policy.pt", weights_only=True) for run in runs]
+    assert policies[0]["threads"] == 1 == policies[0]["train"]["threads"]
+    for k, v in policies[0]["network"]["state_dict"].items():
+        assert torch.equal(v, policies[1]["network"]["state_dict"][k]), k
+
+
+def test_threads_are_part_of_the_run(tiny, tmp_path):
+    from policy.errors import UserError
+    from policy.threads import usable_cores
+
+    with pytest.raises(UserError, match="--threads: 1.."):
+        TrainConfig(threads=0)
+    with pytest.raises(UserError, match="--threads: 1.."):
+        TrainConfig(threads=usable_cores() + 1)
+    cfg = TrainConfig(algo="bc", updates=4, eval_every=4, eval_cases=1, learner={"encoder": TINY_ST2, "hidden": 8})
+    train(cfg, tiny, tmp_path / "run", progress=False)
+    if usable_cores() > 1:
+        with pytest.raises(UserError, match="--threads"):
+            train(TrainConfig(**{**cfg.__dict__, "threads": 2, "updates": 8}), tiny, tmp_path / "run", resume=True,
+                  progress=False)

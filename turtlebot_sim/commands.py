@@ -10,7 +10,7 @@ from __future__ import annotations
 # stay cheap for every other command. DeployConfig validates --perception and --speed-mode.
 import time
 
-from policy.cli_args import add_world_args, check_count, count, make_run_policy, scenario_config
+from policy.cli_args import add_threads_arg, add_world_args, check_count, count, make_run_policy, scenario_config
 from policy.crowd.config import SEED_CAPACITY
 from policy.errors import UserError
 from turtlebot_sim.options import (CAMERA_NAMES, DEFAULT_OFFSET, DEFAULT_PHYSICS_HZ,
@@ -40,9 +40,10 @@ def _import_pybullet_quietly():
 
 def _add_deploy_args(p):
     add_world_args(p, query_env=False)
+    add_threads_arg(p)  # each worker process runs one thread
     p.add_argument("--episodes", type=count, default=500, help="cases 0..N-1")
     p.add_argument("--phase", choices=("test", "val"), default="test",
-                   help="test cases (seeds 1000+) or validation cases (seeds 0-99, for tuning the harness)")
+                   help="test cases (seeds 1000+) or validation cases (seeds 0-999, for tuning the harness)")
     p.add_argument("--json", help="write the metrics here")
     p.add_argument("--workers", type=count, default=1,
                    help="processes for the PyBullet cases, one PyBullet client each (the episodes are the same "

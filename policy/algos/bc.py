@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import torch
 
+from policy.algos.iql import adam
 from policy.nets import GaussianPolicy
 
 
@@ -20,7 +20,7 @@ class BC:
     def __init__(self, cfg: BCConfig):
         self.cfg = cfg
         self.actor = GaussianPolicy(encoder=cfg.encoder, hidden=cfg.hidden)
-        self.opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr)
+        self.opt = adam(self.actor.parameters(), cfg.lr)
 
     def update(self, b: dict) -> dict:
         loss = -self.actor.log_prob(b["x"], b["r"], b["a"]).mean()

@@ -39,6 +39,14 @@ class IQLConfig:
                 raise UserError(f"{flag}: must be {bound}, got {value}")
 
 
+def adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with its fused kernel where this torch has one for CPU (2.4 and later)."""
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(params, lr=lr, foreach=True)
+
+
 def expectile_loss(diff: torch.Tensor, tau: float) -> torch.Tensor:
     """mean |tau - 1(diff < 0)| diff^2: an asymmetric square that, for tau > 0.5, fits an upper expectile."""
     weight = torch.where(diff > 0, tau, 1.0 - tau)
@@ -52,9 +60,10 @@ class IQL:
         self.q = TwinQ(encoder=cfg.encoder, hidden=cfg.hidden)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.v = VNet(encoder=cfg.encoder, hidden=cfg.hidden)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr)
-        self.q_opt = torch.optim.Adam(self.q.parameters(), lr=cfg.lr)
-        self.v_opt = torch.optim.Adam(self.v.parameters(), lr=cfg.lr)
+        # One Adam over the three networks: Adam is per parameter, so this is three Adams at one lr,
+        # stepped by one fused kernel instead of one small op per tensor.
+        self.opt = adam([*self.v.parameters(), *self.q.parameters(), *self.actor.parameters()], cfg.lr)
+        self._q_params, self._target_params = list(self.q.parameters()), list(self.q_target.parameters())
 
     def update(self, b: dict) -> dict:
         cfg = self.cfg
@@ -66,24 +75,18 @@ class IQL:
         v = self.v(x, r)
         adv = q_t - v
         v_loss = expectile_loss(adv, cfg.tau)
-        self.v_opt.zero_grad(set_to_none=True)
-        v_loss.backward()
-        self.v_opt.step()
-
         q1, q2 = self.q(x, r, a)
         q_loss = 0.5 * ((q1 - target).square().mean() + (q2 - target).square().mean())
-        self.q_opt.zero_grad(set_to_none=True)
-        q_loss.backward()
-        self.q_opt.step()
-        with torch.no_grad():
-            for p, pt in zip(self.q.parameters(), self.q_target.parameters()):
-                pt.lerp_(p, cfg.polyak)
-
         weight = torch.exp(cfg.beta * adv.detach()).clamp(max=cfg.exp_clip)
         actor_loss = -(weight * self.actor.log_prob(x, r, a)).mean()
-        self.actor_opt.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.actor_opt.step()
+        # Every loss reads the networks as they were before this update (the target and the weight
+        # are detached), and no two losses share a parameter: one backward of the sum gives each
+        # network exactly its own gradient, as three separate steps would.
+        self.opt.zero_grad(set_to_none=True)
+        (v_loss + q_loss + actor_loss).backward()
+        self.opt.step()
+        with torch.no_grad():
+            torch._foreach_lerp_(self._target_params, self._q_params, cfg.polyak)
         return {"v_loss": v_loss.item(), "q_loss": q_loss.item(), "actor_loss": actor_loss.item(),
                 "adv_mean": adv.mean().item(), "weight_clipped": (weight >= cfg.exp_clip).float().mean().item()}
 
@@ -94,7 +97,7 @@ class IQL:
 
     def state_dict(self) -> dict:
         return {name: getattr(self, name).state_dict()
-                for name in ("actor", "q", "q_target", "v", "actor_opt", "q_opt", "v_opt")}
+                for name in ("actor", "q", "q_target", "v", "opt")}
 
     def load_state_dict(self, d: dict) -> None:
         for name, state in d.items():

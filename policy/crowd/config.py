@@ -71,7 +71,7 @@ class CrowdConfig:
 
 # Seed ranges of CrowdNav's phases: test case i is seed 1000 + i forever.
 SEED_OFFSETS = {"val": 0, "test": 1000, "train": 2000}
-SEED_CAPACITY = {"val": 100, "test": 500, "train": 2**31}
+SEED_CAPACITY = {"val": 1000, "test": 500, "train": 2**31}  # val: seeds 0-999, used by no test case or training
 
 
 def case_seed(phase: str, index: int) -> int:

@@ -10,7 +10,7 @@ from policy.nets.heads import ENCODERS, GaussianPolicy, QNet, TwinQ, VNet, build
 from policy.nets.mlp import MLPEncoder, mlp
 from policy.nets.dsrnn import DSRNN
 from policy.nets.perf import keep_freed_memory
-from policy.nets.st2 import AxialBlock, ST2Encoder, attend, compile_attention
+from policy.nets.st2 import AxialBlock, ST2Encoder, attend
 from policy.nets.value import VALUE_NETS, CADRLValue, LSTMValue, SARLValue
 
 NETS: dict[str, type[nn.Module]] = {c.__name__: c for c in (GaussianPolicy, QNet, VNet, TwinQ, ST2Encoder, MLPEncoder,
@@ -29,4 +29,4 @@ def build(net_spec: dict) -> nn.Module:
 
 __all__ = ["AxialBlock", "CADRLValue", "DSRNN", "ENCODERS", "GaussianPolicy", "LSTMValue", "MLPEncoder", "NETS", "QNet",
            "SARLValue", "ST2Encoder", "TwinQ", "VALUE_NETS", "VNet", "attend", "build", "build_encoder",
-           "compile_attention", "keep_freed_memory", "mlp", "spec"]
+           "keep_freed_memory", "mlp", "spec"]

@@ -2,9 +2,10 @@
 
 Layout. The residual stream is kept as (N, d) with the N = T*H*B tokens ordered
 (t, h, b): batch last. The Q/K/V GEMM writes its output transposed, (3d, N), i.e.
-(heads, dk, T, H, B), so the attention is a broadcast-multiply-sum whose every
-kernel runs over contiguous batch memory. On one CPU thread this is 2-2.6x faster
-than bmm on the thousands of tiny (H x H) matrices (fwd+bwd, batch 128), and the
+(heads, dk, T, H, B), so the attention is a multiply-sum per key whose every
+kernel runs over contiguous batch memory, with a hand-written backward. On one CPU
+thread this is faster than bmm on the thousands of tiny (H x H) matrices (fwd+bwd,
+batch 128; scripts/bench_nets.py), and the
 whole encoder 1.5-2.5x faster than an nn.MultiheadAttention one (scripts/bench_nets.py);
 what is left is mostly the GEMMs, which scale with d^2. The transposes between the
 two layouts are absorbed by the GEMMs (mm of a transposed view costs nothing), so
@@ -33,25 +34,45 @@ def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, seq_dim: int) -> t
     with the query axis at seq_dim - 1 and a key axis inserted right after it:
     spatial (heads, T, Hq, Hk, B), temporal (heads, Tq, Tk, H, B).
     """
-    i, j = seq_dim, seq_dim + 1  # query / key axes in the 6-d broadcast space
-    scores = (q.unsqueeze(j) * k.unsqueeze(i)).sum(1)  # contract dk (a leading dim: adds slabs)
-    scores.mul_(1.0 / math.sqrt(q.shape[1]))  # in place: SumBackward does not need its output
-    w = torch.softmax(scores, dim=seq_dim)  # key axis of the 5-d score tensor
-    out = (w.unsqueeze(1) * v.unsqueeze(i)).sum(j)
-    return out, w
+    return _Attention.apply(q, k, v, seq_dim)
 
 
-_attend = attend  # what AxialBlock calls
+class _Attention(torch.autograd.Function):
+    """`attend` with a hand-written backward, one key at a time.
 
-
-def compile_attention(enable: bool = True) -> None:
-    """Opt-in: run `attend` through torch.compile (Inductor fuses each multiply-sum, so the
-    6-d intermediates are never stored): attention ~2.4x and an encoder step ~7-20%
-    faster at batch 128, after a first compile of ~50 s per new input shape (cached on
-    disk across runs). Off by default: the eager path needs no compiler and no warm-up.
+    Broadcasting all (query, key) pairs at once builds (heads, dk, T, H, H, B) intermediates
+    (1.7 MB at H = 6, 4 MB at H = 9) that autograd keeps and re-reads; looping over the H (or T)
+    keys keeps every intermediate at the size of q, inside the cache, and the backward needs only
+    q, k, v and the weights. Forward + backward is 1.2-2.2x faster at batch 128 (scripts/bench_nets.py).
+    Only the output is differentiable: the weights are for reading.
     """
-    global _attend
-    _attend = torch.compile(attend) if enable else attend
+
+    @staticmethod
+    def forward(ctx, q, k, v, s: int):
+        n, scale = q.shape[s], 1.0 / math.sqrt(q.shape[1])
+        scores = torch.stack([(q * k.narrow(s, j, 1)).sum(1) for j in range(n)], dim=s)  # contract dk per key
+        w = torch.softmax(scores.mul_(scale), dim=s)
+        out = torch.zeros_like(q)
+        for j in range(n):
+            out.addcmul_(w.select(s, j).unsqueeze(1), v.narrow(s, j, 1))
+        ctx.save_for_backward(q, k, v, w)
+        ctx.s, ctx.scale = s, scale
+        ctx.mark_non_differentiable(w)
+        return out, w
+
+    @staticmethod
+    def backward(ctx, d_out, _d_w):
+        q, k, v, w = ctx.saved_tensors
+        s, n = ctx.s, q.shape[ctx.s]
+        d_w = torch.stack([(d_out * v.narrow(s, j, 1)).sum(1) for j in range(n)], dim=s)
+        d_v = torch.cat([(w.select(s, j).unsqueeze(1) * d_out).sum(s, keepdim=True) for j in range(n)], dim=s)
+        d_scores = w * (d_w - (w * d_w).sum(s, keepdim=True))  # the softmax's backward
+        d_scores.mul_(ctx.scale)
+        d_q = torch.zeros_like(q)
+        for j in range(n):
+            d_q.addcmul_(d_scores.select(s, j).unsqueeze(1), k.narrow(s, j, 1))
+        d_k = torch.cat([(d_scores.select(s, j).unsqueeze(1) * q).sum(s, keepdim=True) for j in range(n)], dim=s)
+        return d_q, d_k, d_v, None
 
 
 class AxialBlock(nn.Module):
@@ -77,7 +98,7 @@ class AxialBlock(nn.Module):
         # (3d, N) = W f^T: the GEMM emits the channel-first layout for free.
         qkv = torch.relu(torch.addmm(self.qkv.bias.unsqueeze(1), self.qkv.weight, f.t()))
         q, k, v = qkv.view(3, self.heads, d // self.heads, *shape).unbind(0)
-        o, w = _attend(q, k, v, self.seq_dim)
+        o, w = attend(q, k, v, self.seq_dim)
         self.weights = w.detach()
         f = F.linear(o.view(d, -1).t(), self.out.weight, self.out.bias) + f  # eq. 19
         return self.ff2(torch.relu(self.ff1(self.norm(f)))) + f  # eq. 20

@@ -39,4 +39,4 @@ def test_case_defaults_to_test_and_phase_needs_a_case(env):
     with pytest.raises(ValueError, match="needs a case"):
         env.reset(options={"phase": "val"})
     with pytest.raises(ValueError, match="case index"):
-        env.reset(options={"phase": "val", "case": 100})
+        env.reset(options={"phase": "val", "case": 1000})

@@ -51,7 +51,7 @@ def _one_line_error(capsys, argv, match):
     (["--workers", "0"], "--workers"),
     (["--ladder", "--miss-prob", "0.1"], "--miss-prob: --ladder fixes"),
     (["--ladder", "--max-range", "3.5"], "--max-range: --ladder fixes"),
-    (["--phase", "val", "--episodes", "101"], "--episodes: must be in 1..100"),
+    (["--phase", "val", "--episodes", "1001"], "--episodes: must be in 1..1000"),
     (["--physics-hz", "0"], "--physics-hz"),
     (["--adapter-offset", "0"], "--adapter-offset"),
     (["--adapter-offset", "nan"], "--adapter-offset"),

@@ -1,0 +1,160 @@
+"""The offline methods over three seeds: train, evaluate on the test cases, tabulate.
+
+    python scripts/seed_runs.py train [--slots 2]   # every run of GRID, `--slots` at a time, one thread each
+    python scripts/seed_runs.py eval                # test cases 0-499 of each finished run's policy.pt
+    python scripts/seed_runs.py table               # docs/results/seeds.json and the mean / 95% interval table
+    python scripts/seed_runs.py print               # the exact commands, one a line
+
+Each run is a plain `st2orl train` in runs/seeds/NAME_SCENARIO_sS with its own lock, log and resume.pt:
+a run that was stopped continues with --resume, a finished one is skipped, so `train` can be started
+again after any interruption. Selection is the trainer's own (best validation success over cases
+0-499); test cases are read only by `eval`.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = ROOT / "runs" / "seeds"
+SEEDS = (0, 1, 2)
+SCENARIOS = ("simple", "complex")
+# name: (the train flags beyond --algo/--dataset/--seed, the method's updates)
+GRID = {
+    "st2orl": (["--algo", "st2orl"], 15_000),
+    "bc": (["--algo", "bc"], 20_000),
+    "iql": (["--algo", "iql"], 20_000),               # the paper's beta = 100
+    "iql_b3": (["--algo", "iql", "--beta", "3"], 20_000),  # tuned on validation (docs/learning_notes.md section 2)
+}
+ORDER = ("st2orl", "bc", "iql", "iql_b3")  # the long runs first, so that the two slots end together
+# Student's t, 97.5% quantile, for n - 1 degrees of freedom
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776}
+
+
+def run_dir(name: str, scenario: str, seed: int) -> Path:
+    return RUNS / f"{name}_{scenario}_s{seed}"
+
+
+def train_cmd(name: str, scenario: str, seed: int) -> list[str]:
+    flags, updates = GRID[name]
+    return ["st2orl", "train", *flags, "--dataset", f"data/{scenario}.h5",
+            "--out", str(run_dir(name, scenario, seed).relative_to(ROOT)), "--seed", str(seed),
+            "--updates", str(updates), "--threads", "1"]
+
+
+def eval_cmd(name: str, scenario: str, seed: int) -> list[str]:
+    run = run_dir(name, scenario, seed).relative_to(ROOT)
+    return ["st2orl", "evaluate", "--policy", f"{run}/policy.pt", "--scenario", scenario, "--episodes", "500",
+            "--json", f"{run}/test.json"]
+
+
+def jobs() -> list[tuple[str, str, int]]:
+    return [(n, sc, s) for n in ORDER for s in SEEDS for sc in reversed(SCENARIOS)]
+
+
+def finished(name: str, scenario: str, seed: int) -> bool:
+    log = run_dir(name, scenario, seed) / "log.jsonl"
+    rows = [json.loads(x) for x in log.read_text().splitlines()] if log.exists() else []
+    return bool(rows) and rows[-1]["update"] >= GRID[name][1]
+
+
+def py(cmd: list[str]) -> list[str]:
+    """`st2orl ...` as this interpreter's `python -m policy ...` (the package of this checkout)."""
+    return [sys.executable, "-m", "policy", *cmd[1:]]
+
+
+def train(slots: int) -> None:
+    queue = [j for j in jobs() if not finished(*j)]
+    running: list[tuple[subprocess.Popen, tuple]] = []
+    while queue or running:
+        while queue and len(running) < slots:
+            job = queue.pop(0)
+            cmd = train_cmd(*job)
+            resume = (run_dir(*job) / "resume.pt").exists()
+            out = run_dir(*job)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            log = open(f"{out}.out", "a")
+            print(f"{time.strftime('%H:%M:%S')} start {shlex.join(cmd)}{' --resume' if resume else ''}", flush=True)
+            running.append((subprocess.Popen(py(cmd) + (["--resume"] if resume else []), cwd=ROOT, stdout=log,
+                                             stderr=subprocess.STDOUT), job))
+        time.sleep(5)
+        for p, job in list(running):
+            if p.poll() is not None:
+                running.remove((p, job))
+                print(f"{time.strftime('%H:%M:%S')} done {job} exit {p.returncode}", flush=True)
+
+
+def evaluate() -> None:
+    for job in jobs():
+        if finished(*job) and not (run_dir(*job) / "test.json").exists():
+            subprocess.run(py(eval_cmd(*job)), cwd=ROOT, check=True)
+
+
+def interval(xs: list[float]) -> tuple[float, float]:
+    """Mean and the half-width of its 95% t-interval across seeds."""
+    n = len(xs)
+    mean = sum(xs) / n
+    if n < 2:
+        return mean, float("nan")
+    sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1))
+    return mean, T975[n - 1] * sd / math.sqrt(n)
+
+
+def table() -> None:
+    per = {}
+    for name, scenario, seed in jobs():
+        path = run_dir(name, scenario, seed) / "test.json"
+        if not path.exists():
+            continue
+        m = json.loads(path.read_text())
+        ck_val = [json.loads(x) for x in (run_dir(name, scenario, seed) / "log.jsonl").read_text().splitlines()]
+        best = max(ck_val, key=lambda r: r["val_success"])  # what policy.pt holds: the first best
+        per.setdefault(name, {}).setdefault(scenario, []).append(
+            {"seed": seed, "success": m["success_rate"], "collision": m["collision_rate"], "time": m["nav_time_s"],
+             "reward": m["reward_crowdnav_g0.99"], "efficiency": m["efficiency"],
+             "selected_update": best["update"], "val_success": best["val_success"]})
+    out = ROOT / "docs" / "results" / "seeds.json"
+    out.write_text(json.dumps(per, indent=1) + "\n")
+    print(f"per-seed numbers -> {out.relative_to(ROOT)}")
+    for scenario in SCENARIOS:
+        print(f"\n| {scenario} (3 seeds) | Success | Collision | Time | Reward | Efficiency | per seed: Success |")
+        print("|---|---|---|---|---|---|---|")
+        for name in ORDER:
+            rows = per.get(name, {}).get(scenario, [])
+            if not rows:
+                continue
+            cells = []
+            for key, fmt in (("success", "{:.1f}%"), ("collision", "{:.1f}%"), ("time", "{:.2f} s"),
+                             ("reward", "{:.3f}"), ("efficiency", "{:.3f}")):
+                scale = 100 if key in ("success", "collision") else 1
+                mean, half = interval([r[key] * scale for r in rows])
+                cells.append(f"{fmt.format(mean)} ± {fmt.format(half).rstrip('%').rstrip(' s')}")
+            seeds = ", ".join(f"{r['success']:.1%}" for r in rows)
+            print(f"| {name} | {' | '.join(cells)} | {seeds} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("what", choices=("train", "eval", "table", "print"))
+    ap.add_argument("--slots", type=int, default=2, help="trainings at once, one torch thread each")
+    args = ap.parse_args()
+    if args.what == "train":
+        train(args.slots)
+    elif args.what == "eval":
+        evaluate()
+    elif args.what == "table":
+        table()
+    else:
+        for job in jobs():
+            print(shlex.join(train_cmd(*job)))
+            print(shlex.join(eval_cmd(*job)))
+
+
+if __name__ == "__main__":
+    main()
