@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-
 from policy.algos.iql import adam
 from policy.nets import GaussianPolicy
 
