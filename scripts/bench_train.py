@@ -1,4 +1,7 @@
-"""Training speed (python scripts/bench_train.py [--threads 1] [--part offline|online|ppo|all]).
+"""Training speed (python scripts/bench_train.py [--threads 1] [--part offline|shared|online|ppo|all]).
+
+Shared: ST2-ORL updates/s at the thread rule's default and at a thread per core, idle and beside a
+CPU-bound process (the rule's target: >= 0.8x the idle rate with the other core busy).
 
 Offline: for each of st2orl, iql and bc on both scenarios, updates/s of the real learner
 (`policy.train.make_learner`) at batch 128 on random batches of the dataset's shapes, and, in the
@@ -219,11 +222,54 @@ def ppo(seconds: float):
                   flush=True)
 
 
+BUSY = """
+import torch
+torch.set_num_threads(1)
+a = torch.randn(384, 384)
+while True:
+    a = torch.tanh(a @ a / 20)
+"""
+
+
+def shared(seconds: float) -> None:
+    """ST2-ORL updates/s (simple shapes) at the thread rule's default (policy.threads) and at torch's
+    own default (a thread per core), on an idle machine and with a CPU-bound process on another core."""
+    import os
+    import subprocess
+
+    from policy.threads import usable_cores, use_threads
+
+    default = use_threads(None)
+    cfg = TrainConfig(algo="st2orl")
+    torch.manual_seed(0)
+    learner, b = make_learner(cfg, 6), batch(6, 3)
+    print(f"shared machine: ST2-ORL simple updates/s, {usable_cores()} cores; a busy process = a 1-thread "
+          "torch matmul loop")
+    rows = {}
+    for busy in (False, True):
+        p = subprocess.Popen([sys.executable, "-c", BUSY], env={**os.environ, "OMP_NUM_THREADS": "1"}) if busy else None
+        try:
+            time.sleep(1.0 if busy else 0)
+            for threads in (default, usable_cores()):
+                torch.set_num_threads(threads)
+                rows[busy, threads] = rates([learner], b, seconds)[0]
+        finally:
+            if p:
+                p.kill()
+                p.wait()
+    torch.set_num_threads(default)
+    idle = rows[False, default]
+    for (busy, threads), r in rows.items():
+        label = "default" if threads == default else "a thread per core (torch's own default)"
+        print(f"  {'busy' if busy else 'idle'} machine, {threads} thread(s) [{label}]: {r:.1f} updates/s "
+              f"({r / idle:.2f}x the idle default)", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seconds", type=float, default=8.0)
-    ap.add_argument("--part", choices=("offline", "online", "ppo", "all"), default="all")
+    ap.add_argument("--part", choices=("offline", "shared", "online", "ppo", "all"), default="all")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     keep_freed_memory()
@@ -233,7 +279,9 @@ def main():
         ppo(args.seconds)
     if args.part in ("online", "all"):
         online(args.seconds)
-    if args.part in ("online", "ppo"):
+    if args.part in ("shared", "all"):
+        shared(args.seconds)
+    if args.part in ("online", "ppo", "shared"):
         return
     print("offline learners, batch 128, updates/s: this package, the previous update (fa3d399) on the same "
           "networks, and for st2orl a naive nn.MultiheadAttention ST2 under the previous update")

@@ -36,8 +36,10 @@ def main():
         at = f"{ck['train_transitions']} env steps" if "ppo" in ck else f"update {ck['update']}"
     for cmd in runs:
         subprocess.run([sys.executable, "-m", "policy", *cmd[1:]], check=True, cwd=ROOT)
+    threads = ck.get("threads", 1)
     Path(f"{stem}.cmd").write_text(
-        f"# trained ({at}, validation success {ck['val_success']:.2f}):\n{ck['command']}\n"
+        f"# trained ({at}, validation success {ck['val_success']:.3f}, {threads} torch thread"
+        f"{'s' * (threads > 1)}):\n{ck['command']}\n"
         f"# evaluated on test cases 0-499:\n" + "".join(" ".join(c) + "\n" for c in runs))
 
 
