@@ -138,13 +138,15 @@ def cmd_train(args):
                         f"--algo {args.algo} takes its scenario from --dataset")
     frames = args.frames or (1 if args.algo == "iql" else 3)  # the IQL baseline reads the current frame
     obs = ObsSpec(frames=frames, robot_velocity=args.robot_velocity, ego_history=not args.raw_history)
+    updates = 20_000 if args.updates is None else args.updates
     learner = {k: v for k, v in (("beta", args.beta), ("tau", args.tau), ("gamma", args.gamma),
-                                 ("exp_clip", args.exp_clip)) if v is not None}
-    if learner and args.algo == "bc":
+                                 ("exp_clip", args.exp_clip),
+                                 ("actor_lr_decay", updates if args.actor_lr_decay else None)) if v is not None}
+    if learner and args.algo == "bc":  # --actor-ema applies to BC too
         raise UserError(f"--{next(iter(learner)).replace('_', '-')}: an IQL setting; --algo bc has none")
-    given = {k: v for k, v in (("updates", args.updates), ("eval_every", args.eval_every),
-                               ("eval_cases", args.eval_cases)) if v is not None}
-    cfg = TrainConfig(algo=args.algo, seed=args.seed, obs=obs.to_dict(), learner=learner,
+    given = {k: v for k, v in (("eval_every", args.eval_every), ("eval_cases", args.eval_cases),
+                               ("actor_ema", args.actor_ema)) if v is not None}
+    cfg = TrainConfig(algo=args.algo, seed=args.seed, updates=updates, obs=obs.to_dict(), learner=learner,
                       threads=args.threads or DEFAULT_THREADS, **given)
     path = train(cfg, args.dataset, args.out, resume=args.resume, force=args.force, device=args.device)
     print(f"best validation checkpoint -> {path}")
@@ -152,11 +154,11 @@ def cmd_train(args):
 
 def _train_online(args):
     offline_only = [f for f, v in (("--dataset", args.dataset), ("--updates", args.updates),
-                                   ("--eval-cases", args.eval_cases),
+                                   ("--eval-cases", args.eval_cases), ("--actor-ema", args.actor_ema),
                                    ("--frames", args.frames), ("--beta", args.beta), ("--tau", args.tau),
                                    ("--exp-clip", args.exp_clip)) if v is not None]
     offline_only += [f for f, v in (("--robot-velocity", args.robot_velocity),
-                                    ("--raw-history", args.raw_history)) if v]
+                                    ("--raw-history", args.raw_history), ("--actor-lr-decay", args.actor_lr_decay)) if v]
     if offline_only:
         raise UserError(f"{offline_only[0]}: a setting of the offline methods; --algo {args.algo} "
                         "collects its own experience (give --scenario)")
@@ -281,6 +283,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "and for dsrnn (default 0.99, the authors'), per second for the value methods (default 0.9, "
                    "CrowdNav's)")
     g.add_argument("--exp-clip", type=float, help="clip of exp(beta * advantage) (default 100, as CORL)")
+    g.add_argument("--actor-lr-decay", action="store_true", help="IQL: the actor's learning rate falls to 0 by a "
+                   "cosine over --updates (the IQL authors' schedule; then --updates cannot grow on --resume)")
+    g.add_argument("--actor-ema", type=float, help="validate and ship an exponential moving average of the "
+                   "actor's weights with this decay (e.g. 0.999; default: the trained weights)")
     g.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     g = p.add_argument_group("online methods (their authors' schedules by default)")
     g.add_argument("--scenario", choices=sorted(SCENARIOS), help="the 2D world to train in (default simple)")

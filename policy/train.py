@@ -8,6 +8,7 @@ an uninterrupted run.
 """
 from __future__ import annotations
 
+import copy
 import json
 import sys
 import time
@@ -43,6 +44,7 @@ class TrainConfig:
     eval_cases: int = 500          # validation cases 0..N-1 (seeds 0-499): a standard error of about 1 point
     save_every_s: float = 120.0
     threads: int = DEFAULT_THREADS  # part of the run: the count changes the numbers in the last bits
+    actor_ema: float = 0.0         # > 0: validate and ship an exponential moving average of the actor
     obs: dict = field(default_factory=lambda: ObsSpec(frames=3).to_dict())  # iql reads frames=1
     learner: dict = field(default_factory=dict)  # overrides of the algorithm's config
 
@@ -56,6 +58,8 @@ class TrainConfig:
         if self.seed < 0:
             raise UserError(f"--seed: must be >= 0, got {self.seed}")
         check_threads(self.threads)
+        if not 0 <= self.actor_ema < 1:
+            raise UserError(f"--actor-ema: a decay in [0, 1), got {self.actor_ema}")
         from policy.algos.bc import BCConfig
         from policy.algos.iql import IQLConfig
         (BCConfig if self.algo == "bc" else IQLConfig)(**self.learner)  # its checks, before any file is made
@@ -65,7 +69,8 @@ class TrainConfig:
 
 def _flag(field: str) -> str:
     """The flag that sets a TrainConfig field (obs and learner hold several: --frames, --beta, ...)."""
-    return {"obs": "--frames/--robot-velocity/--raw-history", "learner": "--beta/--tau/--gamma/--exp-clip",
+    return {"obs": "--frames/--robot-velocity/--raw-history",
+            "learner": "--beta/--tau/--gamma/--exp-clip/--actor-lr-decay",
             "save_every_s": "save_every_s"}.get(field, "--" + field.replace("_", "-"))
 
 
@@ -104,14 +109,27 @@ class Batches:
                 "x2": x2, "r2": robot_part(x2)}
 
 
-def validate(learner, batches: Batches, spec: ObsSpec, env: CrowdConfig, cases: int, device: str) -> dict:
+def validate(actor, batches: Batches, spec: ObsSpec, env: CrowdConfig, cases: int, device: str) -> dict:
     from policy.learned import LearnedPolicy
     from policy.rollout import evaluate
 
-    policy = LearnedPolicy(learner.actor, spec, batches.mean, batches.scale, device=device)
+    policy = LearnedPolicy(actor, spec, batches.mean, batches.scale, device=device)
     m = evaluate(policy, env, cases, phase="val", progress=False)
-    learner.actor.train()
+    actor.train()
     return m
+
+
+class ActorEMA:
+    """An exponential moving average of the actor's weights (`--actor-ema DECAY`): the weights that are
+    validated and shipped, while the learner trains its own."""
+
+    def __init__(self, actor: torch.nn.Module, decay: float):
+        self.actor, self.decay = copy.deepcopy(actor).requires_grad_(False), decay
+        self._src, self._dst = list(actor.parameters()), list(self.actor.parameters())
+
+    def update(self) -> None:
+        with torch.no_grad():
+            torch._foreach_lerp_(self._dst, self._src, 1.0 - self.decay)
 
 
 def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force: bool = False,
@@ -135,6 +153,7 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
     run = {"train": {k: v for k, v in asdict(cfg).items() if k != "updates"}, "dataset_sha256": digest}
     torch.manual_seed(cfg.seed)
     learner = make_learner(cfg, env.human_num).to(device)  # before any optimiser state is loaded
+    ema = ActorEMA(learner.actor, cfg.actor_ema) if cfg.actor_ema else None
     rng = np.random.default_rng(cfg.seed)
     update, best, log = 0, -1.0, []
     if resume:
@@ -152,6 +171,8 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
             raise UserError(f"--resume: {resume_file} was made with another {what}; pass the same flags and "
                             "dataset (--updates may grow), or --force to start over")
         learner.load_state_dict(saved["learner"])
+        if ema:
+            ema.actor.load_state_dict(saved["ema"])
         rng.bit_generator.state = saved["rng"]
         torch.set_rng_state(saved["torch_rng"])
         update, best = saved["update"], saved["best"]
@@ -172,12 +193,14 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
     def save_resume():
         save_run(out, log, {"resume_version": RESUME_VERSION, "run": run, "env_config": env.to_dict(),
                             "transitions": batches.n, "learner": learner.state_dict(), "rng": rng.bit_generator.state,
-                            "torch_rng": torch.get_rng_state(), "update": update, "best": best})
+                            "torch_rng": torch.get_rng_state(), "update": update, "best": best,
+                            **({"ema": ema.actor.state_dict()} if ema else {})})
 
     bar = tqdm(total=cfg.updates, initial=update, desc=f"train {cfg.algo} {env.scenario}", unit="upd",
                disable=not progress, smoothing=0.05)
     t0, autosave = time.monotonic(), Autosave(save_resume, cfg.save_every_s)
     batch_size = learner.cfg.batch_size
+    acting = ema.actor if ema else learner.actor
     try:
         with CtrlC() as ctrl_c:  # taken between updates: the saved state is always a whole update
             while update < cfg.updates:
@@ -185,17 +208,19 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
                     save_resume()
                     raise KeyboardInterrupt(f"saved at update {update}; continue with --resume")
                 losses = learner.update(batches.sample(batch_size, rng))
+                if ema:
+                    ema.update()
                 update += 1
                 bar.update(1)
                 validating = update % cfg.eval_every == 0 or update == cfg.updates
                 if validating:
-                    m = validate(learner, batches, spec, env, cfg.eval_cases, device)
+                    m = validate(acting, batches, spec, env, cfg.eval_cases, device)
                     log.append({"update": update, **losses, **validation_row(m),
                                 "wall_s": round(time.monotonic() - t0, 1)})
                     bar.set_postfix_str(f"val success {m['success_rate']:.0%}")
                     if m["success_rate"] > best:
                         best = m["success_rate"]
-                        save_checkpoint(policy_file, algo=cfg.algo, actor=learner.actor, spec=spec, mean=batches.mean,
+                        save_checkpoint(policy_file, algo=cfg.algo, actor=acting, spec=spec, mean=batches.mean,
                                         scale=batches.scale, cfg=env, train_transitions=batches.n,
                                         dataset=dataset_info, extra={"train": asdict(cfg), "update": update,
                                                                      "val_success": best})

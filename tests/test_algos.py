@@ -196,3 +196,24 @@ def test_threads_are_part_of_the_run(tiny, tmp_path):
         with pytest.raises(UserError, match="--threads"):
             train(TrainConfig(**{**cfg.__dict__, "threads": 2, "updates": 8}), tiny, tmp_path / "run", resume=True,
                   progress=False)
+
+
+def test_actor_lr_decay_is_a_cosine_to_zero():
+    iql = IQL(IQLConfig(encoder=MLP, hidden=8, lr=1e-3, actor_lr_decay=4))
+    lrs = []
+    for _ in range(6):
+        iql.update(_batch(n=8))
+        lrs.append(iql.opt.param_groups[1]["lr"])
+    assert lrs == pytest.approx([1e-3, 1e-3 * (1 + 2 ** -0.5) / 2, 5e-4, 1e-3 * (1 - 2 ** -0.5) / 2, 0.0, 0.0])
+    assert all(g == 1e-3 for g in [iql.opt.param_groups[0]["lr"]])  # V and Q keep theirs
+
+
+def test_actor_ema_is_what_is_validated_and_shipped(tiny, tmp_path):
+    cfg = TrainConfig(algo="bc", updates=6, eval_every=6, eval_cases=1, actor_ema=0.5,
+                      learner={"encoder": TINY_ST2, "hidden": 8})
+    train(cfg, tiny, tmp_path / "run", progress=False)
+    saved = torch.load(tmp_path / "run" / "resume.pt", weights_only=True)
+    shipped = torch.load(tmp_path / "run" / "policy.pt", weights_only=True)["network"]["state_dict"]
+    for k, v in shipped.items():
+        assert torch.equal(v, saved["ema"][k]), k
+    assert any(not torch.equal(v, saved["learner"]["actor"][k]) for k, v in shipped.items())

@@ -10,6 +10,7 @@ ST2-ORL and the IQL baseline differ only in their encoders (`encoder`).
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field
 
 import torch
@@ -29,6 +30,7 @@ class IQLConfig:
     batch_size: int = 128
     encoder: dict = field(default_factory=lambda: {"kind": "st2"})
     hidden: int = 256
+    actor_lr_decay: int = 0    # > 0: the actor's lr falls to 0 by a cosine over this many updates (the IQL authors')
 
     def __post_init__(self):
         for flag, value, ok, bound in (("--tau", self.tau, 0 < self.tau < 1, "in (0, 1)"),
@@ -37,6 +39,8 @@ class IQLConfig:
                                        ("--gamma", self.gamma, 0 < self.gamma < 1, "in (0, 1)")):
             if not ok:  # NaN fails every comparison, so it lands here too
                 raise UserError(f"{flag}: must be {bound}, got {value}")
+        if self.actor_lr_decay < 0:
+            raise UserError(f"actor_lr_decay: updates >= 0, got {self.actor_lr_decay}")
 
 
 def adam(params, lr: float) -> torch.optim.Adam:
@@ -62,8 +66,10 @@ class IQL:
         self.v = VNet(encoder=cfg.encoder, hidden=cfg.hidden)
         # One Adam over the three networks: Adam is per parameter, so this is three Adams at one lr,
         # stepped by one fused kernel instead of one small op per tensor.
-        self.opt = adam([*self.v.parameters(), *self.q.parameters(), *self.actor.parameters()], cfg.lr)
+        self.opt = adam([{"params": [*self.v.parameters(), *self.q.parameters()]},
+                         {"params": list(self.actor.parameters())}], cfg.lr)
         self._q_params, self._target_params = list(self.q.parameters()), list(self.q_target.parameters())
+        self.steps = 0
 
     def update(self, b: dict) -> dict:
         cfg = self.cfg
@@ -84,7 +90,11 @@ class IQL:
         # network exactly its own gradient, as three separate steps would.
         self.opt.zero_grad(set_to_none=True)
         (v_loss + q_loss + actor_loss).backward()
+        if cfg.actor_lr_decay:
+            self.opt.param_groups[1]["lr"] = cfg.lr * 0.5 * (1 + math.cos(math.pi * min(self.steps, cfg.actor_lr_decay)
+                                                                            / cfg.actor_lr_decay))
         self.opt.step()
+        self.steps += 1
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._q_params, cfg.polyak)
         return {"v_loss": v_loss.item(), "q_loss": q_loss.item(), "actor_loss": actor_loss.item(),
@@ -96,9 +106,10 @@ class IQL:
         return self
 
     def state_dict(self) -> dict:
-        return {name: getattr(self, name).state_dict()
-                for name in ("actor", "q", "q_target", "v", "opt")}
+        return {"steps": self.steps, **{name: getattr(self, name).state_dict()
+                                        for name in ("actor", "q", "q_target", "v", "opt")}}
 
     def load_state_dict(self, d: dict) -> None:
-        for name, state in d.items():
-            getattr(self, name).load_state_dict(state)
+        self.steps = d["steps"]
+        for name in ("actor", "q", "q_target", "v", "opt"):
+            getattr(self, name).load_state_dict(d[name])
