@@ -3,6 +3,7 @@
     python scripts/seed_runs.py train [--slots 2]   # every run of GRID, `--slots` at a time, one thread each
     python scripts/seed_runs.py eval                # test cases 0-499 of each finished run's policy.pt
     python scripts/seed_runs.py table               # docs/results/seeds.json and the mean / 95% interval table
+    python scripts/seed_runs.py curves              # validation success of every run at every validation
     python scripts/seed_runs.py print               # the exact commands, one a line
 
 Each run is a plain `st2orl train` in runs/seeds/NAME_SCENARIO_sS with its own lock, log and resume.pt:
@@ -139,9 +140,26 @@ def table() -> None:
             print(f"| {name} | {' | '.join(cells)} | {seeds} |")
 
 
+def curves() -> None:
+    """Markdown rows: validation success (cases 0-499) per run and validation point, the pick in bold."""
+    for name in ORDER:
+        for scenario in SCENARIOS:
+            for seed in SEEDS:
+                log = run_dir(name, scenario, seed) / "log.jsonl"
+                if not log.exists():
+                    continue
+                rows = [json.loads(x) for x in log.read_text().splitlines()]
+                best = max(rows, key=lambda r: r["val_success"])
+                cells = [f"**{r['val_success']:.3f}**" if r is best else f"{r['val_success']:.3f}" for r in rows]
+                rate = [(b["update"] - a["update"]) / (b["wall_s"] - a["wall_s"]) for a, b in zip(rows, rows[1:])
+                        if b["wall_s"] > a["wall_s"]]
+                print(f"| {name} | {scenario} | {seed} | {' / '.join(cells)} | {best['val_time_s']:.2f} s | "
+                      f"{min(rate):.1f}–{max(rate):.1f} |" if rate else "|")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("train", "eval", "table", "print"))
+    ap.add_argument("what", choices=("train", "eval", "table", "curves", "print"))
     ap.add_argument("--slots", type=int, default=2, help="trainings at once, one torch thread each")
     args = ap.parse_args()
     if args.what == "train":
@@ -150,6 +168,8 @@ def main() -> None:
         evaluate()
     elif args.what == "table":
         table()
+    elif args.what == "curves":
+        curves()
     else:
         for job in jobs():
             print(shlex.join(train_cmd(*job)))
