@@ -104,9 +104,14 @@ def output_lock(path, what: str = "run", lock=None):
         lock.unlink(missing_ok=True)
 
 
+RUN_FILES = ("policy.pt", "resume.pt", "log.jsonl")  # what a training run writes in its folder
+
+
+@contextmanager
 def run_folder(out, resume: bool, force: bool):
     """A training run's folder, checked before any work: resume needs its resume.pt, a new run an
-    empty folder (or --force), and the folder must be writable. Returns the held `output_lock`."""
+    empty folder (or --force), and the folder must be writable. Held under the folder's lock; --force
+    first removes the previous run's files, so that two runs never share the folder."""
     out = Path(out)
     if resume and not (out / "resume.pt").is_file():
         raise UserError(f"--resume: no checkpoint in {out} (resume.pt missing); start without --resume")
@@ -114,15 +119,25 @@ def run_folder(out, resume: bool, force: bool):
         raise UserError(f"--out {out}: is a file; give a folder")
     if not out.parent.is_dir():
         raise UserError(f"--out {out}: folder {out.parent} does not exist; create it first (mkdir -p {out.parent})")
-    if not resume and out.exists() and any(out.iterdir()) and not force:
-        raise UserError(f"{out} is not empty; pass --resume to continue its run or --force to start over")
+    holder = _holder(out / "run.lock")
+    if holder is not None:
+        raise UserError(f"{out}: another training run{f' (pid {holder})' if holder > 0 else ''} is using it; wait "
+                        "for it to end or stop it (a lock whose process is gone is taken over)")
+    left = [p.name for p in out.iterdir() if p.name != "run.lock"] if out.is_dir() else []  # a killed run's lock
+    if not resume and left and not force:
+        hint = "--resume to continue its run or " if "resume.pt" in left else ""
+        raise UserError(f"{out} is not empty; pass {hint}--force to start over")
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / ".write-test").touch()
         (out / ".write-test").unlink()
     except OSError as e:
         raise UserError(f"{out}: not writable ({e.strerror}); pick another --out") from None
-    return output_lock(out, "training run", lock=out / "run.lock")
+    with output_lock(out, "training run", lock=out / "run.lock"):
+        if force and not resume:
+            for name in RUN_FILES:
+                (out / name).unlink(missing_ok=True)
+        yield
 
 
 def replacing(path) -> str:

@@ -16,6 +16,7 @@ from tqdm import tqdm
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.state import CrowdState, FrameStack, joint_state
 from policy.crowd.world import CrowdWorld, StepResult
+from policy.errors import UserError
 from policy.metrics import Episode, summarize
 
 
@@ -70,6 +71,11 @@ def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: S
         if actions.shape != (len(active), 2):
             raise RuntimeError(f"{type(policy).__name__}.act returned shape {actions.shape}, "
                                f"expected ({len(active)}, 2)")
+        if not np.isfinite(actions).all():  # before any world moves, so no metrics are written
+            row = int(np.flatnonzero(~np.isfinite(actions).all(axis=1))[0])
+            raise UserError(f"policy {policy.name}: non-finite action {actions[row].tolist()} in case "
+                            f"{cases[active[row]]} (seed {seeds[active[row]]}) at step {len(eps[active[row]].rewards)}; "
+                            "its checkpoint or its inputs are damaged")
         share = (time.perf_counter() - t0) / len(active)
         running = []
         for j, (i, action) in enumerate(zip(active, actions.tolist())):  # plain floats: cheaper per row

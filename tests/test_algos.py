@@ -217,3 +217,53 @@ def test_actor_ema_is_what_is_validated_and_shipped(tiny, tmp_path):
     for k, v in shipped.items():
         assert torch.equal(v, saved["ema"][k]), k
     assert any(not torch.equal(v, saved["learner"]["actor"][k]) for k, v in shipped.items())
+
+
+def test_force_leaves_no_file_of_the_previous_run(tmp_path):
+    from policy.io import RUN_FILES, run_folder
+
+    out = tmp_path / "run"
+    out.mkdir()
+    for name in RUN_FILES:
+        (out / name).write_text("old run")
+    (out / "notes.txt").write_text("the user's")
+    with run_folder(out, resume=False, force=True):
+        assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "run.lock"]
+
+
+def test_a_killed_runs_folder_advises_what_works(tmp_path):
+    from policy.errors import UserError
+    from policy.io import run_folder
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "run.lock").write_text("999999999")  # its process is gone
+    with run_folder(out, resume=False, force=False):  # only a stale lock: as good as empty
+        pass
+    (out / "log.jsonl").write_text("")
+    with pytest.raises(UserError, match="pass --force to start over$"):  # no resume.pt: no --resume advice
+        with run_folder(out, resume=False, force=False):
+            pass
+
+
+def test_sigterm_saves_like_ctrl_c(tiny, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "policy", "train", "--algo", "iql", "--dataset", str(tiny), "--out", str(out),
+            "--eval-cases", "1"]
+    p = subprocess.Popen(argv + ["--updates", "1000000", "--eval-every", "500000"], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "run.lock").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(3)  # into the update loop
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(timeout=20) == 130
+    assert "continue with --resume" in p.stderr.read()
+    update = torch.load(out / "resume.pt", weights_only=True)["update"]
+    assert update > 0
+    done = subprocess.run(argv + ["--updates", str(update + 10), "--eval-every", "500000", "--resume"])
+    assert done.returncode == 0

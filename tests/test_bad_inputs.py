@@ -118,6 +118,8 @@ def _resize_all(f, n):
 HAND_EDITS = {
     "env_config is a list": (lambda f: f.attrs.__setitem__("env_config", "[1, 2]"), "not an object"),
     "env_config has a bad field": (lambda f: f.attrs.__setitem__("env_config", '{"dt": -1}'), "valid world config"),
+    "env_config of another scenario": (lambda f: f.attrs.__setitem__("scenario", "complex"),
+                                       "but the scenario attribute says 'complex'"),
     "zero rows": (lambda f: _resize_all(f, 0), "no transitions"),
     "event code 7": (lambda f: f["infos/event"].__setitem__(-1, 7), "unknown code"),
     "reversed episode ids": (lambda f: f["infos/episode_id"].__setitem__(slice(None), f["infos/episode_id"][()][::-1]),

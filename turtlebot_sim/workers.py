@@ -70,6 +70,7 @@ class CaseRunner:
 
 def _work(policy, cfg, tasks, results):
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it kills us
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's CtrlC, inherited by the fork
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)  # batch-1 forwards; and what one worker computes
     runner = CaseRunner(policy, cfg)

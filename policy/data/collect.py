@@ -231,6 +231,7 @@ STALL_S = 600.0  # no batch finished in this long: a worker is stuck
 
 def _work(tasks, results):
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it keeps the parts and stops us
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's CtrlC, inherited by the fork
     while True:
         key, args = tasks.get()
         try:

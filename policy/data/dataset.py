@@ -174,9 +174,12 @@ def load_dataset(path, scenario: str | None = None, human_num: int | None = None
                 _fail(path, f"env_config attribute is a JSON {type(cfg).__name__}, not an object",
                       "not an st2orl dataset")
             try:
-                CrowdConfig.from_dict(cfg)
+                world = CrowdConfig.from_dict(cfg)
             except (UserError, TypeError) as e:
                 _fail(path, f"env_config attribute is not a valid world config ({e})", "re-collect it")
+            if world.scenario != attrs["scenario"]:  # stats, train and export would each trust another
+                _fail(path, f"env_config is for scenario '{world.scenario}' but the scenario attribute says "
+                      f"'{attrs['scenario']}'", "re-collect it")
             h = int(cfg.get("human_num") or -1)
             arrays = {}
             for key, (row_shape, dtype) in _keys(h).items():

@@ -1,0 +1,52 @@
+"""Loading trusts nothing: a checkpoint of any kind with a non-finite weight or normalisation is
+refused at load with one line naming the file, and a non-finite action stops a rollout with one
+line naming the policy and the case, before any metrics file is written."""
+import numpy as np
+import pytest
+import torch
+
+from policy.agents import SHIPPED_DIR, Policy
+from policy.cli import main
+from policy.crowd.config import CrowdConfig
+from policy.errors import UserError
+from policy.rollout import evaluate
+
+# every kind of acting network; the value networks and DS-RNN read raw rows (no normalisation)
+CASES = ([(n, "weight") for n in ("st2orl", "iql", "bc", "cadrl", "lstm_rl", "sarl", "dsrnn")]
+         + [(n, "norm") for n in ("st2orl", "iql", "bc")])
+
+
+def _damage(name: str, tmp_path, where: str):
+    ckpt = torch.load(SHIPPED_DIR / f"{name}_simple.pt", weights_only=True)
+    if where == "weight":
+        key = sorted(ckpt["network"]["state_dict"])[-1]
+        ckpt["network"]["state_dict"][key].view(-1)[0] = float("nan")
+    else:
+        ckpt["norm"]["scale"][6] = float("inf")
+    path = tmp_path / f"{name}_{where}.pt"
+    torch.save(ckpt, path)
+    return path
+
+
+@pytest.mark.parametrize("name, where", CASES)
+def test_non_finite_checkpoint_is_one_line(name, where, tmp_path, capsys):
+    path = _damage(name, tmp_path, where)
+    out = tmp_path / "m.json"
+    assert main(["evaluate", "--policy", str(path), "--episodes", "2", "--json", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and "NaN or infinite" in err[0], err
+    assert not out.exists()
+
+
+class _Broken(Policy):
+    name, uses_obs = "broken", False
+
+    def act(self, state, obs):
+        a = np.zeros((len(state.robot), 2))
+        a[-1] = np.nan
+        return a
+
+
+def test_non_finite_action_names_the_policy_and_case():
+    with pytest.raises(UserError, match=r"policy broken: non-finite action \[nan, nan\] in case 2 \(seed 1002\)"):
+        evaluate(_Broken(), CrowdConfig(), 3, progress=False)
