@@ -97,7 +97,8 @@ def read_checkpoint(path) -> dict:
         raise UserError(f"{path}: made with feature version {ckpt['obs_spec'].get('feature_version')}, "
                         f"this st2orl computes version {FEATURE_VERSION}; retrain it")
     tensors = {**ckpt["network"].get("state_dict", {}), **{f"norm {k}": v for k, v in (ckpt["norm"] or {}).items()}}
-    bad = [k for k, v in tensors.items() if torch.is_tensor(v) and v.is_floating_point() and not torch.isfinite(v).all()]
+    bad = [k for k, v in tensors.items()
+           if torch.is_tensor(v) and v.is_floating_point() and not torch.isfinite(v).all()]
     if bad:
         raise UserError(f"{path}: damaged checkpoint (NaN or infinite values in {bad[0]}"
                         + (f" and {len(bad) - 1} more" if len(bad) > 1 else "") + "); retrain it")

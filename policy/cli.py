@@ -158,7 +158,8 @@ def _train_online(args):
                                    ("--frames", args.frames), ("--beta", args.beta), ("--tau", args.tau),
                                    ("--exp-clip", args.exp_clip)) if v is not None]
     offline_only += [f for f, v in (("--robot-velocity", args.robot_velocity),
-                                    ("--raw-history", args.raw_history), ("--actor-lr-decay", args.actor_lr_decay)) if v]
+                                    ("--raw-history", args.raw_history),
+                                    ("--actor-lr-decay", args.actor_lr_decay)) if v]
     if offline_only:
         raise UserError(f"{offline_only[0]}: a setting of the offline methods; --algo {args.algo} "
                         "collects its own experience (give --scenario)")

@@ -72,10 +72,10 @@ def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: S
             raise RuntimeError(f"{type(policy).__name__}.act returned shape {actions.shape}, "
                                f"expected ({len(active)}, 2)")
         if not np.isfinite(actions).all():  # before any world moves, so no metrics are written
-            row = int(np.flatnonzero(~np.isfinite(actions).all(axis=1))[0])
-            raise UserError(f"policy {policy.name}: non-finite action {actions[row].tolist()} in case "
-                            f"{cases[active[row]]} (seed {seeds[active[row]]}) at step {len(eps[active[row]].rewards)}; "
-                            "its checkpoint or its inputs are damaged")
+            i = active[int(np.flatnonzero(~np.isfinite(actions).all(axis=1))[0])]
+            raise UserError(f"policy {policy.name}: non-finite action {actions[active.index(i)].tolist()} in case "
+                            f"{cases[i]} (seed {seeds[i]}) at step {len(eps[i].rewards)}; its checkpoint or its "
+                            "inputs are damaged")
         share = (time.perf_counter() - t0) / len(active)
         running = []
         for j, (i, action) in enumerate(zip(active, actions.tolist())):  # plain floats: cheaper per row
