@@ -12,13 +12,8 @@ Deterministic and resumable:
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
-import queue
 import shutil
-import signal
-import time
-import traceback
 from collections import deque
 from datetime import datetime, timezone
 from pathlib import Path
@@ -35,6 +30,7 @@ from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
 from policy.errors import UserError
 from policy.interrupt import CtrlC
 from policy.io import atomic_write, check_output, output_lock
+from policy.pool import Pool
 from policy.rollout import run_episodes
 
 NOISE_STD, SAFETY_SPACE = 0.1, 0.2  # the paper's Algorithm 1 and "Creating Datasets"
@@ -225,63 +221,8 @@ def _collect_locked(cfg, transitions, out: Path, workers, seed, resume, force, n
     return attrs
 
 
-# --- worker processes ----------------------------------------------------------------------
-STALL_S = 600.0  # no batch finished in this long: a worker is stuck
-
-
-def _work(tasks, results):
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it keeps the parts and stops us
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's CtrlC, inherited by the fork
-    while True:
-        key, args = tasks.get()
-        try:
-            results.put((key, True, collect_episodes(*args)))
-        except Exception:  # a bug: hand the traceback to the parent, which shows it
-            results.put((key, False, traceback.format_exc()))
-
-
-class Workers:
-    """Forked processes running `collect_episodes`; results come back by key in any order.
-
-    Unlike multiprocessing.Pool, a dead or stuck worker is detected (never waited on forever) and
-    closing kills the processes at once, so Ctrl-C stops a collection within a second."""
-
-    def __init__(self, n: int):
-        ctx = mp.get_context("fork")
-        self.tasks, self.results, self.done = ctx.SimpleQueue(), ctx.Queue(), {}
-        self.procs = [ctx.Process(target=_work, args=(self.tasks, self.results), daemon=True) for _ in range(n)]
-        for p in self.procs:
-            p.start()
-
-    def submit(self, key, args) -> None:
-        self.tasks.put((key, args))
-
-    def get(self, key, ctrl_c: CtrlC):
-        last = time.monotonic()
-        while key not in self.done:
-            ctrl_c.check()
-            try:
-                k, ok, value = self.results.get(timeout=0.5)
-            except queue.Empty:
-                dead = [p for p in self.procs if not p.is_alive()]
-                if dead:
-                    raise UserError(f"a collection worker died (exit code {dead[0].exitcode}; out of memory?); "
-                                    "completed episodes are kept: run the same command with --resume") from None
-                if time.monotonic() - last > STALL_S:
-                    raise UserError(f"no collection worker finished a batch in {STALL_S:.0f} s; completed "
-                                    "episodes are kept: run the same command with --resume") from None
-                continue
-            if not ok:
-                raise RuntimeError(f"a collection worker failed:\n{value}")
-            self.done[k], last = value, time.monotonic()
-        return self.done.pop(key)
-
-    def close(self) -> None:
-        for p in self.procs:
-            p.kill()
-        for p in self.procs:
-            p.join(timeout=2)
-        self.results.cancel_join_thread()
+def _collect_batch(args: tuple) -> list[dict]:
+    return collect_episodes(*args)
 
 
 def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, workers: int, seed: int,
@@ -303,7 +244,8 @@ def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, 
 
     bar = tqdm(total=transitions, initial=min(writer.n, transitions), unit="tr", unit_scale=True,
                desc=f"collect {cfg.scenario}", disable=not progress, smoothing=0.05)
-    pool = Workers(workers) if workers > 1 else None
+    pool = Pool(workers, lambda: _collect_batch, "collection worker",
+                "completed episodes are kept: run the same command with --resume") if workers > 1 else None
     # Batches of episodes are handed out a window ahead, so workers keep going while this process
     # writes; results are taken in episode order, so the file does not depend on scheduling.
     inflight, next_ep = deque(), episodes_done
