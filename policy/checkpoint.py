@@ -78,7 +78,10 @@ def read_checkpoint(path) -> dict:
     """The checkpoint's dict, or a one-line UserError for anything that is not one of ours."""
     path = Path(path)
     if not path.is_file():
-        raise UserError(f"{path}: no such checkpoint" + (" (it is a folder)" if path.is_dir() else ""))
+        if path.is_dir():
+            inside = " (e.g. DIR/policy.pt, the run's best)" if (path / "policy.pt").is_file() else ""
+            raise UserError(f"{path}: is a folder; give the checkpoint file{inside}")
+        raise UserError(f"{path}: no such checkpoint")
     if not zipfile.is_zipfile(path):
         raise UserError(f"{path}: not a PyTorch checkpoint (corrupt or truncated?)")
     try:

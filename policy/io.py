@@ -63,16 +63,31 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _holder(lock: Path) -> int | None:
-    """The live process holding `lock`, or None if the lock is stale."""
+def _started_at(pid: int) -> float | None:
+    """When process `pid` started (seconds since the epoch), where /proc tells; else None."""
     try:
-        text, age = lock.read_text().strip(), time.time() - lock.stat().st_mtime
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        boot = next(float(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines()
+                    if line.startswith("btime"))
+        return boot + int(stat.rsplit(")", 1)[1].split()[19]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, StopIteration, ValueError, IndexError):
+        return None
+
+
+def _holder(lock: Path) -> int | None:
+    """The live process holding `lock`, or None if the lock is stale (its process is gone, or its pid
+    now belongs to a process that started after the lock was written)."""
+    try:
+        text, written = lock.read_text().strip(), lock.stat().st_mtime
     except OSError:
         return None
     if not text:  # its creator is between creating and writing it, unless that was long ago
-        return -1 if age < 5 else None
+        return -1 if time.time() - written < 5 else None
     pid = int(text) if text.isdigit() else 0
-    return pid if pid and pid != os.getpid() and _alive(pid) else None
+    if not pid or pid == os.getpid() or not _alive(pid):
+        return None
+    started = _started_at(pid)
+    return None if started is not None and started > written + 1 else pid  # + 1: the clocks' resolutions
 
 
 @contextmanager
@@ -87,8 +102,8 @@ def output_lock(path, what: str = "run", lock=None):
             pid = _holder(lock)
             if pid is not None:
                 who = f"another {what}" + (f" (pid {pid})" if pid > 0 else "")
-                raise UserError(f"{path}: {who} is writing it; wait for it to end or "
-                                f"stop it (a lock whose process is gone is taken over)") from None
+                raise UserError(f"{path}: {who} is writing it; wait for it to end or stop it (its lock is {lock}; "
+                                "if no such run exists, delete that file)") from None
             lock.unlink(missing_ok=True)  # stale: its run was killed
             continue
         except OSError as e:
@@ -122,7 +137,8 @@ def run_folder(out, resume: bool, force: bool):
     holder = _holder(out / "run.lock")
     if holder is not None:
         raise UserError(f"{out}: another training run{f' (pid {holder})' if holder > 0 else ''} is using it; wait "
-                        "for it to end or stop it (a lock whose process is gone is taken over)")
+                        f"for it to end or stop it (its lock is {out / 'run.lock'}; if no such run exists, delete "
+                        "that file)")
     left = [p.name for p in out.iterdir() if p.name != "run.lock"] if out.is_dir() else []  # a killed run's lock
     if not resume and left and not force:
         hint = "--resume to continue its run or " if "resume.pt" in left else ""

@@ -62,3 +62,27 @@ def test_a_bug_keeps_its_traceback(monkeypatch):
     monkeypatch.setattr(OrcaPolicy, "act", lambda self, state, obs=None: np.zeros(3))
     with pytest.raises(RuntimeError, match="returned shape"):
         main(["evaluate", "--episodes", "2"])
+
+
+def test_a_lock_names_its_file_and_a_reused_pid_is_stale(tmp_path):
+    import os
+    import time
+
+    from policy.errors import UserError
+    from policy.io import output_lock
+
+    out, lock = tmp_path / "x.h5", tmp_path / "x.h5.lock"
+    holder = subprocess.Popen(["sleep", "30"])
+    try:
+        time.sleep(0.05)
+        lock.write_text(str(holder.pid))  # written after its process started: a live holder
+        with pytest.raises(UserError, match=f"pid {holder.pid}.*its lock is {lock}; if no such run exists"):
+            with output_lock(out):
+                pass
+        old = time.time() - 3600
+        os.utime(lock, (old, old))  # written an hour before that process started: its pid was reused
+        with output_lock(out):
+            assert lock.read_text() == str(os.getpid())
+    finally:
+        holder.kill()
+        holder.wait()
