@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -54,19 +56,38 @@ def export_minari(ds: OfflineDataset, dataset_id: str, root: str | None = None, 
     if not episodes:
         raise UserError(f"{path}: no complete episode to export; collect more transitions")
     if root:
-        os.environ["MINARI_DATASETS_PATH"] = str(root)
+        os.environ["MINARI_DATASETS_PATH"] = str(Path(root).resolve())  # Minari resolves it against its cwd
     from minari.storage import get_dataset_path
-    folder = get_dataset_path(dataset_id)
+    try:
+        folder = get_dataset_path(dataset_id)
+    except OSError as e:
+        raise UserError(f"--root {root or '~/.minari/datasets'}: cannot create it ({e.strerror}); pick another "
+                        "--root") from None
     if folder.exists():
         raise UserError(f"--id {dataset_id}: a Minari dataset of that id exists ({folder}); Minari never "
                         "overwrites one: pick another --id (or version) or delete that folder")
+    # Built under a temporary root beside it and renamed into place: a failure half-way (a full disk,
+    # an exception, a kill) leaves no dataset under the final id, so a retry is not refused as "exists".
+    final_root = Path(os.environ.get("MINARI_DATASETS_PATH") or folder.parents[len(Path(dataset_id).parts) - 1])
+    tmp_root = final_root / f".st2orl-export-{os.getpid()}"
     obs_space = gym.spaces.Box(-np.inf, np.inf, ds.observations.shape[1:], np.float32)
     act_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-    with warnings.catch_warnings():  # minari warns about every optional metadata field left out
-        warnings.simplefilter("ignore", UserWarning)
-        out = minari.create_dataset_from_buffers(
-            dataset_id, [EpisodeBuffer(**e) for e in episodes], observation_space=obs_space, action_space=act_space,
-            algorithm_name=f"ORCA (safety space {ds.attrs.get('safety_space')}) + N(0, {ds.attrs['noise_std']})",
-            author="st2orl", description=f"st2orl {ds.attrs['scenario']} crowd-navigation dataset, "
-                                         f"env config {ds.attrs['env_config']}")
-    return out, folder
+    os.environ["MINARI_DATASETS_PATH"] = str(tmp_root)
+    try:
+        with warnings.catch_warnings():  # minari warns about every optional metadata field left out
+            warnings.simplefilter("ignore", UserWarning)
+            minari.create_dataset_from_buffers(
+                dataset_id, [EpisodeBuffer(**e) for e in episodes], observation_space=obs_space,
+                action_space=act_space,
+                algorithm_name=f"ORCA (safety space {ds.attrs.get('safety_space')}) + N(0, {ds.attrs['noise_std']})",
+                author="st2orl", description=f"st2orl {ds.attrs['scenario']} crowd-navigation dataset, "
+                                             f"env config {ds.attrs['env_config']}")
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        os.rename(tmp_root / dataset_id, folder)
+    except OSError as e:
+        raise UserError(f"{folder}: cannot write the Minari dataset ({e.strerror}); free space or pick another "
+                        "--root") from None
+    finally:
+        shutil.rmtree(tmp_root, ignore_errors=True)
+        os.environ["MINARI_DATASETS_PATH"] = str(final_root)
+    return minari.load_dataset(dataset_id), folder
