@@ -83,6 +83,8 @@ def cmd_render(args):
     notes = replacing(args.out), replacing(args.video)
     cfg = scenario_config(args)
     policies = [make_run_policy(args, cfg, spec)[0] for spec in args.policy]  # all checked before any rollout
+    if args.lookahead and not any(hasattr(p, "mode") for p in policies):
+        raise UserError("--lookahead: only the value methods (cadrl, lstm_rl, sarl) look ahead; no --policy here does")
     world, panels = CrowdWorld(cfg), []
     for policy in policies:
         ep = run_episode(world, policy, args.case, record=True)

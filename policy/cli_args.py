@@ -26,7 +26,8 @@ def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
                    help=f"orca, a shipped learned policy ({', '.join(LEARNED)}) or a checkpoint path (.pt)"
                         + ("; several give one panel each" if several else ""))
     lookaheads = ("query_env", "cv") if query_env else ("cv",)
-    p.add_argument("--lookahead", choices=lookaheads, default=lookaheads[0],
+    p.set_defaults(default_lookahead=lookaheads[0])
+    p.add_argument("--lookahead", choices=lookaheads, default=None,
                    help="cadrl, lstm_rl, sarl: the humans' next step from the world (query_env, CrowdNav's "
                         "privileged default) or at constant velocity (cv, deployable)" if query_env else
                         "cadrl, lstm_rl, sarl: humans at constant velocity (the only mode outside the 2D world)")
@@ -51,7 +52,10 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
     from policy.agents import make_policy
 
     spec = args.policy if spec is None else spec
-    policy = make_policy(spec, cfg, args.safety_space, lookahead=args.lookahead)
+    policy = make_policy(spec, cfg, args.safety_space, lookahead=args.lookahead or args.default_lookahead)
+    if args.lookahead and not hasattr(policy, "mode") and not isinstance(args.policy, list):  # render: its own check
+        raise UserError(f"--lookahead: only the value methods (cadrl, lstm_rl, sarl) look ahead; --policy {spec} "
+                        "does not")
     extra = {"safety_space": args.safety_space} if spec == "orca" else {"checkpoint": spec}
     if hasattr(policy, "mode"):  # a value lookahead
         extra["lookahead"] = policy.mode

@@ -39,6 +39,10 @@ def test_cli_typo_is_one_line_exit_2():
     (["train", "--algo", "sarl", "--out", "r", "--env-steps", "5"], "--env-steps: a setting of the PPO method"),
     (["train", "--algo", "st2orl", "--dataset", "d.h5", "--out", "r", "--env-steps", "5"], "--env-steps: a setting"),
     (["train", "--algo", "dsrnn", "--out", "r", "--dataset", "d.h5"], "--dataset: a setting of the offline"),
+    (["evaluate", "--policy", "st2orl", "--lookahead", "cv", "--episodes", "1"], "--lookahead: only the value"),
+    (["render", "--policy", "orca", "bc", "--lookahead", "cv", "--out", "x.png"], "--lookahead: only the value"),
+    (["deploy", "--policy", "orca", "--lookahead", "cv", "--episodes", "1"], "--lookahead: only the value"),
+    (["train", "--algo", "bc", "--dataset", "d.h5", "--out", "r", "--threads", "0"], "--threads: 1.."),
 ])
 def test_user_errors_are_one_line(argv, needle, capsys):
     assert main(argv) == 2
