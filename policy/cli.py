@@ -180,7 +180,12 @@ def _train_online(args):
 
         given = {k: v for k, v in (("env_steps", args.env_steps), ("eval_every", args.eval_every),
                                    ("gamma", args.gamma)) if v is not None}
-        path = train_ppo(PPOConfig(seed=args.seed, **given), env, args.out, resume=args.resume, force=args.force)
+        ppo = PPOConfig(seed=args.seed, **given)
+        rollout = ppo.n_envs * ppo.n_steps
+        if ppo.env_steps % rollout:
+            print(f"st2orl train: --env-steps {ppo.env_steps:,}: training stops after whole rollouts of {rollout} "
+                  f"steps, at {-(-ppo.env_steps // rollout) * rollout:,}", file=sys.stderr)
+        path = train_ppo(ppo, env, args.out, resume=args.resume, force=args.force)
     else:
         from policy.algos.value_rl import ValueRLConfig, train_value
 

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 # No module-level import of pybullet (via turtlebot_sim.world): building the `st2orl` parser must
 # stay cheap for every other command. DeployConfig validates --perception and --speed-mode.
+import sys
 import time
 
 from policy.cli_args import add_threads_arg, add_world_args, check_count, count, make_run_policy, scenario_config
 from policy.crowd.config import SEED_CAPACITY
 from policy.errors import UserError
+from policy.threads import usable_cores
 from turtlebot_sim.options import (CAMERA_NAMES, DEFAULT_OFFSET, DEFAULT_PHYSICS_HZ,
                                    DEFAULT_ROBOT_VELOCITY, DEFAULT_SOLVER_ITERATIONS, DEFAULT_SPEED_FRACTION,
                                    DEFAULT_TURN_FIRST, PERCEPTIONS, ROBOT_VELOCITIES, SPEED_MODES)
@@ -82,7 +84,10 @@ def _check_control_args(args) -> None:
         raise UserError(f"--turn-first: must be in (0, pi] rad, got {args.turn_first}")
     check_count("--physics-hz", args.physics_hz, 1)
     check_count("--solver-iterations", args.solver_iterations, 1)
-    check_count("--workers", args.workers, 1)
+    check_count("--workers", args.workers, 1, usable_cores())  # more processes than cores only share them
+    if 1 <= args.episodes < args.workers:
+        print(f"st2orl {args.command}: --workers {args.workers}: {args.episodes} case(s), so "
+              f"{args.episodes} worker(s)", file=sys.stderr)
 
 
 def _deploy_config(args, perception: str, camera: str = "topdown", width: int = 640, height: int = 480,
