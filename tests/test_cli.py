@@ -43,6 +43,8 @@ def test_cli_typo_is_one_line_exit_2():
     (["render", "--policy", "orca", "bc", "--lookahead", "cv", "--out", "x.png"], "--lookahead: only the value"),
     (["deploy", "--policy", "orca", "--lookahead", "cv", "--episodes", "1"], "--lookahead: only the value"),
     (["train", "--algo", "bc", "--dataset", "d.h5", "--out", "r", "--threads", "0"], "--threads: 1.."),
+    (["deploy", "--episodes", "1", "--video", "v.mp4", "--width", "641"], "--width must be an even number"),
+    (["deploy", "--episodes", "1", "--video", "v.mp4", "--height", "100000"], "in 16..4096"),
 ])
 def test_user_errors_are_one_line(argv, needle, capsys):
     assert main(argv) == 2

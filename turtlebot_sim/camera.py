@@ -45,8 +45,9 @@ class CameraConfig:
             )
         for field in ("width", "height"):
             value = getattr(self, field)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
-                raise UserError(f"CameraConfig.{field} must be a positive int (pixels), got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= value <= 4096 \
+                    or value % 2:  # video encoders need even sizes; past 4096 an offscreen frame is a GiB
+                raise UserError(f"CameraConfig.{field} must be an even number of pixels in 16..4096, got {value!r}")
         if not 0.0 < self.fov < math.pi:
             raise UserError(f"CameraConfig.fov must be in (0, pi) radians, got {self.fov!r}")
         if not 0.0 < self.near < self.far:
