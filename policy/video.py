@@ -163,6 +163,17 @@ class VideoRecorder:
                 pass
 
 
+def discard_temp_videos(path, since: float) -> None:
+    """Remove the temp files of `path` that a killed writer (a worker process) left since `since`."""
+    path = Path(path)
+    for tmp in path.parent.glob(f".{path.stem}.*.tmp.mp4"):
+        try:
+            if tmp.stat().st_mtime >= since - 1:
+                tmp.unlink()
+        except OSError:
+            pass
+
+
 def _first_line(e: BaseException) -> str:
     return (str(e).strip().splitlines() or [type(e).__name__])[0][:160]
 

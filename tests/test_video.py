@@ -166,3 +166,18 @@ def test_a_full_disk_is_an_error_and_keeps_the_previous_video(tmp_path, h264):
     assert str(path) in line and "\n" not in line
     assert path.read_bytes() == b"previous video"
     assert [p.name for p in tmp_path.iterdir()] == ["v.mp4"]  # no temp file left
+
+
+def test_a_killed_writers_temp_files_are_discarded(tmp_path):
+    import os
+    import time
+
+    from policy.video import discard_temp_videos
+
+    old, new = tmp_path / ".ep.abc.tmp.mp4", tmp_path / ".ep.def.tmp.mp4"
+    old.write_bytes(b"x")
+    new.write_bytes(b"x")
+    (tmp_path / "ep.mp4").write_bytes(b"the user's")
+    os.utime(old, (time.time() - 3600,) * 2)  # another, older run's: left alone
+    discard_temp_videos(tmp_path / "ep.mp4", since=time.time() - 60)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".ep.abc.tmp.mp4", "ep.mp4"]

@@ -12,6 +12,7 @@ have started can hang.
 from __future__ import annotations
 
 import sys
+import time
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
@@ -20,7 +21,7 @@ from tqdm import tqdm
 from policy.crowd.config import CrowdConfig
 from policy.interrupt import CtrlC
 from policy.pool import Pool
-from policy.video import VideoRecorder
+from policy.video import VideoRecorder, discard_temp_videos
 from turtlebot_sim.world import BulletWorld, DeployConfig
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ def run_jobs(jobs: Iterable[Job], policy, cfg: CrowdConfig, workers: int = 1, de
     starts after they are forked, so the parent's torch runs only after the fork. Returns
     (results, what `meanwhile` returned).
     """
-    jobs = list(jobs)
+    jobs, started = list(jobs), time.time()
     out = [None] * len(jobs)
     bar = None
     n = min(workers, len(jobs))
@@ -106,5 +107,8 @@ def run_jobs(jobs: Iterable[Job], policy, cfg: CrowdConfig, workers: int = 1, de
         if bar is not None:
             bar.close()
         if pool is not None:
-            pool.close()
+            pool.close()  # kills a worker that was writing a video: its temp file goes too
+            for job in jobs:
+                if job.video:
+                    discard_temp_videos(job.video, started)
     return out, side
