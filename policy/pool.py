@@ -83,7 +83,7 @@ class Pool:
         while key not in self.done:
             ctrl_c.check()
             try:
-                k, ok, value = self.results.get(timeout=0.5)
+                k, ok, value = self.results.get(timeout=0.2)  # how soon a signal is seen
             except queue.Empty:
                 dead = [p for p in self.procs if not p.is_alive()]
                 if dead:

@@ -108,12 +108,27 @@ class VideoObserver:
         self.seconds += time.perf_counter() - t0  # overlay and encoding belong to the video's cost
 
 
+class StopObserver:
+    """Calls `check` (a CtrlC's) after every step: a stop acts within a step, not after the case."""
+
+    def __init__(self, check):
+        self.check = check
+
+    def on_reset(self, i, world, ep) -> None:
+        pass
+
+    def on_step(self, i, world, ep, res) -> None:
+        self.check()
+
+
 def run_episode(world: BulletWorld, policy: Policy, case: int, phase: str = "test",
-                recorder: VideoRecorder | None = None) -> tuple[Episode, DeployStats]:
-    """One case through the common runner; frames are rendered only when a recorder is given."""
+                recorder: VideoRecorder | None = None, check=None) -> tuple[Episode, DeployStats]:
+    """One case through the common runner; frames are rendered only when a recorder is given.
+    `check()` is called after every step (it raises to stop the case)."""
     t_start = time.perf_counter()
     video = [VideoObserver(recorder)] if recorder is not None else []
-    ep = run_episodes([world], policy, [case_seed(phase, case)], [case], observers=video)[0]
+    stop = [StopObserver(check)] if check is not None else []
+    ep = run_episodes([world], policy, [case_seed(phase, case)], [case], observers=video + stop)[0]
     timers = dict(world.timers)
     timers["policy"] += ep.policy_s
     timers["rendering"] += sum(v.seconds for v in video)

@@ -41,19 +41,19 @@ class CaseRunner:
     def __init__(self, policy, cfg: CrowdConfig):
         self.policy, self.cfg, self.worlds = policy, cfg, {}
 
-    def run(self, job: Job):
-        """(Episode, DeployStats, video frame count or None)."""
+    def run(self, job: Job, check=None):
+        """(Episode, DeployStats, video frame count or None); `check()` after every step may stop it."""
         from turtlebot_sim.episode import run_episode
 
         world = self.worlds.get(job.deploy)
         if world is None:
             world = self.worlds[job.deploy] = BulletWorld(self.cfg, job.deploy)
         if job.video is None:
-            return (*run_episode(world, self.policy, job.case, job.phase), None)
+            return (*run_episode(world, self.policy, job.case, job.phase, check=check), None)
         d = job.deploy
         with VideoRecorder(job.video, fps=d.frames_per_step / self.cfg.dt, size=(d.camera.width, d.camera.height),
                            h264=job.h264) as rec:
-            ep, stats = run_episode(world, self.policy, job.case, job.phase, recorder=rec)
+            ep, stats = run_episode(world, self.policy, job.case, job.phase, recorder=rec, check=check)
         return ep, stats, rec.frames
 
     def close(self) -> None:
@@ -92,8 +92,7 @@ def run_jobs(jobs: Iterable[Job], policy, cfg: CrowdConfig, workers: int = 1, de
                 runner = CaseRunner(policy, cfg)
                 try:
                     for i, job in enumerate(jobs):
-                        ctrl_c.check()
-                        out[i] = runner.run(job)
+                        out[i] = runner.run(job, check=ctrl_c.check)  # Ctrl-C acts within a step
                         bar.update()
                         bar.set_postfix_str(out[i][0].event)
                 finally:
