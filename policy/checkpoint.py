@@ -26,7 +26,7 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, JOINT_DIM
 from policy.errors import UserError
 from policy.features import ObsSpec
-from policy.io import atomic_write
+from policy.io import torch_save
 
 SCHEMA_VERSION = 1
 REQUIRED = ("algo", "obs_spec", "norm", "env_config", "train_transitions")
@@ -71,7 +71,7 @@ def save_checkpoint(path, *, algo: str, actor: torch.nn.Module, cfg: CrowdConfig
         "threads": torch.get_num_threads(),  # the trainer's: results depend on it in the last bits
         **(extra or {}),
     }
-    return atomic_write(path, lambda tmp: torch.save(ckpt, tmp))
+    return torch_save(ckpt, path)
 
 
 def read_checkpoint(path) -> dict:

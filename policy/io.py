@@ -4,6 +4,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import shutil
 import tempfile
 import time
 from contextlib import contextmanager
@@ -32,7 +33,12 @@ def check_output(path, suffixes: tuple[str, ...]) -> Path:
 def atomic_write(path, write) -> Path:
     """Call write(tmp_path) on a temp file beside `path`, then rename it over `path`."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as e:  # the folder vanished or became read-only during the run
+        if e.errno in USER_ERRNOS:
+            raise UserError(f"{path}: could not be written ({e.strerror}); the previous file is untouched") from e
+        raise
     os.close(fd)
     try:
         write(Path(tmp))
@@ -47,6 +53,23 @@ def atomic_write(path, write) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def torch_save(obj, path) -> Path:
+    """torch.save through atomic_write. torch reports a full disk as a RuntimeError of its zip writer
+    ("iostream error", "unexpected pos"), not an OSError: on a nearly full disk it becomes the same one line."""
+    import torch  # heavy: only the commands that save weights pay for it
+
+    def write(tmp: Path) -> None:
+        try:
+            torch.save(obj, tmp)
+        except RuntimeError:
+            free = shutil.disk_usage(tmp.parent).free
+            if free > 64 << 20:  # room left: not the disk, a bug
+                raise
+            raise OSError(errno.ENOSPC, f"No space left on device: {free >> 10} KiB free") from None
+
+    return atomic_write(path, write)
 
 
 def write_json(path, data: dict) -> Path:

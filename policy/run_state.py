@@ -10,7 +10,7 @@ from pathlib import Path
 import torch
 
 from policy.errors import UserError
-from policy.io import atomic_write
+from policy.io import atomic_write, torch_save
 
 
 def load_resume(path: Path, version: int, key: str, map_location: str = "cpu") -> dict:
@@ -38,7 +38,7 @@ def load_matching(path: Path, version: int, key: str, run: dict, same: str) -> d
 def save_run(folder: Path, log: list[dict], state: dict) -> None:
     """The log first: a kill between the two leaves rows past the checkpoint, which resume drops."""
     atomic_write(folder / "log.jsonl", lambda tmp: tmp.write_text("".join(json.dumps(r) + "\n" for r in log)))
-    atomic_write(folder / "resume.pt", lambda tmp: torch.save(state, tmp))
+    torch_save(state, folder / "resume.pt")
 
 
 class Autosave:

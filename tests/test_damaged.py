@@ -50,3 +50,48 @@ class _Broken(Policy):
 def test_non_finite_action_names_the_policy_and_case():
     with pytest.raises(UserError, match=r"policy broken: non-finite action \[nan, nan\] in case 2 \(seed 1002\)"):
         evaluate(_Broken(), CrowdConfig(), 3, progress=False)
+
+
+@pytest.fixture(params=["256k"])
+def small_disk(tmp_path, request):
+    """A small filesystem (a tmpfs; needs root, as CI and the dev machines run)."""
+    import subprocess
+
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={request.param}", "tmpfs", str(mnt)],
+                      capture_output=True).returncode:
+        pytest.skip("cannot mount a small tmpfs here (needs root)")
+    yield mnt
+    subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def test_a_full_disk_while_saving_weights_is_one_line_and_keeps_the_old_file(small_disk):
+    from policy.io import torch_save
+
+    old = small_disk / "policy.pt"
+    torch_save({"w": torch.zeros(10)}, old)
+    before = old.read_bytes()
+    with pytest.raises(UserError, match=r"policy.pt: could not be written .*the previous file is untouched"):
+        torch_save({"w": torch.zeros(200_000)}, old)  # 800 KB: past the disk
+    assert old.read_bytes() == before
+    assert sorted(p.name for p in small_disk.iterdir()) == ["policy.pt"]  # no temp file left
+
+
+def test_a_vanished_output_folder_is_one_line(tmp_path):
+    from policy.io import write_json
+
+    folder = tmp_path / "gone"
+    folder.mkdir()
+    folder.rmdir()
+    with pytest.raises(UserError, match="could not be written"):
+        write_json(folder / "m.json", {"a": 1})
+
+
+@pytest.mark.parametrize("small_disk", ["20m"], indirect=True)
+def test_a_full_disk_while_collecting_is_one_line_not_a_crash(small_disk, capsys):
+    out = small_disk / "x.h5"
+    assert main(["collect", "--transitions", "20000", "--out", str(out), "--workers", "1"]) == 2
+    err = [x for x in capsys.readouterr().err.strip().splitlines() if not x.startswith("collect simple")]  # tqdm
+    assert len(err) == 1 and "No space left on device" in err[0], err
+    assert sorted(p.name for p in small_disk.iterdir()) == ["x.h5.parts"]  # no temp file, no lock; parts kept

@@ -225,10 +225,17 @@ def _collect_batch(args: tuple) -> list[dict]:
     return collect_episodes(*args)
 
 
-def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, transitions: int, workers: int, seed: int,
-                  noise_std: float, safety_space: float, progress: bool, episodes_per_part: int, batch: int,
-                  attrs: dict):
+def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, *args):
     writer = DatasetWriter(path, cfg.human_num)
+    try:
+        _fill(writer, folder, cfg, *args)
+    except BaseException:
+        writer.abort()  # before the temp file is removed: h5py must not flush into a full disk at exit
+        raise
+
+
+def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: int, workers: int, seed: int,
+          noise_std: float, safety_space: float, progress: bool, episodes_per_part: int, batch: int, attrs: dict):
     episodes_done = 0
 
     def publish(first: int, episodes: list[dict]):

@@ -16,7 +16,10 @@ event 0 and neither flag. Loading reads h5py arrays and JSON attributes only; no
 """
 from __future__ import annotations
 
+import errno
 import json
+import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,6 +58,9 @@ def _keys(h: int):
     }
 
 
+HEADROOM = 96 << 20  # free bytes a dataset write leaves: more than the 64 MiB chunk cache HDF5 flushes on close
+
+
 class DatasetWriter:
     """Appends transitions to a new HDF5 file in the schema above, chunked and compressed.
 
@@ -64,7 +70,7 @@ class DatasetWriter:
 
     def __init__(self, path: Path, human_num: int):
         # A chunk cache that holds the partly filled chunk of every dataset between appends.
-        self.file = h5py.File(path, "w", rdcc_nbytes=64 * 2**20)
+        self.file, self.path = h5py.File(path, "w", rdcc_nbytes=64 * 2**20), Path(path)
         self.n = 0
         for key, (row, dtype) in _keys(human_num).items():
             rows = max(1, 2**20 // (int(np.prod(row)) * np.dtype(dtype).itemsize))  # ~1 MiB chunks
@@ -74,6 +80,11 @@ class DatasetWriter:
         self.file["infos/event"].attrs["codes"] = json.dumps(EVENT_CODES)
 
     def append(self, arrays: dict):
+        # HDF5 has no clean way out of a full disk (its close flushes the chunk cache and h5py then
+        # crashes), so stop while there is room: the rows to add, plus the cache to flush.
+        need, free = sum(a.nbytes for a in arrays.values()) + HEADROOM, shutil.disk_usage(self.path.parent).free
+        if free < need:
+            raise OSError(errno.ENOSPC, f"No space left on device: {free >> 20} MiB free, {need >> 20} MiB needed")
         m = len(arrays["rewards"])
         for key, data in arrays.items():
             ds = self.file[key]
@@ -85,6 +96,18 @@ class DatasetWriter:
         for k, v in attrs.items():
             self.file.attrs[k] = v
         self.file.close()
+
+    def abort(self) -> None:
+        """Close after a failure; the file is discarded. HDF5 flushes its chunk cache on close, and on a
+        full disk those failing writes crash h5py (a segfault at exit): truncating first frees the room."""
+        try:
+            os.truncate(self.path, 0)
+        except OSError:
+            pass
+        try:
+            self.file.close()
+        except Exception:  # noqa: BLE001 - the file is thrown away; the first error is the one to show
+            pass
 
 
 @dataclass
