@@ -28,7 +28,7 @@ SEEDS = (0, 1, 2)
 SCENARIOS = ("simple", "complex")
 # name: (the train flags beyond --algo/--dataset/--seed, the method's updates)
 GRID = {
-    "st2orl": (["--algo", "st2orl"], 20_000),  # first run to 15,000, then resumed (exactly) to 20,000
+    "st2orl": (["--algo", "st2orl"], 15_000),
     "bc": (["--algo", "bc"], 20_000),
     "iql": (["--algo", "iql"], 20_000),               # the paper's beta = 100
     "iql_b3": (["--algo", "iql", "--beta", "3"], 20_000),  # tuned on validation (docs/learning_notes.md section 2)
