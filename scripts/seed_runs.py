@@ -91,10 +91,12 @@ def train(slots: int) -> None:
                 print(f"{time.strftime('%H:%M:%S')} done {job} exit {p.returncode}", flush=True)
 
 
-def evaluate() -> None:
-    for job in jobs():
-        if finished(*job) and not (run_dir(*job) / "test.json").exists():
-            subprocess.run(py(eval_cmd(*job)), cwd=ROOT, check=True)
+def evaluate(slots: int) -> None:
+    todo = [job for job in jobs() if finished(*job) and not (run_dir(*job) / "test.json").exists()]
+    for i in range(0, len(todo), slots):  # `slots` at a time, one thread each
+        procs = [subprocess.Popen(py(eval_cmd(*job)), cwd=ROOT, stdout=subprocess.DEVNULL) for job in todo[i:i + slots]]
+        if any(p.wait() for p in procs):
+            sys.exit("an evaluation failed")
 
 
 def interval(xs: list[float]) -> tuple[float, float]:
@@ -160,12 +162,12 @@ def curves() -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("what", choices=("train", "eval", "table", "curves", "print"))
-    ap.add_argument("--slots", type=int, default=2, help="trainings at once, one torch thread each")
+    ap.add_argument("--slots", type=int, default=2, help="trainings (or evaluations) at once, one torch thread each")
     args = ap.parse_args()
     if args.what == "train":
         train(args.slots)
     elif args.what == "eval":
-        evaluate()
+        evaluate(args.slots)
     elif args.what == "table":
         table()
     elif args.what == "curves":
