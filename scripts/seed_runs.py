@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shlex
 import subprocess
 import sys
@@ -26,12 +27,14 @@ ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "runs" / "seeds"
 SEEDS = (0, 1, 2)
 SCENARIOS = ("simple", "complex")
-# name: (the train flags beyond --algo/--dataset/--seed, the method's updates)
+# name: (the train flags beyond --algo/--dataset/--seed, the updates per scenario)
 GRID = {
-    "st2orl": (["--algo", "st2orl"], 15_000),
-    "bc": (["--algo", "bc"], 20_000),
-    "iql": (["--algo", "iql"], 20_000),               # the paper's beta = 100
-    "iql_b3": (["--algo", "iql", "--beta", "3"], 20_000),  # tuned on validation (docs/learning_notes.md section 2)
+    # complex: first run to 15,000, then resumed (exactly) to 20,000, its validation curve still rising
+    "st2orl": (["--algo", "st2orl"], {"simple": 15_000, "complex": 20_000}),
+    "bc": (["--algo", "bc"], {"simple": 20_000, "complex": 20_000}),
+    "iql": (["--algo", "iql"], {"simple": 20_000, "complex": 20_000}),  # the paper's beta = 100
+    # beta = 3: tuned on validation (docs/learning_notes.md section 2)
+    "iql_b3": (["--algo", "iql", "--beta", "3"], {"simple": 20_000, "complex": 20_000}),
 }
 ORDER = ("st2orl", "bc", "iql", "iql_b3")  # the long runs first, so that the two slots end together
 # Student's t, 97.5% quantile, for n - 1 degrees of freedom
@@ -43,7 +46,7 @@ def run_dir(name: str, scenario: str, seed: int) -> Path:
 
 
 def train_cmd(name: str, scenario: str, seed: int) -> list[str]:
-    flags, updates = GRID[name]
+    flags, updates = GRID[name][0], GRID[name][1][scenario]
     return ["st2orl", "train", *flags, "--dataset", f"data/{scenario}.h5",
             "--out", str(run_dir(name, scenario, seed).relative_to(ROOT)), "--seed", str(seed),
             "--updates", str(updates), "--threads", "1"]
@@ -62,7 +65,17 @@ def jobs() -> list[tuple[str, str, int]]:
 def finished(name: str, scenario: str, seed: int) -> bool:
     log = run_dir(name, scenario, seed) / "log.jsonl"
     rows = [json.loads(x) for x in log.read_text().splitlines()] if log.exists() else []
-    return bool(rows) and rows[-1]["update"] >= GRID[name][1]
+    return bool(rows) and rows[-1]["update"] >= GRID[name][1][scenario]
+
+
+def busy(name: str, scenario: str, seed: int) -> bool:
+    """A training of this run is alive (started by another driver that was stopped, say)."""
+    try:
+        pid = int((run_dir(name, scenario, seed) / "run.lock").read_text())
+        os.kill(pid, 0)
+    except (OSError, ValueError):
+        return False
+    return True
 
 
 def py(cmd: list[str]) -> list[str]:
@@ -71,14 +84,21 @@ def py(cmd: list[str]) -> list[str]:
 
 
 def train(slots: int) -> None:
+    """Every unfinished run, `slots` at a time. A run whose training is alive elsewhere (a driver that was
+    stopped leaves its trainings running) holds a slot until it ends."""
     queue = [j for j in jobs() if not finished(*j)]
     running: list[tuple[subprocess.Popen, tuple]] = []
-    while queue or running:
-        while queue and len(running) < slots:
-            job = queue.pop(0)
-            cmd = train_cmd(*job)
-            resume = (run_dir(*job) / "resume.pt").exists()
-            out = run_dir(*job)
+    while True:
+        queue = [j for j in queue if not finished(*j)]
+        elsewhere = [j for j in queue if busy(*j)]
+        free = [j for j in queue if j not in elsewhere]
+        if not (free or elsewhere or running):
+            return
+        while free and len(running) + len(elsewhere) < slots:
+            job = free.pop(0)
+            queue.remove(job)
+            cmd, out = train_cmd(*job), run_dir(*job)
+            resume = (out / "resume.pt").exists()
             out.parent.mkdir(parents=True, exist_ok=True)
             log = open(f"{out}.out", "a")
             print(f"{time.strftime('%H:%M:%S')} start {shlex.join(cmd)}{' --resume' if resume else ''}", flush=True)

@@ -36,10 +36,13 @@ def main():
         at = f"{ck['train_transitions']} env steps" if "ppo" in ck else f"update {ck['update']}"
     for cmd in runs:
         subprocess.run([sys.executable, "-m", "policy", *cmd[1:]], check=True, cwd=ROOT)
-    threads = ck.get("threads", 1)
+    threads, command = ck.get("threads", 1), ck["command"]
+    if command.endswith(" --resume"):  # a continued run: resuming is exact, so one plain run gives the same
+        command = f"{command[:-len(' --resume')]}\n# (the run was started with a smaller --updates and continued with " \
+                  "this command plus --resume; a resumed run equals an uninterrupted one)"
     Path(f"{stem}.cmd").write_text(
         f"# trained ({at}, validation success {ck['val_success']:.3f}, {threads} torch thread"
-        f"{'s' * (threads > 1)}):\n{ck['command']}\n"
+        f"{'s' * (threads > 1)}):\n{command}\n"
         f"# evaluated on test cases 0-499:\n" + "".join(" ".join(c) + "\n" for c in runs))
 
 
