@@ -38,8 +38,8 @@ def main():
         subprocess.run([sys.executable, "-m", "policy", *cmd[1:]], check=True, cwd=ROOT)
     threads, command = ck.get("threads", 1), ck["command"]
     if command.endswith(" --resume"):  # a continued run: resuming is exact, so one plain run gives the same
-        command = f"{command[:-len(' --resume')]}\n# (the run was started with a smaller --updates and continued with " \
-                  "this command plus --resume; a resumed run equals an uninterrupted one)"
+        command = (f"{command[:-len(' --resume')]}\n# (the run was started with a smaller --updates and "
+                   "continued with this command plus --resume; a resumed run equals an uninterrupted one)")
     Path(f"{stem}.cmd").write_text(
         f"# trained ({at}, validation success {ck['val_success']:.3f}, {threads} torch thread"
         f"{'s' * (threads > 1)}):\n{command}\n"
