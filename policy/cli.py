@@ -230,7 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="run a policy on the fixed test cases of the 2D world")
     add_world_args(p)
-    p.add_argument("--episodes", type=count, default=500, help="cases 0..N-1")
+    p.add_argument("--episodes", type=count, default=500, help="cases 0..N-1: test up to 1000 "
+                   "(seeds 1000..1999), val up to 1000 (seeds 0..999)")
     p.add_argument("--phase", choices=("test", "val"), default="test",
                    help="test cases (seeds 1000+) or validation cases (seeds 0-999, for model selection)")
     p.add_argument("--json", help="write the metrics here")
@@ -239,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("render", help="trajectory figure (one panel per policy) and MP4 of one test case in 2D")
     add_world_args(p, several=True)
-    p.add_argument("--case", type=count, default=0, help="test case to render (0..499)")
+    p.add_argument("--case", type=count, default=0, help="test case to render (0..999)")
     p.add_argument("--out", default="traj.png")
     p.add_argument("--video", help="also write an MP4 animation here")
     p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")

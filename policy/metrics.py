@@ -71,6 +71,7 @@ def summarize(episodes: list[Episode], cfg: CrowdConfig, policy: str,
     out["path_length_m"] = _mean([e.path_length() for e in successes])
     out["train_transitions"] = train_transitions
     out["config"] = {**cfg.to_dict(), **(extra_config or {})}
+    out["seeds"] = [min(e.seed for e in episodes), max(e.seed for e in episodes)] if n else None  # first, last
     out["cases"] = [{"case": e.case, "seed": e.seed, "event": e.event, "time_s": e.steps * cfg.dt}
                     for e in episodes]
     return out

@@ -43,7 +43,8 @@ def _import_pybullet_quietly():
 def _add_deploy_args(p):
     add_world_args(p, query_env=False)
     add_threads_arg(p)  # each worker process runs one thread
-    p.add_argument("--episodes", type=count, default=500, help="cases 0..N-1")
+    p.add_argument("--episodes", type=count, default=500, help="cases 0..N-1: test up to 1000 "
+                   "(seeds 1000..1999), val up to 1000 (seeds 0..999)")
     p.add_argument("--phase", choices=("test", "val"), default="test",
                    help="test cases (seeds 1000+) or validation cases (seeds 0-999, for tuning the harness)")
     p.add_argument("--json", help="write the metrics here")

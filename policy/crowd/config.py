@@ -71,7 +71,8 @@ class CrowdConfig:
 
 # Seed ranges of CrowdNav's phases: test case i is seed 1000 + i forever.
 SEED_OFFSETS = {"val": 0, "test": 1000, "train": 2000}
-SEED_CAPACITY = {"val": 1000, "test": 500, "train": 2**31}  # val: seeds 0-999, used by no test case or training
+# val: seeds 0-999 and test: seeds 1000-1999, disjoint, and used by no training episode (2000 and up).
+SEED_CAPACITY = {"val": 1000, "test": 1000, "train": 2**31}
 
 
 def case_seed(phase: str, index: int) -> int:

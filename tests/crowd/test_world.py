@@ -34,10 +34,11 @@ def test_same_seed_same_episode_whatever_ran_before():
 
 
 def test_seed_ranges_are_disjoint():
-    assert case_seed("val", 99) < case_seed("test", 0) == 1000
-    assert case_seed("test", 499) < case_seed("train", 0) == 2000
-    with pytest.raises(ValueError, match="case index"):
-        case_seed("test", 500)
+    assert case_seed("val", 999) < case_seed("test", 0) == 1000
+    assert case_seed("test", 999) < case_seed("train", 0) == 2000
+    for phase in ("val", "test"):
+        with pytest.raises(ValueError, match="case index"):
+            case_seed(phase, 1000)
 
 
 def test_simple_spawn_rule():
