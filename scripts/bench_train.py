@@ -1,5 +1,7 @@
 """Training speed (python scripts/bench_train.py [--threads 1] [--part offline|shared|online|ppo|all]).
 
+Profile: torch.profiler's top operators over 20 ST2-ORL updates (where the time goes).
+
 Shared: ST2-ORL updates/s at the thread rule's default and at a thread per core, idle and beside a
 CPU-bound process (the rule's target: >= 0.8x the idle rate with the other core busy).
 
@@ -265,11 +267,26 @@ def shared(seconds: float) -> None:
               f"({r / idle:.2f}x the idle default)", flush=True)
 
 
+def profile(updates: int = 20) -> None:
+    """Where an ST2-ORL update's time goes (simple's shapes): torch.profiler's top operators."""
+    from torch.profiler import profile as torch_profile
+
+    torch.manual_seed(0)
+    learner, b = make_learner(TrainConfig(algo="st2orl"), 6), batch(6, 3)
+    for _ in range(5):
+        learner.update(b)
+    with torch_profile() as prof:
+        for _ in range(updates):
+            learner.update(b)
+    print(f"ST2-ORL update, simple shapes, {updates} updates under the profiler (ms are totals over them)")
+    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=20))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seconds", type=float, default=8.0)
-    ap.add_argument("--part", choices=("offline", "shared", "online", "ppo", "all"), default="all")
+    ap.add_argument("--part", choices=("offline", "shared", "profile", "online", "ppo", "all"), default="all")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     keep_freed_memory()
@@ -279,6 +296,8 @@ def main():
         ppo(args.seconds)
     if args.part in ("online", "all"):
         online(args.seconds)
+    if args.part == "profile":
+        return profile()
     if args.part in ("shared", "all"):
         shared(args.seconds)
     if args.part in ("online", "ppo", "shared"):
