@@ -215,7 +215,7 @@ def _train(cfg: ValueRLConfig, env: CrowdConfig, out: Path, resume: bool, progre
                                  "rng": rng.bit_generator.state, "state": s})
 
     def validate(phase: str):
-        m = evaluate(algo.policy(cfg.lookahead), env, cfg.eval_cases, phase="val", progress=False)
+        m = evaluate(algo.policy(cfg.lookahead), env, cfg.eval_cases, phase="val", progress=progress)  # ~20 s: a bar
         row = {"phase": phase, "episode": s["episode"], "transitions": s["transitions"], **validation_row(m),
                "memory": algo.memory.size, "wall_s": clock()}
         s["log"].append(row)
