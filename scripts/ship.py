@@ -40,8 +40,12 @@ def main():
     if command.endswith(" --resume"):  # a continued run: resuming is exact, so one plain run gives the same
         command = (f"{command[:-len(' --resume')]}\n# (the run was started with a smaller --updates and "
                    "continued with this command plus --resume; a resumed run equals an uninterrupted one)")
+    data = ck.get("dataset")
+    collect = "" if not data else (
+        f"# its dataset (sha256 {data['sha256'][:12]}...):\nst2orl collect --scenario {data['attrs']['scenario']} "
+        f"--transitions {data['attrs']['transitions']} --seed {data['attrs']['seed']} --out {data['path']}\n")
     Path(f"{stem}.cmd").write_text(
-        f"# trained ({at}, validation success {ck['val_success']:.3f}, {threads} torch thread"
+        collect + f"# trained ({at}, validation success {ck['val_success']:.3f}, {threads} torch thread"
         f"{'s' * (threads > 1)}):\n{command}\n"
         f"# evaluated on test cases 0-499:\n" + "".join(" ".join(c) + "\n" for c in runs))
 
