@@ -36,7 +36,8 @@ GRID = {
     # beta = 3: tuned on validation (docs/learning_notes.md section 2)
     "iql_b3": (["--algo", "iql", "--beta", "3"], {"simple": 20_000, "complex": 20_000}),
 }
-ORDER = ("st2orl", "bc", "iql", "iql_b3")  # the long runs first, so that the two slots end together
+ORDER = ("st2orl", "bc", "iql", "iql_b3")
+LABEL = {"st2orl": "ST2-ORL", "bc": "BC", "iql": "IQL (β = 100, the paper's)", "iql_b3": "IQL (β = 3, tuned)"}  # the long runs first, so that the two slots end together
 # Student's t, 97.5% quantile, for n - 1 degrees of freedom
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776}
 
@@ -159,7 +160,7 @@ def table() -> None:
                 mean, half = interval([r[key] * scale for r in rows])
                 cells.append(f"{fmt.format(mean)} ± {fmt.format(half).rstrip('%').rstrip(' s')}")
             seeds = ", ".join(f"{r['success']:.1%}" for r in rows)
-            print(f"| {name} | {' | '.join(cells)} | {seeds} |")
+            print(f"| {LABEL[name]} | {' | '.join(cells)} | {seeds} |")
 
 
 def curves() -> None:
