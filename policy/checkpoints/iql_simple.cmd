@@ -1,4 +1,6 @@
-# trained (update 25000, validation success 0.82):
-.venv/bin/st2orl train --algo iql --dataset data/simple.h5 --out runs/iql_simple_b100 --updates 30000 --eval-every 5000 --frames 1
+# its dataset (sha256 fa133789e958...):
+st2orl collect --scenario simple --transitions 500000 --seed 0 --out data/simple.h5
+# trained (update 17500, validation success 0.820, 1 torch thread):
+st2orl train --algo iql --dataset data/simple.h5 --out runs/seeds/iql_simple_s2 --seed 2 --updates 20000 --threads 1
 # evaluated on test cases 0-499:
 st2orl evaluate --policy iql --scenario simple --episodes 500 --json policy/checkpoints/iql_simple.eval.json
