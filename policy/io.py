@@ -32,25 +32,19 @@ def check_output(path, suffixes: tuple[str, ...]) -> Path:
 
 def atomic_write(path, write) -> Path:
     """Call write(tmp_path) on a temp file beside `path`, then rename it over `path`."""
-    path = Path(path)
+    path, tmp = Path(path), None
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as e:  # the folder vanished or became read-only during the run
-        if e.errno in USER_ERRNOS:
-            raise UserError(f"{path}: could not be written ({e.strerror}); the previous file is untouched") from e
-        raise
-    os.close(fd)
-    try:
-        write(Path(tmp))
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")  # the folder may
+        os.close(fd)                                                                          # have vanished
+        tmp = Path(name)
+        write(tmp)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
-    except OSError as e:
-        Path(tmp).unlink(missing_ok=True)
-        if e.errno in USER_ERRNOS:  # the disk, not the program: the user's to fix; the old file stays
+    except BaseException as e:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
+        if isinstance(e, OSError) and e.errno in USER_ERRNOS:  # the disk, not the program: the old file stays
             raise UserError(f"{path}: could not be written ({e.strerror}); the previous file is untouched") from e
-        raise
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
         raise
     return path
 
@@ -97,7 +91,7 @@ def _started_at(pid: int) -> float | None:
         return None
 
 
-def _holder(lock: Path) -> int | None:
+def lock_holder(lock: Path) -> int | None:
     """The live process holding `lock`, or None if the lock is stale (its process is gone, or its pid
     now belongs to a process that started after the lock was written)."""
     try:
@@ -122,7 +116,7 @@ def output_lock(path, what: str = "run", lock=None):
         try:
             fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:
-            pid = _holder(lock)
+            pid = lock_holder(lock)
             if pid is not None:
                 who = f"another {what}" + (f" (pid {pid})" if pid > 0 else "")
                 raise UserError(f"{path}: {who} is writing it; wait for it to end or stop it (its lock is {lock}; "
@@ -157,7 +151,7 @@ def run_folder(out, resume: bool, force: bool):
         raise UserError(f"--out {out}: is a file; give a folder")
     if not out.parent.is_dir():
         raise UserError(f"--out {out}: folder {out.parent} does not exist; create it first (mkdir -p {out.parent})")
-    holder = _holder(out / "run.lock")
+    holder = lock_holder(out / "run.lock")
     if holder is not None:
         raise UserError(f"{out}: another training run{f' (pid {holder})' if holder > 0 else ''} is using it; wait "
                         f"for it to end or stop it (its lock is {out / 'run.lock'}; if no such run exists, delete "

@@ -22,6 +22,7 @@ from tqdm import tqdm
 from policy.checkpoint import file_digest, save_checkpoint
 from policy.crowd.config import SEED_CAPACITY, CrowdConfig
 from policy.crowd.state import to_goal_frame
+from policy.algos.iql import lerp_params
 from policy.data.dataset import OfflineDataset, load_dataset
 from policy.errors import UserError
 from policy.features import ObsSpec, dataset_robot_history, norm_stats, robot_part, select
@@ -128,8 +129,7 @@ class ActorEMA:
         self._src, self._dst = list(actor.parameters()), list(self.actor.parameters())
 
     def update(self) -> None:
-        with torch.no_grad():
-            torch._foreach_lerp_(self._dst, self._src, 1.0 - self.decay)
+        lerp_params(self._dst, self._src, 1.0 - self.decay)
 
 
 def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force: bool = False,

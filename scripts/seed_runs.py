@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import shlex
 import subprocess
 import sys
@@ -24,6 +23,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from policy.io import lock_holder  # noqa: E402
 RUNS = ROOT / "runs" / "seeds"
 SEEDS = (0, 1, 2)
 SCENARIOS = ("simple", "complex")
@@ -37,7 +38,8 @@ GRID = {
     "iql_b3": (["--algo", "iql", "--beta", "3"], {"simple": 20_000, "complex": 20_000}),
 }
 ORDER = ("st2orl", "bc", "iql", "iql_b3")
-LABEL = {"st2orl": "ST2-ORL", "bc": "BC", "iql": "IQL (β = 100, the paper's)", "iql_b3": "IQL (β = 3, tuned)"}  # the long runs first, so that the two slots end together
+LABEL = {"st2orl": "ST2-ORL", "bc": "BC", "iql": "IQL (β = 100, the paper's)",
+         "iql_b3": "IQL (β = 3, tuned)"}  # the long runs first, so that the two slots end together
 # Student's t, 97.5% quantile, for n - 1 degrees of freedom
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776}
 
@@ -71,12 +73,7 @@ def finished(name: str, scenario: str, seed: int) -> bool:
 
 def busy(name: str, scenario: str, seed: int) -> bool:
     """A training of this run is alive (started by another driver that was stopped, say)."""
-    try:
-        pid = int((run_dir(name, scenario, seed) / "run.lock").read_text())
-        os.kill(pid, 0)
-    except (OSError, ValueError):
-        return False
-    return True
+    return lock_holder(run_dir(name, scenario, seed) / "run.lock") is not None
 
 
 def py(cmd: list[str]) -> list[str]:

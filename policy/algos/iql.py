@@ -51,6 +51,12 @@ def adam(params, lr: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr, foreach=True)
 
 
+def lerp_params(dst: list[torch.Tensor], src: list[torch.Tensor], rate: float) -> None:
+    """dst <- dst + rate (src - dst), in place and untracked: a Polyak target or a moving average."""
+    with torch.no_grad():
+        torch._foreach_lerp_(dst, src, rate)
+
+
 def expectile_loss(diff: torch.Tensor, tau: float) -> torch.Tensor:
     """mean |tau - 1(diff < 0)| diff^2: an asymmetric square that, for tau > 0.5, fits an upper expectile."""
     weight = torch.where(diff > 0, tau, 1.0 - tau)
@@ -95,8 +101,7 @@ class IQL:
                                                                             / cfg.actor_lr_decay))
         self.opt.step()
         self.steps += 1
-        with torch.no_grad():
-            torch._foreach_lerp_(self._target_params, self._q_params, cfg.polyak)
+        lerp_params(self._target_params, self._q_params, cfg.polyak)
         return {"v_loss": v_loss.item(), "q_loss": q_loss.item(), "actor_loss": actor_loss.item(),
                 "adv_mean": adv.mean().item(), "weight_clipped": (weight >= cfg.exp_clip).float().mean().item()}
 
