@@ -97,6 +97,9 @@ def policy_scenario(spec: str) -> str | None:
     `--scenario` can default to it."""
     if spec == "orca" or spec in LEARNED or not Path(spec).is_file():
         return None  # make_policy names the problem
+    if Path(spec).suffix == ".onnx":
+        from policy.onnx_policy import onnx_scenario  # onnxruntime: an optional extra
+        return onnx_scenario(Path(spec))
     from policy.checkpoint import read_checkpoint
     return read_checkpoint(spec)["env_config"]["scenario"]
 
@@ -108,17 +111,24 @@ def make_policy(spec: str, cfg: CrowdConfig, safety_space: float = 0.2, device: 
     predicts the humans."""
     if spec == "orca":
         return OrcaPolicy(cfg, safety_space)
+    if Path(spec).suffix == ".onnx":
+        from policy.onnx_policy import load_onnx_policy  # onnxruntime: an optional extra
+        return load_onnx_policy(Path(spec), cfg, lookahead)
     from policy.checkpoint import load_policy
+    return load_policy(checkpoint_path(spec, cfg.scenario), cfg, device, lookahead)
+
+
+def checkpoint_path(spec: str, scenario: str) -> Path:
+    """The checkpoint file of a shipped name (for `scenario`) or of a path."""
     if spec in LEARNED:
-        path = SHIPPED_DIR / f"{spec}_{cfg.scenario}.pt"
+        path = SHIPPED_DIR / f"{spec}_{scenario}.pt"
         if not path.is_file():
-            raise UserError(f"--policy {spec}: no shipped checkpoint for scenario {cfg.scenario} ({path}); "
+            raise UserError(f"--policy {spec}: no shipped checkpoint for scenario {scenario} ({path}); "
                             f"train one with `st2orl train --algo {spec}` and pass its path")
-    elif Path(spec).suffix == ".pt" or Path(spec).exists():
-        path = Path(spec)
-        if not path.is_file():
+        return path
+    if Path(spec).suffix == ".pt" or Path(spec).exists():
+        if not Path(spec).exists():
             raise UserError(f"--policy {spec}: no such checkpoint file")
-    else:
-        raise UserError(f"--policy: unknown {spec!r}; give orca, one of {', '.join(LEARNED)}, "
-                        "or a checkpoint path (.pt)")
-    return load_policy(path, cfg, device, lookahead)
+        return Path(spec)  # read_checkpoint names a folder or a foreign file
+    raise UserError(f"--policy: unknown {spec!r}; give orca, one of {', '.join(LEARNED)}, "
+                    "a checkpoint path (.pt) or an exported policy (.onnx)")

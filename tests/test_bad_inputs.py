@@ -20,8 +20,9 @@ BASE = {
     "export-minari": ["{ds}", "--root", "{tmp}/minari"],
     "deploy": ["--episodes", "1"],
     "sim2sim": ["--episodes", "1"],
+    "export": ["--policy", "iql", "--out", "{tmp}/p.onnx", "--unicycle"],
 }
-OUTPUTS = {"out": {"render": ".png", "collect": ".h5", "train": ""}, "json": ".json", "video": ".mp4"}
+OUTPUTS = {"out": {"render": ".png", "collect": ".h5", "train": "", "export": ".onnx"}, "json": ".json", "video": ".mp4"}
 INPUT_FILES = {"file", "dataset", "urdf", "policy"}
 NOT_GENERATED = {"root", "help"}  # --root is a folder Minari creates; help exits 0
 

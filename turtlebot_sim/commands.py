@@ -12,7 +12,7 @@ import sys
 import time
 
 from policy.cli_args import add_threads_arg, add_world_args, check_count, count, make_run_policy, scenario_config
-from policy.crowd.config import SEED_CAPACITY
+from policy.crowd.config import SCENARIOS, SEED_CAPACITY
 from policy.errors import UserError
 from policy.threads import usable_cores
 from turtlebot_sim.options import (CAMERA_NAMES, DEFAULT_OFFSET, DEFAULT_PHYSICS_HZ,
@@ -210,6 +210,30 @@ def cmd_sim2sim(args):
         print(f"metrics -> {args.json}{note}")
 
 
+def cmd_export(args):
+    from policy.agents import checkpoint_path
+    from policy.checkpoint import read_checkpoint
+    from policy.io import check_output, replacing
+
+    if args.policy == "orca" or args.policy.endswith(".onnx"):
+        raise UserError(f"--policy {args.policy}: not a learned policy's checkpoint; give a shipped learned "
+                        "policy or a .pt file")
+    check_output(args.out, (".onnx",))
+    if (args.speed_scale is not None or args.offset != DEFAULT_OFFSET) and not args.unicycle:
+        raise UserError("--speed-scale, --offset: shape the unicycle output; add --unicycle")
+    try:
+        from turtlebot_sim.export import export_onnx  # onnx: an optional extra
+    except ImportError:
+        raise UserError("export needs onnx and onnxscript; pip install 'st2orl[onnx]'") from None
+    path = checkpoint_path(args.policy, args.scenario or "simple")
+    note = replacing(args.out)
+    speed = (1.0 if args.speed_scale is None else args.speed_scale) if args.unicycle else None
+    info = export_onnx(read_checkpoint(path), args.out, speed, args.offset)
+    shapes = ", ".join(f"{name} {tuple(info['shapes'][name])}" for name in info["inputs"])
+    print(f"{info['algo']} ({info['env_config']['scenario']}, {path}) -> {args.out}{note}: inputs {shapes}; "
+          f"outputs {', '.join(info['outputs'])} (docs/robot_interface.md)")
+
+
 def add_commands(sub):
     """Register the harness's subcommands on the `st2orl` subparsers."""
     p = sub.add_parser("deploy", help="run a policy on the PyBullet TurtleBot3 Waffle (headless)")
@@ -225,6 +249,22 @@ def add_commands(sub):
     p.add_argument("--no-overlay", action="store_true", help="no time/event/distance text on the video")
     p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
     p.set_defaults(func=cmd_deploy)
+
+    p = sub.add_parser("export", help="a learned policy as one ONNX graph for a robot: world-frame states in, "
+                       "velocity out (docs/robot_interface.md; needs pip install 'st2orl[onnx]')")
+    p.add_argument("--policy", required=True, help="a shipped learned policy or a checkpoint path (.pt)")
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
+                   help="the shipped policy's scenario (default simple; a path carries its own)")
+    p.add_argument("--format", choices=("onnx",), default="onnx")
+    p.add_argument("--out", required=True, help="FILE.onnx")
+    p.add_argument("--unicycle", action="store_true",
+                   help="also output the differential-drive (v, omega) through the harness's adapter law and "
+                        "the Waffle's limits")
+    p.add_argument("--speed-scale", type=float, default=None,
+                   help="with --unicycle: real m/s per model m/s (default 1; the harness's dynamic similarity "
+                        "is k = 0.1948)")
+    p.add_argument("--offset", type=float, default=DEFAULT_OFFSET, help="with --unicycle: the adapter's offset (m)")
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("sim2sim", help="the same test cases in 2D, PyBullet + truth and PyBullet + tracker "
                        "(--ladder: six rungs that each add one thing)")

@@ -28,6 +28,9 @@ def masked_gru(gru: nn.GRU, x: torch.Tensor, h: torch.Tensor, masks: torch.Tenso
     episode at step t, and its hidden state is zeroed there. The sequence is cut only where some
     row resets, so runs without a reset go through the fused GRU at once."""
     T = x.shape[0]
+    if T == 1:  # one acting step: the same call as the loop's, without data-dependent cuts (exportable)
+        o, h = gru(x, (h * masks[0][:, None])[None])
+        return o, h[0]
     cuts = [0, *((masks[1:] == 0).any(1).nonzero().flatten() + 1).tolist(), T]
     out, h = [], h[None]
     for a, b in zip(cuts[:-1], cuts[1:]):

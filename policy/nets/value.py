@@ -24,7 +24,8 @@ class CADRLValue(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         nearest = x[..., DIST].argmin(1)
-        return self.mlp(x[torch.arange(len(x), device=x.device), nearest]).squeeze(-1)
+        row = x.gather(1, nearest[:, None, None].expand(-1, 1, x.shape[-1]))[:, 0]  # exportable for any batch
+        return self.mlp(row).squeeze(-1)
 
 
 class LSTMValue(nn.Module):

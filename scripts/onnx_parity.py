@@ -1,0 +1,87 @@
+"""Parity of every shipped learned policy with its ONNX export on the test cases.
+
+    python scripts/onnx_parity.py [--episodes 500] [--json docs/results/onnx_parity.json]
+
+For each policy and scenario: export it (`turtlebot_sim.export`), then
+- the checkpoint plays the cases while the export shadows it on the same states: the largest
+  |action difference| over every step;
+- the export plays the cases alone: its per-case events and times against the checkpoint's.
+Value methods use the deployable constant-velocity lookahead in both. One torch thread.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from policy.agents import LEARNED, Policy, make_policy
+from policy.checkpoint import read_checkpoint
+from policy.crowd.config import SCENARIOS, CrowdConfig
+from policy.io import write_json
+from policy.rollout import evaluate
+from turtlebot_sim.export import export_onnx
+
+
+class Shadow(Policy):
+    """Acts as `main`; asks `shadow` the same question and keeps the largest difference."""
+
+    def __init__(self, main: Policy, shadow: Policy):
+        self.main, self.shadow, self.worst = main, shadow, 0.0
+        self.name, self.uses_obs, self.lockstep = main.name, main.uses_obs, main.lockstep
+        self.train_transitions = main.train_transitions
+
+    def reset(self, n):
+        self.main.reset(n), self.shadow.reset(n)
+
+    def attach(self, worlds):
+        self.main.attach(worlds), self.shadow.attach(worlds)
+
+    def keep(self, mask):
+        self.main.keep(mask), self.shadow.keep(mask)
+
+    def act(self, state, obs):
+        a = self.main.act(state, obs)
+        self.worst = max(self.worst, float(np.abs(self.shadow.act(state, None) - a).max()))
+        return a
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--policies", nargs="+", default=list(LEARNED))
+    ap.add_argument("--json", default="docs/results/onnx_parity.json")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.policies:
+            for scenario in sorted(SCENARIOS):
+                cfg = CrowdConfig(scenario=scenario)
+                path = Path(tmp) / f"{name}_{scenario}.onnx"
+                export_onnx(read_checkpoint(f"policy/checkpoints/{name}_{scenario}.pt"), path)
+                shadow = Shadow(make_policy(name, cfg), make_policy(str(path), cfg))
+                t0 = time.perf_counter()
+                ref = evaluate(shadow, cfg, args.episodes, progress=False)
+                t1 = time.perf_counter()
+                got = evaluate(make_policy(str(path), cfg), cfg, args.episodes, progress=False)
+                t2 = time.perf_counter()
+                same = sum((a["event"], a["time_s"]) == (b["event"], b["time_s"])
+                           for a, b in zip(ref["cases"], got["cases"]))
+                rows.append({"policy": name, "scenario": scenario, "cases": args.episodes, "identical_cases": same,
+                             "max_action_diff": shadow.worst, "success_torch": ref["success_rate"],
+                             "success_onnx": got["success_rate"], "onnx_eval_s": t2 - t1, "shadowed_eval_s": t1 - t0})
+                r = rows[-1]
+                print(f"{name:8s} {scenario:8s} identical {same}/{args.episodes}  max |da| {r['max_action_diff']:.1e}  "
+                      f"success {r['success_torch']:.3f} / {r['success_onnx']:.3f}", flush=True)
+    write_json(args.json, {"command": "python scripts/onnx_parity.py " + f"--episodes {args.episodes}",
+                           "rows": rows})
+    print(f"-> {args.json}")
+
+
+if __name__ == "__main__":
+    main()

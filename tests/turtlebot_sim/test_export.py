@@ -1,0 +1,126 @@
+"""ONNX export: the graph's geometry equals the numpy path, and an exported policy acts as its checkpoint."""
+import math
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("onnxruntime", reason="the onnx extra is not installed (pip install 'st2orl[onnx]')")
+pytest.importorskip("onnxscript", reason="the onnx extra is not installed (pip install 'st2orl[onnx]')")
+
+from policy.agents import make_policy  # noqa: E402
+from policy.checkpoint import read_checkpoint  # noqa: E402
+from policy.cli import main  # noqa: E402
+from policy.crowd.config import CrowdConfig  # noqa: E402
+from policy.crowd.state import CrowdState, FrameStack, joint_state  # noqa: E402
+from policy.errors import UserError  # noqa: E402
+from policy.features import ego_frames  # noqa: E402
+from policy.rollout import evaluate  # noqa: E402
+from turtlebot_sim import adapter  # noqa: E402
+from turtlebot_sim.export import ego_rows, export_onnx, joint_rows, unicycle  # noqa: E402
+from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED  # noqa: E402
+
+
+def random_states(rng, n=7, frames=3, h=6):
+    robot = np.zeros((n, frames, 9))
+    robot[..., 0:2] = rng.uniform(-4, 4, (n, frames, 2))
+    robot[..., 2:4] = rng.uniform(-1, 1, (n, frames, 2))
+    robot[..., 4], robot[..., 7] = 0.3, 1.0
+    robot[..., 5:7] = rng.uniform(-4, 4, (n, 1, 2))
+    robot[..., 8] = rng.uniform(-math.pi, math.pi, (n, frames))
+    humans = np.concatenate([rng.uniform(-5, 5, (n, frames, h, 2)), rng.uniform(-1, 1, (n, frames, h, 2)),
+                             np.full((n, frames, h, 1), 0.3)], -1)
+    return robot, humans
+
+
+def test_the_graph_geometry_is_the_numpy_features():
+    robot, humans = random_states(np.random.default_rng(0))
+    joint = joint_state(CrowdState(robot, humans))
+    got = joint_rows(torch.from_numpy(robot), torch.from_numpy(humans)).numpy()
+    np.testing.assert_allclose(got, joint, atol=1e-12)
+    obs, hist = joint.astype(np.float32), robot.astype(np.float32)
+    np.testing.assert_allclose(ego_rows(torch.from_numpy(obs), torch.from_numpy(hist)).numpy(),
+                               ego_frames(obs, hist), atol=1e-6)
+
+
+def test_at_the_goal_the_direction_is_the_numpy_one():
+    robot, humans = random_states(np.random.default_rng(1), n=2)
+    robot[..., 5:7] = robot[..., 0:2]  # the goal under the robot: arctan2(0, 0) = 0
+    got = joint_rows(torch.from_numpy(robot), torch.from_numpy(humans)).numpy()
+    np.testing.assert_allclose(got, joint_state(CrowdState(robot, humans)), atol=1e-12)
+
+
+def test_the_unicycle_output_is_the_adapter_law_within_the_waffle_limits():
+    rng = np.random.default_rng(2)
+    action, yaw = rng.uniform(-1.5, 1.5, (50, 2)), rng.uniform(-math.pi, math.pi, 50)
+    got = unicycle(torch.from_numpy(action), torch.from_numpy(yaw), 1.0, 0.2, 0.05).numpy()
+    for (vx, vy), th, (v, w) in zip(action, yaw, got):
+        keep = min(1.0, 1.0 / math.hypot(vx, vy))
+        want = adapter.limit_unicycle(*adapter.holonomic_to_unicycle(vx * keep * 0.2, vy * keep * 0.2, th, 0.05))
+        assert (v, w) == pytest.approx(want, abs=1e-9)
+        assert abs(v) <= MAX_LINEAR + 1e-9 and abs(w) <= MAX_ANGULAR + 1e-9
+        assert max(map(abs, adapter.unicycle_to_wheels(v, w))) <= MAX_WHEEL_SPEED + 1e-9
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("onnx")
+    out = {}
+    for name in ("st2orl", "iql", "dsrnn", "sarl"):
+        out[name] = folder / f"{name}.onnx"
+        export_onnx(read_checkpoint(f"policy/checkpoints/{name}_simple.pt"), out[name])
+    return out
+
+
+@pytest.mark.parametrize("name", ["st2orl", "iql", "dsrnn", "sarl"])
+def test_an_exported_policy_plays_the_same_cases_as_its_checkpoint(exported, name):
+    cfg = CrowdConfig(scenario="simple")
+    torch_run = evaluate(make_policy(name, cfg), cfg, 12, progress=False)
+    onnx_run = evaluate(make_policy(str(exported[name]), cfg), cfg, 12, progress=False)
+    assert [(c["event"], c["time_s"]) for c in onnx_run["cases"]] == \
+        [(c["event"], c["time_s"]) for c in torch_run["cases"]]
+
+
+@pytest.mark.parametrize("name", ["st2orl", "dsrnn"])
+def test_exported_actions_are_the_checkpoints_within_1e_5(exported, name):
+    cfg = CrowdConfig(scenario="simple")
+    a, b = make_policy(name, cfg), make_policy(str(exported[name]), cfg)
+    robot, humans = random_states(np.random.default_rng(3), n=5, frames=4)
+    a.reset(5), b.reset(5)
+    stack = FrameStack()
+    for t in range(4):  # the history fills up and rolls over, and the recurrent state carries
+        state = CrowdState(robot[:, t], humans[:, t])
+        obs = (stack.reset if t == 0 else stack.push)(joint_state(state))
+        np.testing.assert_allclose(b.act(state, None), a.act(state, obs), atol=1e-5)
+
+
+def test_the_export_refuses_what_it_cannot_make(tmp_path, capsys):
+    assert main(["export", "--policy", "sarl", "--out", str(tmp_path / "s.onnx"), "--unicycle"]) == 2
+    assert "value network returns values" in capsys.readouterr().err
+    assert main(["export", "--policy", "st2orl", "--out", str(tmp_path / "s.txt")]) == 2
+    assert "must end in .onnx" in capsys.readouterr().err
+    assert main(["export", "--policy", "orca", "--out", str(tmp_path / "s.onnx")]) == 2
+    assert "not a learned policy" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_an_onnx_policy_is_checked_against_the_world(exported, tmp_path):
+    with pytest.raises(UserError, match="exported for scenario 'simple'.*matching --scenario"):
+        make_policy(str(exported["st2orl"]), CrowdConfig(scenario="complex"))
+    with pytest.raises(UserError, match="no such ONNX file"):
+        make_policy(str(tmp_path / "missing.onnx"), CrowdConfig())
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"not a model")
+    with pytest.raises(UserError, match="not a readable ONNX model"):
+        make_policy(str(junk), CrowdConfig())
+
+
+def test_evaluate_runs_an_exported_file_and_takes_its_scenario(tmp_path, capsys):
+    out = tmp_path / "iql_complex.onnx"
+    assert main(["export", "--policy", "iql", "--scenario", "complex", "--out", str(out), "--unicycle",
+                 "--speed-scale", "0.1948"]) == 0
+    assert "outputs action, unicycle" in capsys.readouterr().out
+    assert main(["evaluate", "--policy", str(out), "--episodes", "3", "--json", str(tmp_path / "m.json")]) == 0
+    import json
+    m = json.loads((tmp_path / "m.json").read_text())
+    assert m["scenario"] == "complex" and m["policy"] == "iql" and len(m["cases"]) == 3
