@@ -38,6 +38,10 @@ def _axes(cfg: CrowdConfig, title: str, size=7.0):
     return fig, ax
 
 
+# SARL's attention weight beside each human: on a white box, so it reads over any path or disc
+ATTENTION_LABEL = dict(ha="center", va="center", bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
+
+
 def draw_trajectories(ax, ep: Episode, cfg: CrowdConfig, title: str = "", attention: np.ndarray | None = None):
     """Robot in black, each human its own colour, discs with time labels every 4 s; `attention`
     (T + 1, H), SARL's weights, labels each human's disc."""
@@ -52,7 +56,8 @@ def draw_trajectories(ax, ep: Episode, cfg: CrowdConfig, title: str = "", attent
         for k in marks:
             ax.add_patch(plt.Circle(humans[k, h], cfg.radius, fill=False, color=c, lw=1.0))
             if attention is not None:
-                ax.text(*humans[k, h], f"{attention[k, h]:.2f}", fontsize=6, ha="center", va="center", color=c)
+                ax.text(humans[k, h, 0], humans[k, h, 1] + 1.6 * cfg.radius, f"{attention[k, h]:.2f}", color=c,
+                        **ATTENTION_LABEL, fontsize=9)
     ax.plot(robot[:, 0], robot[:, 1], color=ROBOT_COLOR, lw=2.0, label="robot")
     for k in marks:
         ax.add_patch(plt.Circle(robot[k], cfg.radius, fill=True, color=ROBOT_COLOR, alpha=0.6))
@@ -83,7 +88,8 @@ def animation_frames(ep: Episode, cfg: CrowdConfig, title: str = "", size=6.4, a
     ax.plot(0, cfg.circle_radius, marker="*", color="red", markersize=14)
     discs = [ax.add_patch(plt.Circle(p, cfg.radius, color=c, alpha=0.8))
              for p, c in zip(humans[0], _human_colors(humans.shape[1]))]
-    weights = [] if attention is None else [ax.text(*p, "", fontsize=8, ha="center", va="center") for p in humans[0]]
+    weights = [] if attention is None else [ax.text(*p, "", **ATTENTION_LABEL, fontsize=12, fontweight="bold")
+                                            for p in humans[0]]
     robot_disc = ax.add_patch(plt.Circle(robot[0], cfg.radius, color=ROBOT_COLOR))
     (trail,) = ax.plot([], [], color=ROBOT_COLOR, lw=1.5)
     clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=10)
@@ -92,7 +98,7 @@ def animation_frames(ep: Episode, cfg: CrowdConfig, title: str = "", size=6.4, a
             for disc, p in zip(discs, humans[k]):
                 disc.center = p
             for h, label in enumerate(weights):
-                label.set_position(humans[k, h])
+                label.set_position((humans[k, h, 0], humans[k, h, 1] + 1.8 * cfg.radius))  # above the disc
                 label.set_text(f"{attention[k, h]:.2f}")
             robot_disc.center = robot[k]
             trail.set_data(robot[: k + 1, 0], robot[: k + 1, 1])

@@ -28,10 +28,13 @@ class CameraConfig:
     fov: float = math.radians(60.0)  # vertical field of view
     near: float = 0.05
     far: float = 30.0
-    # Topdown: 12 m above the arena centre, a 60 deg vertical fov sees 13.9 m x 18.5 m,
-    # which holds the 12 m x 12 m crowd square with a margin.
+    # Topdown: nearly orthographic, so a pedestrian is a disc anywhere in the frame (PyBullet's
+    # TinyRenderer draws nothing with an orthographic matrix): 80 m above the arena centre with the
+    # fov that sees +-topdown_half_extent m vertically (13 m x 17.3 m at 4:3, the 10 m crowd square
+    # and both goals with a margin); near/far hug the scene's 0-2 m.
     topdown_centre: tuple[float, float] = (0.0, 0.0)
-    topdown_height: float = 12.0
+    topdown_height: float = 80.0
+    topdown_half_extent: float = 6.5
     # Chase: eye this far behind and above the robot, looking at a point ahead of it.
     chase_distance: float = 1.5
     chase_height: float = 1.0
@@ -56,10 +59,10 @@ class CameraConfig:
             )
         if len(self.topdown_centre) != 2:
             raise UserError(f"CameraConfig.topdown_centre must be (x, y), got {self.topdown_centre!r}")
-        if not self.near < self.topdown_height < self.far:
-            raise UserError(
-                f"CameraConfig.topdown_height must lie between near and far, got {self.topdown_height!r}"
-            )
+        if not 5.0 <= self.topdown_height <= 1000.0:
+            raise UserError(f"CameraConfig.topdown_height must be in 5..1000 m, got {self.topdown_height!r}")
+        if not 0.5 <= self.topdown_half_extent <= 100.0:
+            raise UserError(f"CameraConfig.topdown_half_extent must be in 0.5..100 m, got {self.topdown_half_extent!r}")
         if self.chase_distance <= 0.0:
             raise UserError(f"CameraConfig.chase_distance must be > 0, got {self.chase_distance!r}")
         if self.chase_height <= 0.0:
@@ -75,11 +78,12 @@ class Camera:
         self.client_id = client_id
         self.config = c = config
         # Matrices are plain math; computing them once keeps render() to one PyBullet call.
+        top = c.name == "topdown"
         self._proj = p.computeProjectionMatrixFOV(
-            fov=math.degrees(c.fov),  # PyBullet takes degrees
+            fov=math.degrees(2 * math.atan(c.topdown_half_extent / c.topdown_height) if top else c.fov),
             aspect=c.width / c.height,
-            nearVal=c.near,
-            farVal=c.far,
+            nearVal=c.topdown_height - 5.0 if top else c.near,
+            farVal=c.topdown_height + 5.0 if top else c.far,
             physicsClientId=client_id,
         )
         self._topdown_view = None
@@ -130,32 +134,46 @@ class Camera:
         return np.ascontiguousarray(rgba[:, :, :3])  # contiguous so cv2 can draw on it
 
 
-def overlay(frame: np.ndarray, lines: list[str], banner: str | None = None) -> np.ndarray:
-    """A copy of ``frame`` with ``lines`` top-left on a dark panel (inside the frame at any size) and,
-    if given, ``banner`` large in the centre (the episode's outcome on its last frame)."""
+def overlay(frame: np.ndarray, lines: list[str], highlight: tuple[int, tuple] | None = None,
+            legend: list[tuple[str, tuple, str]] = ()) -> np.ndarray:
+    """A copy of ``frame`` with ``lines`` top-left on a dark panel, line ``highlight[0]`` in colour
+    ``highlight[1]`` (the episode's outcome), and a ``legend`` panel bottom-left: (label, RGB, mark) rows,
+    mark one of "ring", "cross", "line". Sizes follow the frame's height, so it reads at any size."""
     out = np.array(frame, dtype=np.uint8, copy=True, order="C")
     height, width = out.shape[:2]
     font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.5 * height / 480.0 * 1.4  # 0.7 at 480 px
     thickness = max(1, round(height / 300.0))
     margin = max(4, round(height / 60.0))
-    sizes = [cv2.getTextSize(t, font, scale, thickness)[0] for t in lines]
-    line_h = max((h for _, h in sizes), default=0) + margin
+
+    def panel(rows: list[str], top: int, indent: int = 0, scale: float = scale) -> tuple[int, int, int]:
+        sizes = [cv2.getTextSize(t, font, scale, thickness)[0] for t in rows]
+        line_h = max((h for _, h in sizes), default=0) + margin
+        x1 = min(width, 2 * margin + indent + max((w for w, _ in sizes), default=0))
+        y0, y1 = max(0, top), min(height, top + margin + line_h * len(rows))
+        out[y0:y1, :x1] = (out[y0:y1, :x1] * 0.45).astype(np.uint8)  # darken: white text reads on any floor
+        return line_h, y0, x1
+
     if lines:
-        x1 = min(width, 2 * margin + max(w for w, _ in sizes))
-        y1 = min(height, margin + line_h * len(lines))
-        out[:y1, :x1] = (out[:y1, :x1] * 0.45).astype(np.uint8)  # darken: white text reads on any floor
-    for i, text in enumerate(lines):
-        cv2.putText(out, text, (margin, line_h * (i + 1)), font, scale, (255, 255, 255), thickness, cv2.LINE_AA)
-    if banner:
-        big = scale * 2
-        (w, h), _ = cv2.getTextSize(banner, font, big, thickness * 2)
-        while w > width - 2 * margin and big > scale:  # keep it inside the frame
-            big *= 0.9
-            (w, h), _ = cv2.getTextSize(banner, font, big, thickness * 2)
-        org = ((width - w) // 2, (height + h) // 2)
-        cv2.rectangle(out, (org[0] - margin, org[1] - h - margin), (org[0] + w + margin, org[1] + margin),
-                      (0, 0, 0), cv2.FILLED)
-        cv2.putText(out, banner, org, font, big, (255, 255, 255), thickness * 2, cv2.LINE_AA)
+        line_h, _, _ = panel(lines, 0)
+        for i, text in enumerate(lines):
+            colour = highlight[1] if highlight and highlight[0] == i else (255, 255, 255)
+            cv2.putText(out, text, (margin, line_h * (i + 1)), font, scale, colour, thickness, cv2.LINE_AA)
+    if legend:
+        labels, small = [label for label, _, _ in legend], 0.7 * scale  # smaller: it must not hide the start
+        key = 2 * margin  # the width of a row's sample mark
+        probe = cv2.getTextSize("Ag", font, small, thickness)[0][1] + margin
+        line_h, y0, _ = panel(labels, height - margin - probe * len(labels), key + margin, small)
+        for i, (label, colour, mark) in enumerate(legend):
+            y = y0 + line_h * (i + 1)
+            cx, cy, r = margin + key // 2, y - line_h // 3, key // 2
+            if mark == "ring":
+                cv2.circle(out, (cx, cy), r, colour, thickness + 1, cv2.LINE_AA)
+            elif mark == "cross":
+                cv2.line(out, (cx - r, cy), (cx + r, cy), colour, thickness + 1, cv2.LINE_AA)
+                cv2.line(out, (cx, cy - r), (cx, cy + r), colour, thickness + 1, cv2.LINE_AA)
+            else:
+                cv2.line(out, (cx - r, cy), (cx + r, cy), colour, thickness + 1, cv2.LINE_AA)
+            cv2.putText(out, label, (2 * margin + key, y), font, small, (255, 255, 255), thickness, cv2.LINE_AA)
     return out
 
 

@@ -92,7 +92,7 @@ def _check_control_args(args) -> None:
 
 
 def _deploy_config(args, perception: str, camera: str = "topdown", width: int = 640, height: int = 480,
-                   frames_per_step: int = 1, overlay: bool = True):
+                   frames_per_step: int = 3, overlay: bool = True):
     from turtlebot_sim.adapter import AdapterConfig
     from turtlebot_sim.camera import CameraConfig
     from turtlebot_sim.tracker import DetectorConfig
@@ -244,7 +244,7 @@ def add_commands(sub):
     p.add_argument("--camera", choices=CAMERA_NAMES, default="topdown", help="video viewpoint")
     p.add_argument("--width", type=int, default=640, help="video width, pixels")
     p.add_argument("--height", type=int, default=480, help="video height, pixels")
-    p.add_argument("--frames-per-step", type=int, default=1,
+    p.add_argument("--frames-per-step", type=int, default=3,
                    help="video frames per model step (the video plays in model time: fps = this / dt)")
     p.add_argument("--no-overlay", action="store_true", help="no time/event/distance text on the video")
     p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")

@@ -17,7 +17,7 @@ import numpy as np
 
 from policy.agents import Policy
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.reward import RUNNING, discounted_return
+from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT, discounted_return
 from policy.metrics import Episode, summarize
 from policy.rollout import run_episodes
 from policy.video import VideoRecorder
@@ -43,45 +43,58 @@ class DeployStats:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
-_MARK = (40, 200, 60)  # RGB: the robot's model disc and its goal, drawn over the render
-
-
-_TRAIL = (30, 30, 30)  # RGB: the robot's path so far
+_MARK = (40, 200, 60)      # RGB: the robot's model disc, heading and goal, drawn over the render
+_TRAIL = (30, 30, 30)      # the robot's path so far
+_PED_TRAIL = (150, 60, 0)  # the pedestrians' last TRAIL_S seconds (their bodies are bodies.PEDESTRIAN_RGBA)
+_OUTCOME = {SUCCESS: (90, 230, 90), COLLISION: (255, 80, 80), TIMEOUT: (255, 200, 60)}
+TRAIL_S = 2.0              # model seconds of pedestrian trail
+HOLD_S = 1.0               # the last frame is held this long, so the outcome can be read
+LEGEND = [("robot (0.3 m disc, heading)", _MARK, "ring"), ("goal", _MARK, "cross"), ("robot path", _TRAIL, "line"),
+          (f"pedestrians, last {TRAIL_S:g} s", _PED_TRAIL, "line")]
 
 
 def _annotate(frame: np.ndarray, world: BulletWorld, t_model: float, event: str, d_min: float | None,
-              pose, trail: list) -> np.ndarray:
-    """Text (time, event, min distance so far), the outcome large on the last frame, and marks: the
-    robot's path so far, its 0.3 m model disc with a heading tick (the Waffle is only a few pixels
-    wide in the top-down view) and a cross on its goal."""
+              pose, trail: list, ped_trails: np.ndarray) -> np.ndarray:
+    """Marks scaled to the frame (the robot's model disc with a heading arrow, a cross on its goal, the
+    robot's path and short pedestrian trails), the time, event and min distance top-left (the outcome
+    in colour there, not over the crowd) and a legend bottom-left."""
+    done = event != RUNNING
     lines = [f"t {t_model:5.2f} s model, {t_model / world.cfg.dt * world.control_period:5.1f} s real",
-             f"{event}", "min dist -" if d_min is None else f"min dist {d_min:+.2f} m"]
-    banner = None if event == RUNNING else f"{event} at {t_model:.2f} s"
+             f"{event.upper()} at {t_model:.2f} s" if done else event,
+             "min dist -" if d_min is None else f"min dist {d_min:+.2f} m"]
     x, y, yaw = pose
     r = world.cfg.radius
     a = np.linspace(0.0, 2 * np.pi, 25)
     ring = np.column_stack([x + r * np.cos(a), y + r * np.sin(a), np.full_like(a, 0.01)])
     gx, gy = world.robot_goal
-    marks = np.vstack([ring, [[x, y, 0.01], [x + r * np.cos(yaw), y + r * np.sin(yaw), 0.01],
-                              [gx - 0.2, gy, 0.01], [gx + 0.2, gy, 0.01],
-                              [gx, gy - 0.2, 0.01], [gx, gy + 0.2, 0.01]],
-                       [(px, py, 0.01) for px, py in trail]])
+    g = 1.5 * r
+    fixed = [[x, y, 0.01], [x + 2 * r * np.cos(yaw), y + 2 * r * np.sin(yaw), 0.01],
+             [gx - g, gy, 0.01], [gx + g, gy, 0.01], [gx, gy - g, 0.01], [gx, gy + g, 0.01]]
+    peds = np.concatenate([ped_trails, np.full(ped_trails.shape[:2] + (1,), 0.01)], -1).reshape(-1, 3)
+    marks = np.vstack([ring, fixed, peds, [(px, py, 0.01) for px, py in trail]])
     uv = project(world.camera, marks, pose)
     out = np.array(frame, dtype=np.uint8, copy=True, order="C")
+    thick = max(2, frame.shape[0] // 160)
     if np.isfinite(uv).all():
         px = np.round(uv).astype(np.int32)
-        thick = max(1, frame.shape[0] // 240)
+        n_ped = len(peds)
+        steps = ped_trails.shape[0]
+        for h in range(ped_trails.shape[1]):  # rows are (step, human): one polyline per human
+            if steps > 1:
+                line = np.ascontiguousarray(px[31:31 + n_ped].reshape(steps, -1, 2)[:, h])
+                cv2.polylines(out, [line], False, _PED_TRAIL, thick, cv2.LINE_AA)
         if len(trail) > 1:
-            cv2.polylines(out, [px[31:]], False, _TRAIL, thick, cv2.LINE_AA)
+            cv2.polylines(out, [px[31 + n_ped:]], False, _TRAIL, thick, cv2.LINE_AA)
         cv2.polylines(out, [px[:25]], True, _MARK, thick, cv2.LINE_AA)
-        for i in (25, 27, 29):
-            cv2.line(out, tuple(px[i]), tuple(px[i + 1]), _MARK, thick, cv2.LINE_AA)
-    return overlay(out, lines, banner)
+        cv2.arrowedLine(out, tuple(px[25]), tuple(px[26]), _MARK, thick, cv2.LINE_AA, tipLength=0.35)
+        for i in (27, 29):
+            cv2.line(out, tuple(px[i]), tuple(px[i + 1]), _MARK, thick + 1, cv2.LINE_AA)
+    return overlay(out, lines, (1, _OUTCOME.get(event, (255, 255, 255))) if done else None, LEGEND)
 
 
 class VideoObserver:
-    """Adds the frames of each step to a recorder (one at reset, then frames_per_step per step).
-    One recorder films one world (deploy runs N = 1)."""
+    """Adds the frames of each step to a recorder (one at reset, then frames_per_step per step, and the
+    last held for HOLD_S). One recorder films one world (deploy runs N = 1)."""
 
     def __init__(self, recorder: VideoRecorder):
         self.recorder, self.seconds = recorder, 0.0
@@ -89,22 +102,28 @@ class VideoObserver:
     def on_reset(self, i: int, world: BulletWorld, ep: Episode) -> None:
         world.capture = True
         self.d_so_far, self.trail = math.inf, []
+        self.peds = [np.array(world.crowd.pos, float)]  # the crowd at each step's start
         frame, pose = world.render()
         self._add(world, frame, 0.0, RUNNING, None, pose)
 
     def on_step(self, i: int, world: BulletWorld, ep: Episode, res) -> None:
         self.d_so_far = min(self.d_so_far, res.d_min)
+        keep = 1 + round(TRAIL_S / world.cfg.dt)
+        self.peds = [*self.peds, np.array(world.crowd.pos, float)][-keep:]
         for j, (t_model, frame, pose) in enumerate(world.frames):
             event = res.event if j == len(world.frames) - 1 else RUNNING
-            self._add(world, frame, t_model, event, self.d_so_far, pose)
+            self._add(world, frame, t_model, event, self.d_so_far, pose,
+                      hold=round(HOLD_S * self.recorder.fps) if res.done and event != RUNNING else 0)
         if res.done:
             world.capture = False
 
-    def _add(self, world, frame, t_model, event, d_min, pose):
+    def _add(self, world, frame, t_model, event, d_min, pose, hold: int = 0):
         t0 = time.perf_counter()
         self.trail.append(pose[:2])
-        self.recorder.add(_annotate(frame, world, t_model, event, d_min, pose, self.trail)
-                          if world.deploy.overlay else frame)
+        out = (_annotate(frame, world, t_model, event, d_min, pose, self.trail, np.stack(self.peds))
+               if world.deploy.overlay else frame)
+        for _ in range(1 + hold):
+            self.recorder.add(out)
         self.seconds += time.perf_counter() - t0  # overlay and encoding belong to the video's cost
 
 

@@ -106,7 +106,7 @@ class DeployConfig:
     # of success on validation cases 0-99 (docs/deviations.md, Tracker): q = 1 stays.
     tracker: TrackerConfig = TrackerConfig(process_noise=1.0)
     camera: CameraConfig = CameraConfig()
-    frames_per_step: int = 1           # video frames per model step, when recording
+    frames_per_step: int = 3           # video frames per model step, when recording (12 fps at dt 0.25)
     overlay: bool = True               # time, event and min distance on video frames
     tracker_warmup: int | None = None  # tracker updates on the still crowd before t = 0; None: confirm - 1
     urdf_path: str | None = None       # None: bodies.WAFFLE_URDF

@@ -88,7 +88,7 @@ def test_unknown_camera_name():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("width", 0), ("height", -1), ("fov", 4.0), ("near", 0.0), ("topdown_height", 100.0), ("chase_distance", 0.0)],
+    [("width", 0), ("height", -1), ("fov", 4.0), ("near", 0.0), ("topdown_height", 2.0), ("topdown_half_extent", 0.0), ("chase_distance", 0.0)],
 )
 def test_config_validation_names_field(field, value):
     with pytest.raises(ValueError, match=field):

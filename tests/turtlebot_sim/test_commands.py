@@ -7,6 +7,7 @@ import pytest
 from policy.cli import main
 from policy.video import read_frame_count
 from turtlebot_sim.commands import SIM2SIM_ROWS, sim2sim_table
+from turtlebot_sim.episode import HOLD_S
 
 SHORT = ["--scenario", "simple", "--time-limit", "2", "--episodes", "1"]
 
@@ -18,7 +19,8 @@ def test_deploy_writes_video_and_metrics(tmp_path, capsys):
     assert rc == 0
     m = json.loads(out.read_text())
     steps = round(m["cases"][0]["time_s"] / m["config"]["dt"])
-    assert read_frame_count(video) == 1 + 2 * steps == m["deploy"]["video"]["frames"]
+    hold = round(HOLD_S * m["deploy"]["video"]["fps"])  # the last frame, held so the outcome can be read
+    assert read_frame_count(video) == 1 + 2 * steps + hold == m["deploy"]["video"]["frames"]
     for key in ("success_rate", "collision_rate", "nav_time_s", "reward_crowdnav_g0.99", "min_separation_m"):
         assert key in m  # the same metrics as `st2orl evaluate`
     d = m["deploy"]
