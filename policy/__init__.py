@@ -1,4 +1,5 @@
 """st2orl: offline-RL crowd navigation (ST2-ORL) and its baselines."""
+
 import os
 
 __version__ = "0.1.0"

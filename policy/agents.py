@@ -7,6 +7,7 @@ starts n episodes; `keep(mask)` drops the rows whose episodes ended (a recurrent
 their hidden state). Reaction methods (ORCA) and value lookaheads read the state, offline-learned
 actors the stack.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -23,9 +24,9 @@ class Policy:
     """Base class: a stateless policy needs only `name`, `uses_obs` and `act`."""
 
     name = "policy"
-    uses_obs = True                # False lets the runner skip building the feature stack
-    train_transitions = None       # for the paper's Efficiency metric; None for ORCA
-    lockstep = 500                 # episodes evaluated together: one network forward serves them all
+    uses_obs = True  # False lets the runner skip building the feature stack
+    train_transitions = None  # for the paper's Efficiency metric; None for ORCA
+    lockstep = 500  # episodes evaluated together: one network forward serves them all
 
     def reset(self, n: int) -> None:
         pass
@@ -99,13 +100,16 @@ def policy_scenario(spec: str) -> str | None:
         return None  # make_policy names the problem
     if Path(spec).suffix == ".onnx":
         from policy.onnx_policy import onnx_scenario  # onnxruntime: an optional extra
+
         return onnx_scenario(Path(spec))
     from policy.checkpoint import read_checkpoint
+
     return read_checkpoint(spec)["env_config"]["scenario"]
 
 
-def make_policy(spec: str, cfg: CrowdConfig, safety_space: float = 0.2, device: str = "cpu",
-                lookahead: str = "cv") -> Policy:
+def make_policy(
+    spec: str, cfg: CrowdConfig, safety_space: float = 0.2, device: str = "cpu", lookahead: str = "cv"
+) -> Policy:
     """`orca`, a shipped name (policy/checkpoints/NAME_SCENARIO.pt) or a checkpoint path, checked
     against the world it will act in. `lookahead` is how a value network (CADRL, LSTM-RL, SARL)
     predicts the humans."""
@@ -113,8 +117,10 @@ def make_policy(spec: str, cfg: CrowdConfig, safety_space: float = 0.2, device: 
         return OrcaPolicy(cfg, safety_space)
     if Path(spec).suffix == ".onnx":
         from policy.onnx_policy import load_onnx_policy  # onnxruntime: an optional extra
+
         return load_onnx_policy(Path(spec), cfg, lookahead)
     from policy.checkpoint import load_policy
+
     return load_policy(checkpoint_path(spec, cfg.scenario), cfg, device, lookahead)
 
 
@@ -123,12 +129,16 @@ def checkpoint_path(spec: str, scenario: str) -> Path:
     if spec in LEARNED:
         path = SHIPPED_DIR / f"{spec}_{scenario}.pt"
         if not path.is_file():
-            raise UserError(f"--policy {spec}: no shipped checkpoint for scenario {scenario} ({path}); "
-                            f"train one with `st2orl train --algo {spec}` and pass its path")
+            raise UserError(
+                f"--policy {spec}: no shipped checkpoint for scenario {scenario} ({path}); "
+                f"train one with `st2orl train --algo {spec}` and pass its path"
+            )
         return path
     if Path(spec).suffix == ".pt" or Path(spec).exists():
         if not Path(spec).exists():
             raise UserError(f"--policy {spec}: no such checkpoint file")
         return Path(spec)  # read_checkpoint names a folder or a foreign file
-    raise UserError(f"--policy: unknown {spec!r}; give orca, one of {', '.join(LEARNED)}, "
-                    "a checkpoint path (.pt) or an exported policy (.onnx)")
+    raise UserError(
+        f"--policy: unknown {spec!r}; give orca, one of {', '.join(LEARNED)}, "
+        "a checkpoint path (.pt) or an exported policy (.onnx)"
+    )

@@ -10,6 +10,7 @@ A checkpoint holds what acting needs and what a reader needs to trust it:
 Optimiser state and RNG states live in the trainer's separate resume file. Loading rebuilds the
 acting network from `policy.nets` by class name; no trainer is imported and no code is run.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -49,20 +50,38 @@ def command_line() -> str:
     return shlex.join([head, *sys.argv[1:]])
 
 
-def save_checkpoint(path, *, algo: str, actor: torch.nn.Module, cfg: CrowdConfig, train_transitions: int | None,
-                    spec: ObsSpec | None = None, mean: np.ndarray | None = None, scale: np.ndarray | None = None,
-                    dataset: dict | None = None, extra: dict | None = None) -> Path:
+def save_checkpoint(
+    path,
+    *,
+    algo: str,
+    actor: torch.nn.Module,
+    cfg: CrowdConfig,
+    train_transitions: int | None,
+    spec: ObsSpec | None = None,
+    mean: np.ndarray | None = None,
+    scale: np.ndarray | None = None,
+    dataset: dict | None = None,
+    extra: dict | None = None,
+) -> Path:
     """`spec`, `mean` and `scale` describe an actor's inputs; a value network reads raw joint rows
     (spec None: obs_spec keeps only the shape, norm is None)."""
     ckpt = {
         "schema_version": SCHEMA_VERSION,
         "algo": algo,
-        "network": {**nets.spec(actor),
-                    "state_dict": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()}},
-        "obs_spec": {**(spec.to_dict() if spec else {}), "stack": FRAMES if spec else 1, "human_num": cfg.human_num,
-                     "joint_dim": JOINT_DIM, "feature_version": FEATURE_VERSION},
-        "norm": None if spec is None else {"mean": torch.as_tensor(mean).clone(),
-                                           "scale": torch.as_tensor(scale).clone()},
+        "network": {
+            **nets.spec(actor),
+            "state_dict": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()},
+        },
+        "obs_spec": {
+            **(spec.to_dict() if spec else {}),
+            "stack": FRAMES if spec else 1,
+            "human_num": cfg.human_num,
+            "joint_dim": JOINT_DIM,
+            "feature_version": FEATURE_VERSION,
+        },
+        "norm": None
+        if spec is None
+        else {"mean": torch.as_tensor(mean).clone(), "scale": torch.as_tensor(scale).clone()},
         "env_config": cfg.to_dict(),
         "train_transitions": None if train_transitions is None else int(train_transitions),
         "dataset": dataset,
@@ -89,22 +108,29 @@ def read_checkpoint(path) -> dict:
     except Exception as e:  # torch raises many types for a damaged or foreign file
         raise UserError(f"{path}: cannot be read as a checkpoint ({str(e).splitlines()[0][:120]})") from None
     if not isinstance(ckpt, dict) or "schema_version" not in ckpt or "network" not in ckpt:
-        raise UserError(f"{path}: not an st2orl policy checkpoint (a training resume file is DIR/resume.pt; "
-                        "give DIR/policy.pt)")
+        raise UserError(
+            f"{path}: not an st2orl policy checkpoint (a training resume file is DIR/resume.pt; give DIR/policy.pt)"
+        )
     missing = [k for k in REQUIRED if k not in ckpt]
     if missing:
         raise UserError(f"{path}: checkpoint lacks {', '.join(missing)}; re-save it with `st2orl train`")
     if ckpt["schema_version"] != SCHEMA_VERSION:
         raise UserError(f"{path}: checkpoint schema {ckpt['schema_version']}, this st2orl reads {SCHEMA_VERSION}")
     if ckpt["obs_spec"].get("feature_version") != FEATURE_VERSION:
-        raise UserError(f"{path}: made with feature version {ckpt['obs_spec'].get('feature_version')}, "
-                        f"this st2orl computes version {FEATURE_VERSION}; retrain it")
+        raise UserError(
+            f"{path}: made with feature version {ckpt['obs_spec'].get('feature_version')}, "
+            f"this st2orl computes version {FEATURE_VERSION}; retrain it"
+        )
     tensors = {**ckpt["network"].get("state_dict", {}), **{f"norm {k}": v for k, v in (ckpt["norm"] or {}).items()}}
-    bad = [k for k, v in tensors.items()
-           if torch.is_tensor(v) and v.is_floating_point() and not torch.isfinite(v).all()]
+    bad = [
+        k for k, v in tensors.items() if torch.is_tensor(v) and v.is_floating_point() and not torch.isfinite(v).all()
+    ]
     if bad:
-        raise UserError(f"{path}: damaged checkpoint (NaN or infinite values in {bad[0]}"
-                        + (f" and {len(bad) - 1} more" if len(bad) > 1 else "") + "); retrain it")
+        raise UserError(
+            f"{path}: damaged checkpoint (NaN or infinite values in {bad[0]}"
+            + (f" and {len(bad) - 1} more" if len(bad) > 1 else "")
+            + "); retrain it"
+        )
     return ckpt
 
 
@@ -114,8 +140,10 @@ def check_matches(ckpt: dict, cfg: CrowdConfig, path) -> None:
     for name in MATCHING_FIELDS:
         if trained.get(name) != getattr(cfg, name):
             what = {"human_num": "humans"}.get(name, name)
-            raise UserError(f"--policy {path}: trained with {what} {trained.get(name)!r}, but this run has "
-                            f"{getattr(cfg, name)!r}; pick the matching --scenario or checkpoint")
+            raise UserError(
+                f"--policy {path}: trained with {what} {trained.get(name)!r}, but this run has "
+                f"{getattr(cfg, name)!r}; pick the matching --scenario or checkpoint"
+            )
 
 
 ACTING = ("GaussianPolicy", "DSRNN", *(c.__name__ for c in nets.VALUE_NETS.values()))
@@ -148,7 +176,9 @@ def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "c
     if kind == "DSRNN":
         return RecurrentPolicy(actor, name=ckpt["algo"], train_transitions=ckpt["train_transitions"])
     if kind != "GaussianPolicy":
-        return ValuePolicy(actor, cfg, lookahead, name=ckpt["algo"], train_transitions=ckpt["train_transitions"],
-                           gamma=gamma)
-    return LearnedPolicy(actor, spec, mean, scale,
-                         name=ckpt["algo"], train_transitions=ckpt["train_transitions"], device=device)
+        return ValuePolicy(
+            actor, cfg, lookahead, name=ckpt["algo"], train_transitions=ckpt["train_transitions"], gamma=gamma
+        )
+    return LearnedPolicy(
+        actor, spec, mean, scale, name=ckpt["algo"], train_transitions=ckpt["train_transitions"], device=device
+    )

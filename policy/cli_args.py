@@ -1,4 +1,5 @@
 """Arguments that several `st2orl` commands share, and their checks (the 2D and PyBullet commands)."""
+
 from __future__ import annotations
 
 import argparse
@@ -22,17 +23,30 @@ def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
     """`query_env`: the world can answer a value lookahead's query for the crowd's next step (2D only)."""
     from policy.agents import LEARNED
 
-    p.add_argument("--policy", default=["orca"] if several else "orca", nargs="+" if several else None,
-                   help=f"orca, a shipped learned policy ({', '.join(LEARNED)}) or a checkpoint path (.pt)"
-                        + ("; several give one panel each" if several else ""))
+    p.add_argument(
+        "--policy",
+        default=["orca"] if several else "orca",
+        nargs="+" if several else None,
+        help=f"orca, a shipped learned policy ({', '.join(LEARNED)}), a checkpoint path (.pt) or an "
+        "exported policy (.onnx, from `st2orl export`)" + ("; several give one panel each" if several else ""),
+    )
     lookaheads = ("query_env", "cv") if query_env else ("cv",)
     p.set_defaults(default_lookahead=lookaheads[0])
-    p.add_argument("--lookahead", choices=lookaheads, default=None,
-                   help="cadrl, lstm_rl, sarl: the humans' next step from the world (query_env, CrowdNav's "
-                        "privileged default) or at constant velocity (cv, deployable)" if query_env else
-                        "cadrl, lstm_rl, sarl: humans at constant velocity (the only mode outside the 2D world)")
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
-                   help="default: the checkpoint's own scenario, else simple")
+    p.add_argument(
+        "--lookahead",
+        choices=lookaheads,
+        default=None,
+        help="cadrl, lstm_rl, sarl: the humans' next step from the world (query_env, CrowdNav's "
+        "privileged default) or at constant velocity (cv, deployable)"
+        if query_env
+        else "cadrl, lstm_rl, sarl: humans at constant velocity (the only mode outside the 2D world)",
+    )
+    p.add_argument(
+        "--scenario",
+        choices=sorted(SCENARIOS),
+        default=None,
+        help="default: the checkpoint's own scenario, else simple",
+    )
     p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
     p.add_argument("--robot-visible", action="store_true", help="humans react to the robot")
     p.add_argument("--safety-space", type=float, default=0.2, help="ORCA robot's safety space (m)")
@@ -54,8 +68,9 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
     spec = args.policy if spec is None else spec
     policy = make_policy(spec, cfg, args.safety_space, lookahead=args.lookahead or args.default_lookahead)
     if args.lookahead and not hasattr(policy, "mode") and not isinstance(args.policy, list):  # render: its own check
-        raise UserError(f"--lookahead: only the value methods (cadrl, lstm_rl, sarl) look ahead; --policy {spec} "
-                        "does not")
+        raise UserError(
+            f"--lookahead: only the value methods (cadrl, lstm_rl, sarl) look ahead; --policy {spec} does not"
+        )
     extra = {"safety_space": args.safety_space} if spec == "orca" else {"checkpoint": spec}
     if hasattr(policy, "mode"):  # a value lookahead
         extra["lookahead"] = policy.mode
@@ -64,9 +79,13 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
 
 def add_threads_arg(p) -> None:
     """Every command that runs torch takes --threads, under the rule of policy.threads."""
-    p.add_argument("--threads", type=count, default=None,
-                   help="torch threads for this process (default 1: never oversubscribes a shared machine; "
-                        "at most the usable cores)")
+    p.add_argument(
+        "--threads",
+        type=count,
+        default=None,
+        help="torch threads for this process (default 1: never oversubscribes a shared machine; "
+        "at most the usable cores)",
+    )
 
 
 def check_count(flag: str, value: int, low: int = 1, high: int | None = None) -> None:

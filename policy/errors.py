@@ -4,3 +4,10 @@ exception is a bug and keeps its traceback."""
 
 class UserError(ValueError):
     """A mistake in the user's input (a flag, a file, a checkpoint); the message names it and the fix."""
+
+
+class DatasetError(UserError):
+    """A dataset file that cannot be used; the message names the file and the problem.
+
+    Here, not in policy.data, so that code which only reads features (deployment) need not import
+    the dataset layer (h5py) to raise it."""

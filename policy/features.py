@@ -12,6 +12,7 @@ networks get:
   human: unsorted, each slot must learn every role; sorted, slot 0 is always the nearest).
 Dropped columns and constants are zero after normalisation, so every row stays 13-d.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
@@ -19,7 +20,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from policy.crowd.state import FRAMES, JOINT_DIM, ROBOT_DIM, goal_axes
-from policy.data.dataset import DatasetError
+from policy.errors import DatasetError
 
 ROBOT_VEL_COLS = (4, 5)
 CONSTANT_COLS = (1, 2, 3, 10, 12)  # v_pref, theta, robot radius, human radius, radius sum
@@ -51,8 +52,8 @@ def ego_frames(obs: np.ndarray, robot_hist: np.ndarray) -> np.ndarray:
     the same frames. The current frame is unchanged; every frame gets the current robot columns.
     """
     out = obs.astype(np.float32, copy=True)
-    c, s = goal_axes(robot_hist)                               # (N, 3) each frame's goal axes
-    cn, sn = c[:, -1:, None], s[:, -1:, None]                  # the current frame's
+    c, s = goal_axes(robot_hist)  # (N, 3) each frame's goal axes
+    cn, sn = c[:, -1:, None], s[:, -1:, None]  # the current frame's
     c, s = c[..., None], s[..., None]
     # frame axes -> world -> current axes; positions also shift by the robot's move since that frame
     px, py, vx, vy = (obs[..., k] for k in (6, 7, 8, 9))
@@ -69,8 +70,9 @@ def ego_frames(obs: np.ndarray, robot_hist: np.ndarray) -> np.ndarray:
     return out
 
 
-def dataset_robot_history(robot: np.ndarray, step: np.ndarray, episode: np.ndarray, actions: np.ndarray,
-                          dt: float) -> tuple[np.ndarray, np.ndarray]:
+def dataset_robot_history(
+    robot: np.ndarray, step: np.ndarray, episode: np.ndarray, actions: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3, 9) robot states at the frames of each row's observation and next observation.
 
     Frames follow eq. 14's padding (steps max(s-2, 0), max(s-1, 0), s). The state after a
@@ -81,8 +83,10 @@ def dataset_robot_history(robot: np.ndarray, step: np.ndarray, episode: np.ndarr
     t = np.arange(n)
     start = t - step
     if not (np.all(start >= 0) and np.all(episode[start] == episode) and np.all(step[start] == 0)):
-        raise DatasetError("dataset rows are not whole episodes in order (infos/episode_id, infos/step); "
-                           "re-collect it with `st2orl collect`")
+        raise DatasetError(
+            "dataset rows are not whole episodes in order (infos/episode_id, infos/step); "
+            "re-collect it with `st2orl collect`"
+        )
     hist = np.stack([robot[start + np.maximum(step - 2 + k, 0)] for k in range(FRAMES)], axis=1)
     after = robot.copy()
     after[:, 0:2] += actions * dt
@@ -103,7 +107,7 @@ def select(obs: np.ndarray, robot_hist: np.ndarray | None, spec: ObsSpec) -> np.
     """(N, frames, H, 13) raw inputs as the spec wants them (before normalisation)."""
     if spec.ego_history and spec.frames > 1:
         obs = ego_frames(obs, robot_hist)
-    obs = obs[:, FRAMES - spec.frames:]
+    obs = obs[:, FRAMES - spec.frames :]
     if spec.sort_humans:
         order = np.argsort(obs[:, -1, :, 11], axis=1, kind="stable")  # column 11: distance to the robot
         obs = np.take_along_axis(obs, order[:, None, :, None], axis=2)

@@ -6,10 +6,10 @@ loops therefore hold `CtrlC`, whose handler only records the signal, and call `c
 stopping leaves whole work behind. SIGTERM is taken the same way, so that a stopped training saves
 as it does on Ctrl-C. Worker processes forked inside it restore both signals' defaults.
 """
+
 from __future__ import annotations
 
 import signal
-
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -18,7 +18,7 @@ class CtrlC:
     def __init__(self):
         self.hit = False
 
-    def __enter__(self) -> "CtrlC":
+    def __enter__(self) -> CtrlC:
         self._previous = [signal.signal(s, self._on_signal) for s in SIGNALS]
         return self
 

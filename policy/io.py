@@ -1,4 +1,5 @@
 """Files a user keeps are checked before work starts and written atomically (temp file, then rename)."""
+
 from __future__ import annotations
 
 import errno
@@ -35,7 +36,7 @@ def atomic_write(path, write) -> Path:
     path, tmp = Path(path), None
     try:
         fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")  # the folder may
-        os.close(fd)                                                                          # have vanished
+        os.close(fd)  # have vanished
         tmp = Path(name)
         write(tmp)
         os.chmod(tmp, 0o644)
@@ -84,8 +85,9 @@ def _started_at(pid: int) -> float | None:
     """When process `pid` started (seconds since the epoch), where /proc tells; else None."""
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()
-        boot = next(float(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines()
-                    if line.startswith("btime"))
+        boot = next(
+            float(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines() if line.startswith("btime")
+        )
         return boot + int(stat.rsplit(")", 1)[1].split()[19]) / os.sysconf("SC_CLK_TCK")
     except (OSError, StopIteration, ValueError, IndexError):
         return None
@@ -119,8 +121,10 @@ def output_lock(path, what: str = "run", lock=None):
             pid = lock_holder(lock)
             if pid is not None:
                 who = f"another {what}" + (f" (pid {pid})" if pid > 0 else "")
-                raise UserError(f"{path}: {who} is writing it; wait for it to end or stop it (its lock is {lock}; "
-                                "if no such run exists, delete that file)") from None
+                raise UserError(
+                    f"{path}: {who} is writing it; wait for it to end or stop it (its lock is {lock}; "
+                    "if no such run exists, delete that file)"
+                ) from None
             lock.unlink(missing_ok=True)  # stale: its run was killed
             continue
         except OSError as e:
@@ -153,9 +157,11 @@ def run_folder(out, resume: bool, force: bool):
         raise UserError(f"--out {out}: folder {out.parent} does not exist; create it first (mkdir -p {out.parent})")
     holder = lock_holder(out / "run.lock")
     if holder is not None:
-        raise UserError(f"{out}: another training run{f' (pid {holder})' if holder > 0 else ''} is using it; wait "
-                        f"for it to end or stop it (its lock is {out / 'run.lock'}; if no such run exists, delete "
-                        "that file)")
+        raise UserError(
+            f"{out}: another training run{f' (pid {holder})' if holder > 0 else ''} is using it; wait "
+            f"for it to end or stop it (its lock is {out / 'run.lock'}; if no such run exists, delete "
+            "that file)"
+        )
     left = [p.name for p in out.iterdir() if p.name != "run.lock"] if out.is_dir() else []  # a killed run's lock
     if not resume and left and not force:
         hint = "--resume to continue its run or " if "resume.pt" in left else ""

@@ -1,4 +1,5 @@
 """A trained actor network as a batched `Policy`: features in, the mean action (world frame) out."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,8 +17,16 @@ class LearnedPolicy(Policy):
     frame here. The robot's past states are kept per row for `ObsSpec.ego_history`.
     """
 
-    def __init__(self, actor: torch.nn.Module, spec: ObsSpec, mean: np.ndarray, scale: np.ndarray,
-                 name: str = "learned", train_transitions: int | None = None, device: str = "cpu"):
+    def __init__(
+        self,
+        actor: torch.nn.Module,
+        spec: ObsSpec,
+        mean: np.ndarray,
+        scale: np.ndarray,
+        name: str = "learned",
+        train_transitions: int | None = None,
+        device: str = "cpu",
+    ):
         self.actor = actor.to(device).eval()
         self.spec, self.name, self.train_transitions, self.device = spec, name, train_transitions, device
         self.mean = torch.as_tensor(mean, device=device)

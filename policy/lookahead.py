@@ -11,6 +11,7 @@ robot by a for one dt and the humans by one of two models:
 Every (row, action) pair is scored in one batched pass: the reward with the world's swept
 collision test and eq. 5, then one forward of V over all N x 81 next states.
 """
+
 from __future__ import annotations
 
 import math
@@ -51,13 +52,13 @@ def lookahead(state: CrowdState, humans_next: np.ndarray, actions: np.ndarray, c
     """
     robot, humans = np.asarray(state.robot, float), np.asarray(state.humans, float)
     dt, r = cfg.dt, cfg.radius
-    a = from_goal_frame(actions[None], robot[:, None])                       # (N, A, 2)
+    a = from_goal_frame(actions[None], robot[:, None])  # (N, A, 2)
     p = robot[:, None, :2]
     p2 = p + a * dt
     # The world's swept test: closest approach over the step of each human to the moving robot.
-    rel = (humans[:, :, :2] - robot[:, None, :2])[:, None]                   # (N, 1, H, 2)
-    sweep = (humans_next[:, None, :, 2:4] - a[:, :, None]) * dt              # (N, A, H, 2)
-    ss = (sweep ** 2).sum(-1)
+    rel = (humans[:, :, :2] - robot[:, None, :2])[:, None]  # (N, 1, H, 2)
+    sweep = (humans_next[:, None, :, 2:4] - a[:, :, None]) * dt  # (N, A, H, 2)
+    ss = (sweep**2).sum(-1)
     u = np.clip(-(rel * sweep).sum(-1) / np.where(ss > 0, ss, 1.0), 0.0, 1.0) * (ss > 0)
     closest = rel + u[..., None] * sweep
     d_min = (np.hypot(closest[..., 0], closest[..., 1]) - (humans[:, None, :, 4] + r)).min(-1)
@@ -65,20 +66,22 @@ def lookahead(state: CrowdState, humans_next: np.ndarray, actions: np.ndarray, c
     dg_prev = np.hypot(*(goal - p).transpose(2, 0, 1))
     dg = np.hypot(*(goal - p2).transpose(2, 0, 1))
     scale = 0.5 * dt if cfg.crowdnav_discomfort else 1.0
-    reward = np.select([d_min <= 0, d_min < cfg.discomfort_dist, dg <= r],
-                       [np.full_like(dg, COLLISION_PENALTY), (d_min - cfg.discomfort_dist) * scale,
-                        np.full_like(dg, SUCCESS_REWARD)], dg_prev - dg)
+    reward = np.select(
+        [d_min <= 0, d_min < cfg.discomfort_dist, dg <= r],
+        [np.full_like(dg, COLLISION_PENALTY), (d_min - cfg.discomfort_dist) * scale, np.full_like(dg, SUCCESS_REWARD)],
+        dg_prev - dg,
+    )
     done = (d_min <= 0) | (dg <= r)
     n, A = a.shape[:2]
     robot2 = np.broadcast_to(robot[:, None], (n, A, 9)).copy()
     robot2[..., 0:2], robot2[..., 2:4] = p2, a
-    humans2 = np.broadcast_to(np.concatenate([humans_next, humans[..., 4:5]], -1)[:, None],
-                              (n, A) + humans.shape[1:])
+    humans2 = np.broadcast_to(np.concatenate([humans_next, humans[..., 4:5]], -1)[:, None], (n, A) + humans.shape[1:])
     return reward, done, joint_state(CrowdState(robot2, humans2)), a
 
 
-def q_values(net: torch.nn.Module, reward: np.ndarray, done: np.ndarray, joint: np.ndarray,
-             gamma_bar: float) -> torch.Tensor:
+def q_values(
+    net: torch.nn.Module, reward: np.ndarray, done: np.ndarray, joint: np.ndarray, gamma_bar: float
+) -> torch.Tensor:
     """(N, A) r + gamma_bar * V(s') (no bootstrap past a collision or the goal), one forward."""
     n, A = reward.shape
     x = torch.from_numpy(joint.reshape(n * A, *joint.shape[2:]).astype(np.float32))
@@ -97,9 +100,17 @@ class ValuePolicy(Policy):
     uses_obs = False
     lockstep = 100  # 100 rows x 81 actions per forward
 
-    def __init__(self, net: torch.nn.Module, cfg: CrowdConfig, lookahead: str = "cv", name: str = "value",
-                 train_transitions: int | None = None, gamma: float = 0.9, epsilon: float = 0.0,
-                 rng: np.random.Generator | None = None):
+    def __init__(
+        self,
+        net: torch.nn.Module,
+        cfg: CrowdConfig,
+        lookahead: str = "cv",
+        name: str = "value",
+        train_transitions: int | None = None,
+        gamma: float = 0.9,
+        epsilon: float = 0.0,
+        rng: np.random.Generator | None = None,
+    ):
         if lookahead not in LOOKAHEADS:
             raise UserError(f"--lookahead: unknown {lookahead!r}; choose one of {', '.join(LOOKAHEADS)}")
         self.net, self.cfg, self.mode = net.eval(), cfg, lookahead
@@ -111,8 +122,10 @@ class ValuePolicy(Policy):
 
     def attach(self, worlds) -> None:
         if self.mode == "query_env" and not all(hasattr(w, "peek_humans") for w in worlds):
-            raise UserError("--lookahead query_env asks the 2D world's crowd for its next step; "
-                            "this world has none: use --lookahead cv")
+            raise UserError(
+                "--lookahead query_env asks the 2D world's crowd for its next step; "
+                "this world has none: use --lookahead cv"
+            )
         self.worlds = list(worlds)
 
     def keep(self, mask: np.ndarray) -> None:

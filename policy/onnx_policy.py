@@ -6,6 +6,7 @@ three world-frame states and the humans at the same steps (eq. 14's padding at t
 DS-RNN, the state now and its hidden state. A value network's graph returns V; the one-step
 lookahead around it is `policy.lookahead`'s, as for a checkpoint.
 """
+
 from __future__ import annotations
 
 import json
@@ -29,8 +30,9 @@ def open_session(path: Path, threads: int = 1):
     try:
         import onnxruntime as ort  # optional extra: pip install st2orl[onnx]
     except ImportError:
-        raise UserError(f"--policy {path}: running an ONNX policy needs onnxruntime; "
-                        "pip install 'st2orl[onnx]'") from None
+        raise UserError(
+            f"--policy {path}: running an ONNX policy needs onnxruntime; pip install 'st2orl[onnx]'"
+        ) from None
     if not path.is_file():
         raise UserError(f"--policy {path}: no such ONNX file")
     opts = ort.SessionOptions()
@@ -49,8 +51,10 @@ def open_session(path: Path, threads: int = 1):
 def check_world(info: dict, cfg: CrowdConfig, path: Path) -> None:
     for name in MATCHING_FIELDS:
         if info["env_config"].get(name) != getattr(cfg, name):
-            raise UserError(f"--policy {path}: exported for {name} {info['env_config'].get(name)!r}, but this run "
-                            f"has {getattr(cfg, name)!r}; pick the matching --scenario")
+            raise UserError(
+                f"--policy {path}: exported for {name} {info['env_config'].get(name)!r}, but this run "
+                f"has {getattr(cfg, name)!r}; pick the matching --scenario"
+            )
 
 
 class OnnxActor(Policy):
@@ -97,8 +101,11 @@ class OnnxRecurrent(Policy):
         self.hidden = self.hidden[np.asarray(mask, bool)]
 
     def act(self, state: CrowdState, obs=None) -> np.ndarray:
-        feed = {"robot": np.asarray(state.robot, np.float32), "humans": np.asarray(state.humans, np.float32),
-                "hidden": self.hidden}
+        feed = {
+            "robot": np.asarray(state.robot, np.float32),
+            "humans": np.asarray(state.humans, np.float32),
+            "hidden": self.hidden,
+        }
         action, self.hidden = self.session.run(["action", "hidden_out"], feed)
         return action.astype(float)
 
@@ -131,5 +138,11 @@ def load_onnx_policy(path: Path, cfg: CrowdConfig, lookahead: str = "cv", thread
         return OnnxActor(session, info)
     if info["network"] == "DSRNN":
         return OnnxRecurrent(session, info)
-    return ValuePolicy(OnnxValueNet(session), cfg, lookahead, name=info["algo"],
-                       train_transitions=info["train_transitions"], gamma=info["gamma"])
+    return ValuePolicy(
+        OnnxValueNet(session),
+        cfg,
+        lookahead,
+        name=info["algo"],
+        train_transitions=info["train_transitions"],
+        gamma=info["gamma"],
+    )

@@ -9,6 +9,7 @@ Unlike multiprocessing.Pool:
   full pipe, however many jobs are queued, and Ctrl-C or SIGTERM, taken by `CtrlC`, act within a second;
 - closing kills the workers at once.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -19,7 +20,7 @@ import signal
 import sys
 import time
 import traceback
-from typing import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 
 from policy.errors import UserError
 from policy.interrupt import CtrlC
@@ -63,12 +64,13 @@ class Pool:
         ctx = mp.get_context("fork")
         self.what, self.advice, self.n = what, advice, n
         self.tasks, self.results, self.done = ctx.Queue(), ctx.Queue(), {}
-        self.procs = [ctx.Process(target=_work, args=(os.getpid(), make, self.tasks, self.results), daemon=True)
-                      for _ in range(n)]
+        self.procs = [
+            ctx.Process(target=_work, args=(os.getpid(), make, self.tasks, self.results), daemon=True) for _ in range(n)
+        ]
         for p in self.procs:
             p.start()
 
-    def __enter__(self) -> "Pool":
+    def __enter__(self) -> Pool:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -87,8 +89,9 @@ class Pool:
             except queue.Empty:
                 dead = [p for p in self.procs if not p.is_alive()]
                 if dead:
-                    raise UserError(f"a {self.what} died (exit code {dead[0].exitcode}; out of memory?); "
-                                    f"{self.advice}") from None
+                    raise UserError(
+                        f"a {self.what} died (exit code {dead[0].exitcode}; out of memory?); {self.advice}"
+                    ) from None
                 if time.monotonic() - last > STALL_S:
                     raise UserError(f"no {self.what} finished a job in {STALL_S:.0f} s; {self.advice}") from None
                 continue

@@ -1,13 +1,14 @@
 """Trajectory figures and episode animations of the 2D world (CrowdNav's 'traj' and 'video' modes)."""
+
 from __future__ import annotations
 
 import matplotlib
 
 matplotlib.use("Agg")  # headless: no display here or on CI
+from pathlib import Path  # noqa: E402
+
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
-from pathlib import Path  # noqa: E402
 
 from policy.crowd.config import CrowdConfig  # noqa: E402
 from policy.io import atomic_write  # noqa: E402
@@ -56,8 +57,14 @@ def draw_trajectories(ax, ep: Episode, cfg: CrowdConfig, title: str = "", attent
         for k in marks:
             ax.add_patch(plt.Circle(humans[k, h], cfg.radius, fill=False, color=c, lw=1.0))
             if attention is not None:
-                ax.text(humans[k, h, 0], humans[k, h, 1] + 1.6 * cfg.radius, f"{attention[k, h]:.2f}", color=c,
-                        **ATTENTION_LABEL, fontsize=9)
+                ax.text(
+                    humans[k, h, 0],
+                    humans[k, h, 1] + 1.6 * cfg.radius,
+                    f"{attention[k, h]:.2f}",
+                    color=c,
+                    **ATTENTION_LABEL,
+                    fontsize=9,
+                )
     ax.plot(robot[:, 0], robot[:, 1], color=ROBOT_COLOR, lw=2.0, label="robot")
     for k in marks:
         ax.add_patch(plt.Circle(robot[k], cfg.radius, fill=True, color=ROBOT_COLOR, alpha=0.6))
@@ -86,10 +93,15 @@ def animation_frames(ep: Episode, cfg: CrowdConfig, title: str = "", size=6.4, a
     humans = np.asarray(ep.humans_xy)
     fig, ax = _axes(cfg, title, size)
     ax.plot(0, cfg.circle_radius, marker="*", color="red", markersize=14)
-    discs = [ax.add_patch(plt.Circle(p, cfg.radius, color=c, alpha=0.8))
-             for p, c in zip(humans[0], _human_colors(humans.shape[1]))]
-    weights = [] if attention is None else [ax.text(*p, "", **ATTENTION_LABEL, fontsize=12, fontweight="bold")
-                                            for p in humans[0]]
+    discs = [
+        ax.add_patch(plt.Circle(p, cfg.radius, color=c, alpha=0.8))
+        for p, c in zip(humans[0], _human_colors(humans.shape[1]))
+    ]
+    weights = (
+        []
+        if attention is None
+        else [ax.text(*p, "", **ATTENTION_LABEL, fontsize=12, fontweight="bold") for p in humans[0]]
+    )
     robot_disc = ax.add_patch(plt.Circle(robot[0], cfg.radius, color=ROBOT_COLOR))
     (trail,) = ax.plot([], [], color=ROBOT_COLOR, lw=1.5)
     clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=10)

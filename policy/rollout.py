@@ -5,10 +5,12 @@ the worlds still running, asks the policy once for all of them, and steps each w
 worlds drop out (`Policy.keep` is told which rows remain); episodes come back in input order.
 What only one world has (deployment timers, video frames, tracker errors) hangs on observers.
 """
+
 from __future__ import annotations
 
 import time
-from typing import Protocol, Sequence
+from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 from tqdm import tqdm
@@ -42,8 +44,14 @@ def batch_states(states: Sequence[CrowdState]) -> CrowdState:
     return CrowdState(np.array([s.robot for s in states]), np.array([s.humans for s in states]))
 
 
-def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: Sequence[int] | None = None,
-                 record: bool = False, observers: Sequence[Observer] = ()) -> list[Episode]:
+def run_episodes(
+    worlds: Sequence[World],
+    policy,
+    seeds: Sequence[int],
+    cases: Sequence[int] | None = None,
+    record: bool = False,
+    observers: Sequence[Observer] = (),
+) -> list[Episode]:
     """One episode per world, all in lock-step: world i plays episode seeds[i].
 
     `record` keeps every state (start included) and every executed action (the robot's velocity
@@ -69,13 +77,16 @@ def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: S
         state = batch_states([states[i] for i in active])
         actions = np.asarray(policy.act(state, obs), dtype=float)
         if actions.shape != (len(active), 2):
-            raise RuntimeError(f"{type(policy).__name__}.act returned shape {actions.shape}, "
-                               f"expected ({len(active)}, 2)")
+            raise RuntimeError(
+                f"{type(policy).__name__}.act returned shape {actions.shape}, expected ({len(active)}, 2)"
+            )
         if not np.isfinite(actions).all():  # before any world moves, so no metrics are written
             i = active[int(np.flatnonzero(~np.isfinite(actions).all(axis=1))[0])]
-            raise UserError(f"policy {policy.name}: non-finite action {actions[active.index(i)].tolist()} in case "
-                            f"{cases[i]} (seed {seeds[i]}) at step {len(eps[i].rewards)}; its checkpoint or its "
-                            "inputs are damaged")
+            raise UserError(
+                f"policy {policy.name}: non-finite action {actions[active.index(i)].tolist()} in case "
+                f"{cases[i]} (seed {seeds[i]}) at step {len(eps[i].rewards)}; its checkpoint or its "
+                "inputs are damaged"
+            )
         share = (time.perf_counter() - t0) / len(active)
         running = []
         for j, (i, action) in enumerate(zip(active, actions.tolist())):  # plain floats: cheaper per row
@@ -112,24 +123,39 @@ def run_episodes(worlds: Sequence[World], policy, seeds: Sequence[int], cases: S
     return eps
 
 
-def run_episode(world: World, policy, case: int, phase: str = "test", record: bool = False,
-                seed: int | None = None, observers: Sequence[Observer] = ()) -> Episode:
+def run_episode(
+    world: World,
+    policy,
+    case: int,
+    phase: str = "test",
+    record: bool = False,
+    seed: int | None = None,
+    observers: Sequence[Observer] = (),
+) -> Episode:
     """Case `case` of `phase` (or raw episode `seed`) in one world."""
     seed = case_seed(phase, case) if seed is None else seed
     return run_episodes([world], policy, [seed], [case], record, observers)[0]
 
 
-def evaluate(policy, cfg: CrowdConfig, episodes: int, phase: str = "test", batch: int | None = None,
-             progress: bool = True, extra_config: dict | None = None) -> dict:
+def evaluate(
+    policy,
+    cfg: CrowdConfig,
+    episodes: int,
+    phase: str = "test",
+    batch: int | None = None,
+    progress: bool = True,
+    extra_config: dict | None = None,
+) -> dict:
     """Cases 0..episodes-1 of `phase` in the 2D world, `batch` (default: the policy's `lockstep`)
     worlds in lock-step; the metrics dict."""
     seeds = [case_seed(phase, i) for i in range(episodes)]  # checks the range before any work
     worlds = [CrowdWorld(cfg) for _ in range(min(batch or policy.lockstep, episodes))]
     eps = []
-    with tqdm(total=episodes, desc=f"{policy.name} {cfg.scenario}", unit="ep", disable=not progress,
-              leave=False) as bar:
+    with tqdm(
+        total=episodes, desc=f"{policy.name} {cfg.scenario}", unit="ep", disable=not progress, leave=False
+    ) as bar:
         for first in range(0, episodes, len(worlds)):
             chunk = range(first, min(first + len(worlds), episodes))
-            eps += run_episodes(worlds[:len(chunk)], policy, seeds[first:chunk.stop], chunk)
+            eps += run_episodes(worlds[: len(chunk)], policy, seeds[first : chunk.stop], chunk)
             bar.update(len(chunk))
     return summarize(eps, cfg, policy.name, policy.train_transitions, extra_config)

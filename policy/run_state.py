@@ -1,6 +1,7 @@
 """What both trainers (offline `policy.train`, online `policy.algos.value_rl`) do with their run
 folder's `resume.pt` and `log.jsonl`: read them back with one-line errors, and write them
 atomically, the log first, at validation points and every few minutes between."""
+
 from __future__ import annotations
 
 import json
@@ -20,8 +21,7 @@ def load_resume(path: Path, version: int, key: str, map_location: str = "cpu") -
     except Exception as e:
         raise UserError(f"--resume: {path} is damaged ({str(e).splitlines()[0][:100]}); --force starts over") from None
     if not isinstance(saved, dict) or saved.get("resume_version") != version or key not in saved:
-        raise UserError(f"--resume: {path} is not a resume file of this st2orl version and --algo; "
-                        "--force starts over")
+        raise UserError(f"--resume: {path} is not a resume file of this st2orl version and --algo; --force starts over")
     return saved
 
 
@@ -30,8 +30,9 @@ def load_matching(path: Path, version: int, key: str, run: dict, same: str) -> d
     `same` names the flags to repeat."""
     saved = load_resume(path, version, key)
     if saved["run"] != run:
-        raise UserError(f"--resume: {path} was made with another training config; pass the same {same}, "
-                        "or --force to start over")
+        raise UserError(
+            f"--resume: {path} was made with another training config; pass the same {same}, or --force to start over"
+        )
     return saved
 
 
@@ -55,5 +56,9 @@ class Autosave:
 
 def validation_row(m: dict) -> dict:
     """The validation figures both trainers log."""
-    return {"val_success": m["success_rate"], "val_collision": m["collision_rate"], "val_time_s": m["nav_time_s"],
-            "val_reward": m["reward_crowdnav_g0.99"]}
+    return {
+        "val_success": m["success_rate"],
+        "val_collision": m["collision_rate"],
+        "val_time_s": m["nav_time_s"],
+        "val_reward": m["reward_crowdnav_g0.99"],
+    }

@@ -6,6 +6,7 @@ other); one process per core is also how the trainings here are run side by side
 asks for more, up to the cores this process may use. The count changes results in the last bits
 (reductions split differently), so a trainer records it and a resume must repeat it.
 """
+
 from __future__ import annotations
 
 import os

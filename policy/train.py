@@ -6,6 +6,7 @@ acting checkpoint with the best validation success so far; test cases are never 
 `save_every_s` seconds and at the end. `--resume` continues from it and reaches the same weights as
 an uninterrupted run.
 """
+
 from __future__ import annotations
 
 import copy
@@ -19,18 +20,18 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from policy.algos.iql import lerp_params
 from policy.checkpoint import file_digest, save_checkpoint
 from policy.crowd.config import SEED_CAPACITY, CrowdConfig
 from policy.crowd.state import to_goal_frame
-from policy.algos.iql import lerp_params
 from policy.data.dataset import OfflineDataset, load_dataset
 from policy.errors import UserError
 from policy.features import ObsSpec, dataset_robot_history, norm_stats, robot_part, select
 from policy.interrupt import CtrlC
 from policy.io import run_folder
+from policy.nets import keep_freed_memory
 from policy.run_state import Autosave, load_resume, save_run, validation_row
 from policy.threads import DEFAULT_THREADS, check_threads, usable_cores, use_threads
-from policy.nets import keep_freed_memory
 
 ALGOS = ("st2orl", "iql", "bc")
 RESUME_VERSION = 2  # 2: one Adam over pi, V and Q (was three), the torch thread count in the run
@@ -42,10 +43,10 @@ class TrainConfig:
     updates: int = 20_000
     seed: int = 0
     eval_every: int = 2_500
-    eval_cases: int = 500          # validation cases 0..N-1 (seeds 0-499): a standard error of about 1 point
+    eval_cases: int = 500  # validation cases 0..N-1 (seeds 0-499): a standard error of about 1 point
     save_every_s: float = 120.0
     threads: int = DEFAULT_THREADS  # part of the run: the count changes the numbers in the last bits
-    actor_ema: float = 0.0         # > 0: validate and ship an exponential moving average of the actor
+    actor_ema: float = 0.0  # > 0: validate and ship an exponential moving average of the actor
     obs: dict = field(default_factory=lambda: ObsSpec(frames=3).to_dict())  # iql reads frames=1
     learner: dict = field(default_factory=dict)  # overrides of the algorithm's config
 
@@ -63,6 +64,7 @@ class TrainConfig:
             raise UserError(f"--actor-ema: a decay in [0, 1), got {self.actor_ema}")
         from policy.algos.bc import BCConfig
         from policy.algos.iql import IQLConfig
+
         (BCConfig if self.algo == "bc" else IQLConfig)(**self.learner)  # its checks, before any file is made
         if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
             raise UserError(f"--eval-cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
@@ -70,9 +72,11 @@ class TrainConfig:
 
 def _flag(field: str) -> str:
     """The flag that sets a TrainConfig field (obs and learner hold several: --frames, --beta, ...)."""
-    return {"obs": "--frames/--robot-velocity/--raw-history",
-            "learner": "--beta/--tau/--gamma/--exp-clip/--actor-lr-decay",
-            "save_every_s": "save_every_s"}.get(field, "--" + field.replace("_", "-"))
+    return {
+        "obs": "--frames/--robot-velocity/--raw-history",
+        "learner": "--beta/--tau/--gamma/--exp-clip/--actor-lr-decay",
+        "save_every_s": "save_every_s",
+    }.get(field, "--" + field.replace("_", "-"))
 
 
 def make_learner(cfg: TrainConfig, human_num: int):
@@ -84,8 +88,10 @@ def make_learner(cfg: TrainConfig, human_num: int):
         encoder = {"kind": "st2", "frames": spec.frames}
     if cfg.algo == "bc":
         from policy.algos.bc import BC, BCConfig
+
         return BC(BCConfig(**{"encoder": encoder, **cfg.learner}))
     from policy.algos.iql import IQL, IQLConfig
+
     return IQL(IQLConfig(**{"encoder": encoder, **cfg.learner}))
 
 
@@ -106,8 +112,15 @@ class Batches:
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict:
         idx = torch.from_numpy(rng.integers(0, self.n, batch_size)).to(self.device)
         x, x2 = self.x[idx], self.x2[idx]
-        return {"x": x, "r": robot_part(x), "a": self.a[idx], "rew": self.rew[idx], "done": self.done[idx],
-                "x2": x2, "r2": robot_part(x2)}
+        return {
+            "x": x,
+            "r": robot_part(x),
+            "a": self.a[idx],
+            "rew": self.rew[idx],
+            "done": self.done[idx],
+            "x2": x2,
+            "r2": robot_part(x2),
+        }
 
 
 def validate(actor, batches: Batches, spec: ObsSpec, env: CrowdConfig, cases: int, device: str) -> dict:
@@ -132,8 +145,15 @@ class ActorEMA:
         lerp_params(self._dst, self._src, 1.0 - self.decay)
 
 
-def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force: bool = False,
-          device: str = "cpu", progress: bool = True) -> Path:
+def train(
+    cfg: TrainConfig,
+    dataset: str,
+    out: str,
+    resume: bool = False,
+    force: bool = False,
+    device: str = "cpu",
+    progress: bool = True,
+) -> Path:
     if device == "cuda" and not torch.cuda.is_available():
         raise UserError("--device cuda: no CUDA device here; use --device cpu")
     if resume and not (Path(out) / "resume.pt").is_file():
@@ -143,8 +163,9 @@ def train(cfg: TrainConfig, dataset: str, out: str, resume: bool = False, force:
         return _train(cfg, ds, dataset, Path(out), resume, device, progress)
 
 
-def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume: bool, device: str,
-           progress: bool) -> Path:
+def _train(
+    cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume: bool, device: str, progress: bool
+) -> Path:
     resume_file, log_file, policy_file = out / "resume.pt", out / "log.jsonl", out / "policy.pt"
     env = CrowdConfig.from_dict(ds.env_config)
     keep_freed_memory()  # ST2 steps allocate MiB-sized buffers: 15-20% faster when glibc keeps them
@@ -165,11 +186,19 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
                 what = f"dataset (SHA-256 {str(theirs.get('dataset_sha256'))[:12]}..., this one {digest[:12]}...)"
             else:
                 mine, old = run["train"], theirs["train"]
-                what = "training config (" + ", ".join(f"{_flag(k)}: {old.get(k)!r} there, {mine.get(k)!r} now"
-                                                      for k in sorted(mine.keys() | old.keys())
-                                                      if mine.get(k) != old.get(k)) + ")"
-            raise UserError(f"--resume: {resume_file} was made with another {what}; pass the same flags and "
-                            "dataset (--updates may grow), or --force to start over")
+                what = (
+                    "training config ("
+                    + ", ".join(
+                        f"{_flag(k)}: {old.get(k)!r} there, {mine.get(k)!r} now"
+                        for k in sorted(mine.keys() | old.keys())
+                        if mine.get(k) != old.get(k)
+                    )
+                    + ")"
+                )
+            raise UserError(
+                f"--resume: {resume_file} was made with another {what}; pass the same flags and "
+                "dataset (--updates may grow), or --force to start over"
+            )
         learner.load_state_dict(saved["learner"])
         if ema:
             ema.actor.load_state_dict(saved["ema"])
@@ -182,22 +211,44 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
             log = [r for r in map(json.loads, log_file.read_text().splitlines()) if r["update"] <= update]
     threads = use_threads(cfg.threads)
     if progress:
-        print(f"train {cfg.algo}: {threads} torch thread(s) (--threads; at most {usable_cores()} here)",
-              file=sys.stderr)
+        print(
+            f"train {cfg.algo}: {threads} torch thread(s) (--threads; at most {usable_cores()} here)", file=sys.stderr
+        )
     spec = ObsSpec(**cfg.obs)
     batches = Batches(ds, env, spec, device)
-    dataset_info = {"path": str(dataset), "sha256": digest,
-                    "attrs": {k: (v.item() if hasattr(v, "item") else v) for k, v in ds.attrs.items()}}
+    dataset_info = {
+        "path": str(dataset),
+        "sha256": digest,
+        "attrs": {k: (v.item() if hasattr(v, "item") else v) for k, v in ds.attrs.items()},
+    }
     del ds
 
     def save_resume():
-        save_run(out, log, {"resume_version": RESUME_VERSION, "run": run, "env_config": env.to_dict(),
-                            "transitions": batches.n, "learner": learner.state_dict(), "rng": rng.bit_generator.state,
-                            "torch_rng": torch.get_rng_state(), "update": update, "best": best,
-                            **({"ema": ema.actor.state_dict()} if ema else {})})
+        save_run(
+            out,
+            log,
+            {
+                "resume_version": RESUME_VERSION,
+                "run": run,
+                "env_config": env.to_dict(),
+                "transitions": batches.n,
+                "learner": learner.state_dict(),
+                "rng": rng.bit_generator.state,
+                "torch_rng": torch.get_rng_state(),
+                "update": update,
+                "best": best,
+                **({"ema": ema.actor.state_dict()} if ema else {}),
+            },
+        )
 
-    bar = tqdm(total=cfg.updates, initial=update, desc=f"train {cfg.algo} {env.scenario}", unit="upd",
-               disable=not progress, smoothing=0.05)
+    bar = tqdm(
+        total=cfg.updates,
+        initial=update,
+        desc=f"train {cfg.algo} {env.scenario}",
+        unit="upd",
+        disable=not progress,
+        smoothing=0.05,
+    )
     t0, autosave = time.monotonic(), Autosave(save_resume, cfg.save_every_s)
     batch_size = learner.cfg.batch_size
     acting = ema.actor if ema else learner.actor
@@ -215,15 +266,24 @@ def _train(cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume
                 validating = update % cfg.eval_every == 0 or update == cfg.updates
                 if validating:
                     m = validate(acting, batches, spec, env, cfg.eval_cases, device)
-                    log.append({"update": update, **losses, **validation_row(m),
-                                "wall_s": round(time.monotonic() - t0, 1)})
+                    log.append(
+                        {"update": update, **losses, **validation_row(m), "wall_s": round(time.monotonic() - t0, 1)}
+                    )
                     bar.set_postfix_str(f"val success {m['success_rate']:.0%}")
                     if m["success_rate"] > best:
                         best = m["success_rate"]
-                        save_checkpoint(policy_file, algo=cfg.algo, actor=acting, spec=spec, mean=batches.mean,
-                                        scale=batches.scale, cfg=env, train_transitions=batches.n,
-                                        dataset=dataset_info, extra={"train": asdict(cfg), "update": update,
-                                                                     "val_success": best})
+                        save_checkpoint(
+                            policy_file,
+                            algo=cfg.algo,
+                            actor=acting,
+                            spec=spec,
+                            mean=batches.mean,
+                            scale=batches.scale,
+                            cfg=env,
+                            train_transitions=batches.n,
+                            dataset=dataset_info,
+                            extra={"train": asdict(cfg), "update": update, "val_success": best},
+                        )
                 autosave(now=validating)
     finally:
         bar.close()

@@ -92,9 +92,7 @@ class VideoRecorder:
             raise RuntimeError(f"VideoRecorder for {str(self.path)!r} is closed")
         width, height = self.size
         if frame_rgb.shape != (height, width, 3) or frame_rgb.dtype != np.uint8:
-            raise ValueError(
-                f"frame must be ({height}, {width}, 3) uint8 RGB, got {frame_rgb.shape} {frame_rgb.dtype}"
-            )
+            raise ValueError(f"frame must be ({height}, {width}, 3) uint8 RGB, got {frame_rgb.shape} {frame_rgb.dtype}")
         try:
             if self._gen is not None:
                 self._gen.send(np.ascontiguousarray(frame_rgb))
@@ -102,8 +100,9 @@ class VideoRecorder:
                 self._writer.write(cv2.cvtColor(frame_rgb, cv2.COLOR_RGB2BGR))
         except (OSError, RuntimeError) as e:  # ffmpeg died: a closed pipe, a full disk
             self.abort()
-            raise UserError(f"{self.path}: video writing failed ({_first_line(e)}); "
-                            "the previous file is untouched") from None
+            raise UserError(
+                f"{self.path}: video writing failed ({_first_line(e)}); the previous file is untouched"
+            ) from None
         self.frames += 1
 
     def _release(self):
@@ -126,13 +125,16 @@ class VideoRecorder:
             # cv2's writer reports nothing when the disk fills: only reading the file back shows it.
             decoded = _decodable_frames(self._tmp) or 0
             if decoded != self.frames:
-                raise UserError(f"{self.path}: the video did not verify ({decoded} of {self.frames} frames decode; "
-                                "is the disk full?); the previous file is untouched")
+                raise UserError(
+                    f"{self.path}: the video did not verify ({decoded} of {self.frames} frames decode; "
+                    "is the disk full?); the previous file is untouched"
+                )
         except BaseException as e:
             self._tmp.unlink(missing_ok=True)
             if isinstance(e, OSError):
-                raise UserError(f"{self.path}: video writing failed ({_first_line(e)}); "
-                                "the previous file is untouched") from None
+                raise UserError(
+                    f"{self.path}: video writing failed ({_first_line(e)}); the previous file is untouched"
+                ) from None
             raise
         os.chmod(self._tmp, 0o644)  # mkstemp makes 0600; a video should be readable like any output
         os.replace(self._tmp, self.path)
@@ -145,7 +147,7 @@ class VideoRecorder:
         finally:
             self._tmp.unlink(missing_ok=True)
 
-    def __enter__(self) -> "VideoRecorder":
+    def __enter__(self) -> VideoRecorder:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

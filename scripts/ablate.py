@@ -1,7 +1,8 @@
 """Quick BC/IQL ablations on validation cases (research script; results go to docs/learning_notes.md).
 
-    python scripts/ablate.py --name NAME --dataset data/simple.h5 [--frames 1] [--robot-velocity] ...
+python scripts/ablate.py --name NAME --dataset data/simple.h5 [--frames 1] [--robot-velocity] ...
 """
+
 import argparse
 import json
 import time
@@ -53,8 +54,9 @@ def main():
     ds = load_dataset(args.dataset)
     cfg = CrowdConfig.from_dict(ds.env_config)
     spec = ObsSpec(args.frames, args.robot_velocity, not args.no_ego, args.sort)
-    hist, _ = dataset_robot_history(ds.infos["robot_state"], ds.infos["step"], ds.infos["episode_id"],
-                                    ds.actions, cfg.dt)
+    hist, _ = dataset_robot_history(
+        ds.infos["robot_state"], ds.infos["step"], ds.infos["episode_id"], ds.actions, cfg.dt
+    )
     x = select(ds.observations, hist, spec)
     mean, scale = norm_stats(x, spec)
     x = torch.from_numpy((x - mean) * scale)
@@ -78,8 +80,14 @@ def main():
             pol = cls(actor, spec, mean, scale, name=args.name)
             m = evaluate(pol, cfg, 100, phase="val", progress=False)
             actor.train()
-            row = {"update": u, "loss": loss.item(), "val_success": m["success_rate"],
-                   "val_collision": m["collision_rate"], "val_time": m["nav_time_s"], "wall_s": time.time() - t0}
+            row = {
+                "update": u,
+                "loss": loss.item(),
+                "val_success": m["success_rate"],
+                "val_collision": m["collision_rate"],
+                "val_time": m["nav_time_s"],
+                "wall_s": time.time() - t0,
+            }
             print(json.dumps(row), flush=True)
             log.write(json.dumps(row) + "\n")
             log.flush()

@@ -4,6 +4,7 @@
 
 FIELD is a PPOConfig field (reward=dsrnn, lr=1e-4, ...). docs/learning_notes.md §6 lists the runs.
 """
+
 import sys
 from dataclasses import fields
 

@@ -68,6 +68,7 @@ def main():
     args = ap.parse_args()
     if args.policy != "orca":
         import torch
+
         torch.set_num_threads(1)
 
     cfg = CrowdConfig(scenario=args.scenario)
@@ -77,25 +78,29 @@ def main():
     print(f"{args.policy}, {args.scenario}, validation cases 0..{args.episodes - 1}")
     print("| variant | rung | Success | Collision | Disc overlap | Time (s) | lost vs rung 1 | gained | minutes |")
     print("|---|---|---|---|---|---|---|---|---|")
-    print(f"| - | 1 | {first['success_rate']:.2f} | {first['collision_rate']:.2f} | {first['collision_rate']:.2f} "
-          f"| {first['nav_time_s']:.2f} | | | |", flush=True)
+    print(
+        f"| - | 1 | {first['success_rate']:.2f} | {first['collision_rate']:.2f} | {first['collision_rate']:.2f} "
+        f"| {first['nav_time_s']:.2f} | | | |",
+        flush=True,
+    )
     for spec, deploy in variants:
         for rung in args.rungs:
             t0 = time.perf_counter()
             if rung in (2, 3):
-                m = evaluate_unicycle(policy, cfg, deploy, LADDER[rung - 1].world, args.episodes, "val",
-                                      progress=False)
+                m = evaluate_unicycle(policy, cfg, deploy, LADDER[rung - 1].world, args.episodes, "val", progress=False)
                 overlap = m["collision_rate"]
             else:
                 d = LADDER[rung - 1].deploy(deploy)
-                m = evaluate_deploy(policy, cfg, d, args.episodes, progress=False, phase="val",
-                                    workers=args.workers)
+                m = evaluate_deploy(policy, cfg, d, args.episodes, progress=False, phase="val", workers=args.workers)
                 overlap = m["deploy"]["model_overlap_rate"]
             f = flips({"1": first, "r": m})["r"]
             t = "-" if m["nav_time_s"] is None else f"{m['nav_time_s']:.2f}"
-            print(f"| {spec} | {rung} | {m['success_rate']:.2f} | {m['collision_rate']:.2f} | {overlap:.2f} | {t} "
-                  f"| {len(f['lost'])} {f['lost']} | {len(f['gained'])} {f['gained']} "
-                  f"| {(time.perf_counter() - t0) / 60:.1f} |", flush=True)
+            print(
+                f"| {spec} | {rung} | {m['success_rate']:.2f} | {m['collision_rate']:.2f} | {overlap:.2f} | {t} "
+                f"| {len(f['lost'])} {f['lost']} | {len(f['gained'])} {f['gained']} "
+                f"| {(time.perf_counter() - t0) / 60:.1f} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

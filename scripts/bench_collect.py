@@ -4,6 +4,7 @@
 
 Writes its datasets to a temp folder and deletes them afterwards.
 """
+
 import argparse
 import os
 import platform
@@ -49,10 +50,14 @@ def main():
             for _ in range(k):
                 ds.sample(128, rng)
             batches = k / (time.perf_counter() - t0)
-            print(f"\n{scenario}: 1 worker {r1:,.0f} tr/s | 2 workers {r2:,.0f} tr/s ({r2 / r1:.2f}x) | "
-                  f"{args.full:,} transitions in {full_s:.1f} s (2 workers)")
-            print(f"  file {size:.1f} MiB per 1e5 transitions | load + validate {load_s:.1f} s | "
-                  f"{batches:,.0f} batches of 128 per s")
+            print(
+                f"\n{scenario}: 1 worker {r1:,.0f} tr/s | 2 workers {r2:,.0f} tr/s ({r2 / r1:.2f}x) | "
+                f"{args.full:,} transitions in {full_s:.1f} s (2 workers)"
+            )
+            print(
+                f"  file {size:.1f} MiB per 1e5 transitions | load + validate {load_s:.1f} s | "
+                f"{batches:,.0f} batches of 128 per s"
+            )
             print("  " + "\n  ".join(table1_rows(dataset_stats(ds))))
 
 

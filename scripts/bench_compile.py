@@ -5,6 +5,7 @@ one fused Adam, as policy.algos.iql does; compiled with Inductor or not (`--eage
 the first two updates (the compile) and updates/s over the next 5 s. This is the experiment behind
 the README's note that compiling the update was not kept.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,8 +40,11 @@ def main() -> None:
         adv = q_t - learner.v(x, r)
         q1, q2 = learner.q(x, r, a)
         weight = torch.exp(c.beta * adv.detach()).clamp(max=c.exp_clip)
-        return (expectile_loss(adv, c.tau) + 0.5 * ((q1 - target).square().mean() + (q2 - target).square().mean())
-                - (weight * learner.actor.log_prob(x, r, a)).mean())
+        return (
+            expectile_loss(adv, c.tau)
+            + 0.5 * ((q1 - target).square().mean() + (q2 - target).square().mean())
+            - (weight * learner.actor.log_prob(x, r, a)).mean()
+        )
 
     f = losses if args.eager else torch.compile(losses)
     opt = learner.opt

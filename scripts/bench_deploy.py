@@ -54,8 +54,7 @@ def bare_rtf(human_num: int, seconds: float, hz: int, iterations: int) -> float:
     try:
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(1 / hz, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=iterations,
-                                    physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=iterations, physicsClientId=c)
         p.loadURDF(f"{pybullet_data.getDataPath()}/plane.urdf", physicsClientId=c)
         robot = bodies.load_waffle(c, (0.0, -4.0), math.pi / 2)
         for i in range(human_num):
@@ -91,15 +90,18 @@ def main():
     ap.add_argument("--frames-per-step", type=int, default=1, help="video frames per model step")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cases", type=int, default=16, help="validation cases per throughput cell")
-    ap.add_argument("--configs", nargs="+", default=["240:50", "120:50", "120:20", "60:50"],
-                    help="physics Hz:solver iterations of the throughput rows")
+    ap.add_argument(
+        "--configs",
+        nargs="+",
+        default=["240:50", "120:50", "120:20", "60:50"],
+        help="physics Hz:solver iterations of the throughput rows",
+    )
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--no-video", action="store_true", help="skip the real-time factor table")
     args = ap.parse_args()
 
     base = CrowdConfig(scenario=args.scenario)
-    deploy = DeployConfig(perception=args.perception, speed_mode=args.speed_mode,
-                          frames_per_step=args.frames_per_step)
+    deploy = DeployConfig(perception=args.perception, speed_mode=args.speed_mode, frames_per_step=args.frames_per_step)
     probe = BulletWorld(base, deploy)
     steps = round(EPISODE_S / probe.control_period)  # model steps in 30 simulated seconds
     probe.close()
@@ -108,13 +110,18 @@ def main():
     policy = make_policy("orca", cfg)
 
     print(f"machine: {platform.platform()}, {cpu_name()}, {os.cpu_count()} cpus, python {platform.python_version()}")
-    print(f"scene: {args.scenario} ({cfg.human_num} humans), perception {args.perception}, "
-          f"speed mode {args.speed_mode}, {steps} model steps = {steps * probe.control_period:.2f} s simulated, "
-          f"{args.frames_per_step} frame(s) per model step when recording")
-    bare = statistics.median(bare_rtf(cfg.human_num, EPISODE_S, deploy.physics_hz, deploy.solver_iterations)
-                             for _ in range(args.repeats))
-    print(f"baseline: bare stepSimulation of the same bodies at {deploy.physics_hz} Hz, {deploy.solver_iterations} "
-          f"solver iterations: {bare:.1f}x real time\n")
+    print(
+        f"scene: {args.scenario} ({cfg.human_num} humans), perception {args.perception}, "
+        f"speed mode {args.speed_mode}, {steps} model steps = {steps * probe.control_period:.2f} s simulated, "
+        f"{args.frames_per_step} frame(s) per model step when recording"
+    )
+    bare = statistics.median(
+        bare_rtf(cfg.human_num, EPISODE_S, deploy.physics_hz, deploy.solver_iterations) for _ in range(args.repeats)
+    )
+    print(
+        f"baseline: bare stepSimulation of the same bodies at {deploy.physics_hz} Hz, {deploy.solver_iterations} "
+        f"solver iterations: {bare:.1f}x real time\n"
+    )
 
     if not args.no_video:
         video_table(args, cfg, deploy, policy, steps, bare)
@@ -122,33 +129,42 @@ def main():
 
 
 def video_table(args, cfg, deploy, policy, steps, bare):
-    header = (f"{'video':<10} {'frames':>6} {'RTF':>7} {'vs bare':>7}  "
-              + " ".join(f"{t:>9}" for t in (*TIMERS, "other")))
+    header = f"{'video':<10} {'frames':>6} {'RTF':>7} {'vs bare':>7}  " + " ".join(
+        f"{t:>9}" for t in (*TIMERS, "other")
+    )
     print(header)
     print("-" * len(header))
     with tempfile.TemporaryDirectory() as tmp:
         for label, size in (("none", None), ("320x240", (320, 240)), ("640x480", (640, 480))):
             d = deploy if size is None else deploy.replace(camera=CameraConfig(width=size[0], height=size[1]))
-            runs = sorted((run(cfg, d, policy, size, tmp) for _ in range(args.repeats)),
-                          key=lambda s: s.real_time_factor)
+            runs = sorted(
+                (run(cfg, d, policy, size, tmp) for _ in range(args.repeats)), key=lambda s: s.real_time_factor
+            )
             mid = runs[len(runs) // 2]
             parts = dict(mid.timers)
             parts["other"] = max(0.0, mid.wall_time_s - sum(parts.values()))
             frames = 0 if size is None else 1 + steps * args.frames_per_step
-            print(f"{label:<10} {frames:>6} {mid.real_time_factor:>6.1f}x {mid.real_time_factor / bare:>7.2f}  "
-                  + " ".join(f"{parts[t] / mid.wall_time_s:>9.1%}" for t in (*TIMERS, "other")))
-    print(f"\nRTF = simulated seconds / wall seconds (median of {args.repeats}); "
-          f"targets: >= 20x without video, >= 3x at 320x240\n")
+            print(
+                f"{label:<10} {frames:>6} {mid.real_time_factor:>6.1f}x {mid.real_time_factor / bare:>7.2f}  "
+                + " ".join(f"{parts[t] / mid.wall_time_s:>9.1%}" for t in (*TIMERS, "other"))
+            )
+    print(
+        f"\nRTF = simulated seconds / wall seconds (median of {args.repeats}); "
+        f"targets: >= 20x without video, >= 3x at 320x240\n"
+    )
 
 
 def throughput_table(args, cfg, deploy):
     """Cases per minute, validation cases 0..cases-1, whole episodes (ORCA within the 50 s limit)."""
     policy = make_policy("orca", cfg)
     configs = [tuple(map(int, c.split(":"))) for c in args.configs]
-    print(f"throughput: {args.cases} validation cases, {args.scenario}, {args.perception}, whole episodes; "
-          f"cases per minute (x vs {args.configs[0]} on {args.workers[0]} worker)")
-    print("| physics Hz:iterations | steps per model step | "
-          + " | ".join(f"{w} worker(s)" for w in args.workers) + " |")
+    print(
+        f"throughput: {args.cases} validation cases, {args.scenario}, {args.perception}, whole episodes; "
+        f"cases per minute (x vs {args.configs[0]} on {args.workers[0]} worker)"
+    )
+    print(
+        "| physics Hz:iterations | steps per model step | " + " | ".join(f"{w} worker(s)" for w in args.workers) + " |"
+    )
     print("|---|---|" + "---|" * len(args.workers))
     base = None
     for hz, iterations in configs:

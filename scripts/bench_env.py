@@ -7,6 +7,7 @@ ORCA robot's decision (what `st2orl evaluate --policy orca` runs); "gym env" add
 observation features of CrowdNavEnv; "private sims" is the same world with CrowdNav's structure,
 a fresh RVO2 simulator per human per step (policy.crowd.crowd.PrivateSimCrowd).
 """
+
 import argparse
 import platform
 import time
@@ -65,18 +66,24 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", type=int, default=100)
     args = ap.parse_args()
-    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, "
-          f"{args.cases} test cases per row, ORCA robot (safety space 0.2)")
-    print(f"{'scenario':<8} {'H':>2} {'world steps/s':>14} {'lock-step':>10} {'gym env steps/s':>16} "
-          f"{'private sims steps/s':>21} {'shared/private':>15}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, "
+        f"{args.cases} test cases per row, ORCA robot (safety space 0.2)"
+    )
+    print(
+        f"{'scenario':<8} {'H':>2} {'world steps/s':>14} {'lock-step':>10} {'gym env steps/s':>16} "
+        f"{'private sims steps/s':>21} {'shared/private':>15}"
+    )
     for scenario in ("simple", "complex"):
         cfg = CrowdConfig(scenario=scenario)
         shared = world_rate(cfg, Crowd, args.cases)
         lockstep = lockstep_rate(cfg, args.cases)
         env = env_rate(cfg, args.cases)
         private = world_rate(cfg, PrivateSimCrowd, args.cases)
-        print(f"{scenario:<8} {cfg.human_num:>2} {shared:>14,.0f} {lockstep:>10,.0f} {env:>16,.0f} {private:>21,.0f} "
-              f"{shared / private:>14.2f}x")
+        print(
+            f"{scenario:<8} {cfg.human_num:>2} {shared:>14,.0f} {lockstep:>10,.0f} {env:>16,.0f} {private:>21,.0f} "
+            f"{shared / private:>14.2f}x"
+        )
         floor = rvo2_floor_us(cfg)
         print(f"{'':<11} pyrvo calls alone: {floor:.0f} us/step, a ceiling of {1e6 / floor:,.0f} steps/s")
 

@@ -12,6 +12,7 @@
 --sweep: encoder step time over d x heads x d_ff (used to pick the defaults; +40 s);
 Times are the best of 5 interleaved rounds: the CPU is shared with other jobs.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -73,6 +74,7 @@ def timeit(*fns, reps: int = 5, n: int = 10) -> list[float]:
 def step_fn(model, x, r):
     def step():
         model(x, r).sum().backward()
+
     return step
 
 
@@ -99,18 +101,23 @@ def bench_attention(b: int, h: int, heads: int = 4, dk: int = 8) -> None:
         (w @ v).sum().backward()
 
     t_fast, t_broad, t_bmm = timeit(fast_step, broadcast_step, bmm_step)
-    print(f"spatial attention H={h}: per-key {t_fast:.2f}  broadcast {t_broad:.2f} ({t_broad / t_fast:.1f}x)  "
-          f"bmm {t_bmm:.2f} ({t_bmm / t_fast:.1f}x)")
+    print(
+        f"spatial attention H={h}: per-key {t_fast:.2f}  broadcast {t_broad:.2f} ({t_broad / t_fast:.1f}x)  "
+        f"bmm {t_bmm:.2f} ({t_bmm / t_fast:.1f}x)"
+    )
 
 
 def bench_encoders(b: int, humans: list[int], tag: str) -> None:
     for h in humans:
         x, r = torch.randn(b, 3, h, 13), torch.randn(b, 6)
         fast, naive = ST2Encoder(), NaiveST2()
-        t_fast, t_naive, t_ref = timeit(step_fn(fast, x, r), step_fn(naive, x, r),
-                                        lambda: forward_std(fast, x, r).sum().backward())
-        print(f"encoder H={h} [{tag}]: fast {t_fast:.2f}  naive-MHA {t_naive:.2f} ({t_naive / t_fast:.1f}x)  "
-              f"SDPA-reference {t_ref:.2f} ({t_ref / t_fast:.1f}x)")
+        t_fast, t_naive, t_ref = timeit(
+            step_fn(fast, x, r), step_fn(naive, x, r), lambda: forward_std(fast, x, r).sum().backward()
+        )
+        print(
+            f"encoder H={h} [{tag}]: fast {t_fast:.2f}  naive-MHA {t_naive:.2f} ({t_naive / t_fast:.1f}x)  "
+            f"SDPA-reference {t_ref:.2f} ({t_ref / t_fast:.1f}x)"
+        )
 
 
 def main() -> None:

@@ -8,6 +8,7 @@ includes building its inputs as the runner does (`joint_state` and the frame sta
 graph does that inside. Value methods: the whole cv lookahead over 81 actions around V. The two
 are timed alternately on the same states, so both see the same machine.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -74,12 +75,15 @@ def main() -> None:
             a, b = make_policy(name, cfg), make_policy(str(path), cfg)
             ta, tb = [], []
             for chunk in range(0, len(seq), 100):  # alternate, so load changes hit both alike
-                ta.append(step_time(a, seq[chunk:chunk + 100]))
-                tb.append(step_time(b, seq[chunk:chunk + 100]))
+                ta.append(step_time(a, seq[chunk : chunk + 100]))
+                tb.append(step_time(b, seq[chunk : chunk + 100]))
             ta, tb = np.concatenate(ta) * 1e3, np.concatenate(tb) * 1e3
             ma, mb = np.median(ta), np.median(tb)
-            print(f"{name:8s} {ma:7.3f} / {np.percentile(ta, 90):6.3f} {mb:7.3f} / {np.percentile(tb, 90):6.3f} "
-                  f"{ma / mb:8.1f}x", flush=True)
+            print(
+                f"{name:8s} {ma:7.3f} / {np.percentile(ta, 90):6.3f} {mb:7.3f} / {np.percentile(tb, 90):6.3f} "
+                f"{ma / mb:8.1f}x",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -63,18 +63,20 @@ def _cv_jump(sigma):
 
 def _imm_white(q_cv, q_hi, order_hi, switch):
     """Textbook IMM: white-noise models, a Markov chain that stays in its model with 1 - switch."""
+
     def make(c):
         dim = 2 * order_hi + 2
         models = []
         for order, q in ((1, q_cv), (order_hi, q_hi)):
             F, Q = kinematic(order, c.dt, q)
             Fd, Qd = np.zeros((dim, dim)), np.zeros((dim, dim))  # cv in the ca layout: acceleration 0
-            Fd[:len(F), :len(F)], Qd[:len(F), :len(F)] = F, Q
+            Fd[: len(F), : len(F)], Qd[: len(F), : len(F)] = F, Q
             P0 = initial_covariance(c, dim)
-            P0[len(F):, len(F):] = 0.0
+            P0[len(F) :, len(F) :] = 0.0
             models.append(KalmanModel(Fd, Qd, P0, c.meas_sigma))
         trans = np.array([[1 - switch, switch], [switch, 1 - switch]])
         return IMMModel(models, trans, [0.5, 0.5])
+
     return make
 
 
@@ -82,6 +84,7 @@ def _imm_jump(sigmas, trans, mu0):
     def make(c):
         models = [_cv_jump(s)(c) for s in sigmas]
         return IMMModel(models, np.asarray(trans), mu0)
+
     return make
 
 
@@ -138,8 +141,9 @@ def make_tracker(cand, cfg: CrowdConfig) -> Tracker:
     return _Variant(cfg.human_num, cfg.radius, TrackerConfig(), cand)
 
 
-def replay(cand, cfg: CrowdConfig, truth: np.ndarray, seed: int,
-           det: DetectorConfig = DetectorConfig()) -> tuple[float, float, int, int, float, int]:
+def replay(
+    cand, cfg: CrowdConfig, truth: np.ndarray, seed: int, det: DetectorConfig = DetectorConfig()
+) -> tuple[float, float, int, int, float, int]:
     """What BulletWorld's tracker perception sums over one episode: (sq pos, sq vel, matched,
     false tracks), plus the wall seconds in Tracker.update and the number of updates."""
     rng = np.random.default_rng([seed, PERCEPTION_STREAM])
@@ -193,8 +197,11 @@ def update_cost(cand, base, cfg: CrowdConfig, truth: np.ndarray, seed: int, repe
 
 def bench(candidates: dict, cfgs: dict, truths: dict, seeds: list[int]) -> None:
     cols = [*cfgs, "all"]
-    head = f"{'filter':38s}" + "".join(f" | {c + ' m':>11s} {'m/s':>5s}" for c in cols) + \
-        f" | {'us/update':>9s} {'x base':>6s}"
+    head = (
+        f"{'filter':38s}"
+        + "".join(f" | {c + ' m':>11s} {'m/s':>5s}" for c in cols)
+        + f" | {'us/update':>9s} {'x base':>6s}"
+    )
     print(head)
     print("-" * len(head))
     timed = ("complex", 0)  # the case the update cost is measured on (9 humans)
@@ -203,10 +210,16 @@ def bench(candidates: dict, cfgs: dict, truths: dict, seeds: list[int]) -> None:
         r = evaluate(cand, cfgs, truths, seeds)
         us, ratio = update_cost(cand, candidates[BASE], *cost_args)
         ok = "  meets target" if r["all"][0] <= TARGET[0] and r["all"][1] <= TARGET[1] else ""
-        print(f"{name:38s}" + "".join(f" | {r[c][0]:11.4f} {r[c][1]:5.3f}" for c in cols)
-              + f" | {us:9.0f} {ratio:6.2f}{ok}", flush=True)
-    print(f"us/update: the fastest of 7 replays of {timed[0]} case {seeds[timed[1]]}, one update = all "
-          "humans; x base: against the row marked 'deploy before', replayed in turn with it")
+        print(
+            f"{name:38s}"
+            + "".join(f" | {r[c][0]:11.4f} {r[c][1]:5.3f}" for c in cols)
+            + f" | {us:9.0f} {ratio:6.2f}{ok}",
+            flush=True,
+        )
+    print(
+        f"us/update: the fastest of 7 replays of {timed[0]} case {seeds[timed[1]]}, one update = all "
+        "humans; x base: against the row marked 'deploy before', replayed in turn with it"
+    )
 
 
 def tune(cfgs: dict, truths: dict, seeds: list[int]) -> None:
@@ -219,13 +232,19 @@ def tune(cfgs: dict, truths: dict, seeds: list[int]) -> None:
     for quiet in (0.01, 0.03, 0.05):
         for man in (0.55, 0.7):
             for prob in (0.05, 0.1, 0.2):
-                r = evaluate(TrackerConfig(model="imm", imm_jump_sigma=(quiet, man), imm_manoeuvre_prob=prob),
-                             cfgs, truths, seeds)["all"]
+                r = evaluate(
+                    TrackerConfig(model="imm", imm_jump_sigma=(quiet, man), imm_manoeuvre_prob=prob),
+                    cfgs,
+                    truths,
+                    seeds,
+                )["all"]
                 rows.append(((r[0] / TARGET[0] + r[1] / TARGET[1]) / 2, quiet, man, prob, r))
                 print(f"({quiet}, {man}), {prob}: {r[0]:.4f} {r[1]:.3f} {rows[-1][0]:.3f}", flush=True)
     best = min(rows)
-    print(f"best: imm_jump_sigma=({best[1]}, {best[2]}), imm_manoeuvre_prob={best[3]}: "
-          f"{best[4][0]:.4f} m, {best[4][1]:.3f} m/s")
+    print(
+        f"best: imm_jump_sigma=({best[1]}, {best[2]}), imm_manoeuvre_prob={best[3]}: "
+        f"{best[4][0]:.4f} m, {best[4][1]:.3f} m/s"
+    )
 
 
 def oracle(cfgs: dict, truths: dict, seeds: list[int]) -> None:
@@ -240,8 +259,11 @@ def oracle(cfgs: dict, truths: dict, seeds: list[int]) -> None:
     H, R = np.eye(2, 4), sigma**2 * np.eye(2)
     print("\nreference (one KF per human, no association), pos m, vel m/s:")
     _, Q_cv = kinematic(1, dt, CANDIDATES[BASE].process_noise)
-    for name, told in (("cv q=1, no association", None), ("oracle: knows each jump's size", "size"),
-                       ("oracle: knows each jump's vector", "vector")):
+    for name, told in (
+        ("cv q=1, no association", None),
+        ("oracle: knows each jump's size", "size"),
+        ("oracle: knows each jump's vector", "vector"),
+    ):
         row, sq, n = f"{name:38s}", np.zeros(2), 0
         for sc in cfgs:
             sq_sc, n_sc = np.zeros(2), 0
@@ -304,8 +326,14 @@ def orca_2d(cfg: CrowdConfig, cand, seed: int, use: str = "both") -> str:
 
 def success_2d(cfgs: dict, seeds: list[int]) -> None:
     """ORCA's success in 2D with tracker perception: a fast proxy of the harness's tracker row."""
-    rows = {"truth": None, BASE: CANDIDATES[BASE], "cv q=0.3": CANDIDATES["cv q=0.3"], "imm": IMM,
-            "imm, true positions": (IMM, "vel"), "imm, truth for steps 0-3": (IMM, "late")}
+    rows = {
+        "truth": None,
+        BASE: CANDIDATES[BASE],
+        "cv q=0.3": CANDIDATES["cv q=0.3"],
+        "imm": IMM,
+        "imm, true positions": (IMM, "vel"),
+        "imm, truth for steps 0-3": (IMM, "late"),
+    }
     print(f"\nORCA robot in 2D seeing the tracker, success on validation cases {seeds[0]}..{seeds[-1]}:")
     for name, row in rows.items():
         line = f"{name:30s}"
@@ -327,16 +355,19 @@ def harness(candidates: dict, cfgs: dict, seeds: list[int]) -> None:
     from turtlebot_sim.world import _PERCEPTION_STREAM, BulletWorld, DeployConfig
 
     assert _PERCEPTION_STREAM == PERCEPTION_STREAM
-    print(f"\nPyBullet, similarity speed mode, ORCA robot, validation cases {seeds[0]}..{seeds[-1]}. "
-          "flips: cases won / lost against the first row. RMSE m, m/s: harness | offline replay of the "
-          "harness's episode lengths | offline, 2D episode lengths")
+    print(
+        f"\nPyBullet, similarity speed mode, ORCA robot, validation cases {seeds[0]}..{seeds[-1]}. "
+        "flips: cases won / lost against the first row. RMSE m, m/s: harness | offline replay of the "
+        "harness's episode lengths | offline, 2D episode lengths"
+    )
     first = {}
     for sc, cfg in cfgs.items():
         pol = OrcaPolicy(cfg)
         steps2d = episode_steps_2d(cfg, seeds)
         for name, tcfg in candidates.items():
-            deploy = DeployConfig(perception="truth") if tcfg is None else \
-                DeployConfig(perception="tracker", tracker=tcfg)
+            deploy = (
+                DeployConfig(perception="truth") if tcfg is None else DeployConfig(perception="tracker", tracker=tcfg)
+            )
             hp, events, overlap, off, off2d, wall = [], [], [], [], [], 0.0
             with BulletWorld(cfg, deploy) as world:
                 for i, seed in enumerate(seeds):
@@ -350,9 +381,11 @@ def harness(candidates: dict, cfgs: dict, seeds: list[int]) -> None:
                         off2d.append(replay(tcfg, cfg, crowd_truth(cfg, seed, steps2d[i]), seed))
             won = np.array([e == "success" for e in events])
             ref = first.setdefault(sc, won)
-            line = (f"{name:30s} {sc:8s} success {won.mean():.3f} (flips +{int((won & ~ref).sum())} "
-                    f"-{int((~won & ref).sum())}), contact {events.count('collision')}, "
-                    f"disc overlap {sum(overlap)}")
+            line = (
+                f"{name:30s} {sc:8s} success {won.mean():.3f} (flips +{int((won & ~ref).sum())} "
+                f"-{int((~won & ref).sum())}), contact {events.count('collision')}, "
+                f"disc overlap {sum(overlap)}"
+            )
             if tcfg is not None:
                 a, b, c = rmse(hp), rmse(off), rmse(off2d)
                 line += f" | {a[0]:.4f} {a[1]:.3f} | {b[0]:.4f} {b[1]:.3f} | {c[0]:.4f} {c[1]:.3f}"
@@ -364,24 +397,37 @@ def main() -> None:
     ap.add_argument("--cases", type=int, default=50, help="validation cases per scenario")
     ap.add_argument("--start", type=int, default=0, help="first validation case")
     ap.add_argument("--tune", action="store_true", help="grid over the imm parameters instead of the table")
-    ap.add_argument("--oracle", action="store_true",
-                    help="the reference filters that know each human's velocity jumps, instead of the table")
-    ap.add_argument("--success-2d", action="store_true",
-                    help="instead of the table: ORCA's success in 2D with tracker perception")
-    ap.add_argument("--harness", type=int, default=0,
-                    help="instead of the table: the first K of the cases in PyBullet, true perception "
-                         "and the trackers before and after")
+    ap.add_argument(
+        "--oracle",
+        action="store_true",
+        help="the reference filters that know each human's velocity jumps, instead of the table",
+    )
+    ap.add_argument(
+        "--success-2d", action="store_true", help="instead of the table: ORCA's success in 2D with tracker perception"
+    )
+    ap.add_argument(
+        "--harness",
+        type=int,
+        default=0,
+        help="instead of the table: the first K of the cases in PyBullet, true perception "
+        "and the trackers before and after",
+    )
     args = ap.parse_args()
     seeds = [case_seed("val", i) for i in range(args.start, args.start + args.cases)]
     cfgs = {sc: CrowdConfig(scenario=sc) for sc in ("simple", "complex")}
-    print(f"validation cases {args.start}..{args.start + args.cases - 1} per scenario, ORCA robot, "
-          f"sigma {DetectorConfig().sigma} m; RMSE in model units; target <= {TARGET[0]} m, {TARGET[1]} m/s; "
-          f"{platform.processor() or platform.machine()}, Python {platform.python_version()}")
+    print(
+        f"validation cases {args.start}..{args.start + args.cases - 1} per scenario, ORCA robot, "
+        f"sigma {DetectorConfig().sigma} m; RMSE in model units; target <= {TARGET[0]} m, {TARGET[1]} m/s; "
+        f"{platform.processor() or platform.machine()}, Python {platform.python_version()}"
+    )
     steps = {sc: episode_steps_2d(cfg, seeds) for sc, cfg in cfgs.items()}
     truths = {sc: [crowd_truth(cfg, s, n) for s, n in zip(seeds, steps[sc])] for sc, cfg in cfgs.items()}
     if args.harness:
-        harness({"truth": None, BASE: CANDIDATES[BASE], "cv q=0.3": CANDIDATES["cv q=0.3"], "imm (model=imm)": IMM},
-                cfgs, seeds[:args.harness])
+        harness(
+            {"truth": None, BASE: CANDIDATES[BASE], "cv q=0.3": CANDIDATES["cv q=0.3"], "imm (model=imm)": IMM},
+            cfgs,
+            seeds[: args.harness],
+        )
     elif args.tune:
         tune(cfgs, truths, seeds)
     elif args.oracle:

@@ -19,6 +19,7 @@ PPO (dsrnn): the 16 lock-step worlds' steps/s alone, then real rollouts and upda
 steps/s (worlds + batched DS-RNN forward + sampling), seconds per update (5 epochs x 2 minibatches
 of 30-step sequences), and the minutes a 1 M-step run takes, at our sizes and the authors'.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,17 +32,26 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from policy.nets import keep_freed_memory  # noqa: E402
 from policy.algos.iql import expectile_loss  # noqa: E402
-from policy.nets import st2  # noqa: E402
+from policy.nets import (
+    keep_freed_memory,  # noqa: E402
+    st2,  # noqa: E402
+)
 from policy.train import TrainConfig, make_learner  # noqa: E402
 from scripts.bench_nets import NaiveST2, broadcast_attend  # noqa: E402
 
 
 def batch(h: int, frames: int, n: int = 128) -> dict:
     x = torch.randn(n, frames, h, 13)
-    return {"x": x, "r": x[:, -1, 0, :6], "a": torch.randn(n, 2), "rew": torch.randn(n),
-            "done": torch.zeros(n), "x2": x.clone(), "r2": x[:, -1, 0, :6].clone()}
+    return {
+        "x": x,
+        "r": x[:, -1, 0, :6],
+        "a": torch.randn(n, 2),
+        "rew": torch.randn(n),
+        "done": torch.zeros(n),
+        "x2": x.clone(),
+        "r2": x[:, -1, 0, :6].clone(),
+    }
 
 
 class PreviousIQL:
@@ -50,10 +60,16 @@ class PreviousIQL:
     attention broadcast over all (query, key) pairs with autograd's backward."""
 
     def __init__(self, learner):
-        self.cfg, self.actor, self.q, self.q_target, self.v = (learner.cfg, learner.actor, learner.q,
-                                                               learner.q_target, learner.v)
-        self.opts = [torch.optim.Adam(n.parameters(), lr=learner.cfg.lr, foreach=False)
-                     for n in (self.v, self.q, self.actor)]
+        self.cfg, self.actor, self.q, self.q_target, self.v = (
+            learner.cfg,
+            learner.actor,
+            learner.q,
+            learner.q_target,
+            learner.v,
+        )
+        self.opts = [
+            torch.optim.Adam(n.parameters(), lr=learner.cfg.lr, foreach=False) for n in (self.v, self.q, self.actor)
+        ]
 
     def update(self, b: dict) -> None:
         st2.attend = broadcast_attend  # interleaved timing: each update picks its attention
@@ -136,9 +152,11 @@ def per_action_loop(net, state, nxt, actions, cfg, gamma_bar):
 
     best = []
     for i in range(len(state.robot)):
-        row = CrowdState(state.robot[i:i + 1], state.humans[i:i + 1])
-        q = [q_values(net, *lookahead(row, nxt[i:i + 1], actions[k:k + 1], cfg)[:3], gamma_bar).item()
-             for k in range(len(actions))]
+        row = CrowdState(state.robot[i : i + 1], state.humans[i : i + 1])
+        q = [
+            q_values(net, *lookahead(row, nxt[i : i + 1], actions[k : k + 1], cfg)[:3], gamma_bar).item()
+            for k in range(len(actions))
+        ]
         best.append(int(np.argmax(q)))
     return best
 
@@ -150,8 +168,10 @@ def online(seconds: float):
     from policy.lookahead import ValuePolicy, action_set, constant_velocity, lookahead, q_values
     from policy.rollout import batch_states, run_episodes
 
-    print(f"{'algo':<8} {'scenario':<8} {'updates/s':>9} {'lookahead ms':>12} {'per-action loop ms':>18} "
-          f"{'ratio':>6} {'RL ep/s':>8}")
+    print(
+        f"{'algo':<8} {'scenario':<8} {'updates/s':>9} {'lookahead ms':>12} {'per-action loop ms':>18} "
+        f"{'ratio':>6} {'RL ep/s':>8}"
+    )
     for scenario in ("simple", "complex"):
         cfg = CrowdConfig(scenario=scenario)
         worlds = [CrowdWorld(cfg) for _ in range(10)]
@@ -164,15 +184,14 @@ def online(seconds: float):
         actions = action_set(cfg.v_pref)
         for algo in ("cadrl", "lstm_rl", "sarl"):
             trainer = ValueRL(ValueRLConfig(algo=algo, capacity=10_000), cfg)
-            trainer.memory.push(np.random.default_rng(0).normal(size=(10_000, cfg.human_num, 13)),
-                                np.zeros(10_000))
+            trainer.memory.push(np.random.default_rng(0).normal(size=(10_000, cfg.human_num, 13)), np.zeros(10_000))
             rng = np.random.default_rng(0)
             n, t0 = 0, time.perf_counter()
             while time.perf_counter() - t0 < seconds:
                 trainer.update(torch.from_numpy(rng.integers(0, 10_000, 100)))
                 n += 1
             updates = n / (time.perf_counter() - t0)
-            net, gb = trainer.net.eval(), 0.9 ** 0.25
+            net, gb = trainer.net.eval(), 0.9**0.25
             with torch.inference_mode():
                 reps, t0 = 0, time.perf_counter()
                 while time.perf_counter() - t0 < seconds / 2:
@@ -189,8 +208,11 @@ def online(seconds: float):
                 run_episodes(worlds, policy, [case_seed("train", done + i) for i in range(10)])
                 done += 10
             eps = done / (time.perf_counter() - t0)
-            print(f"{algo:<8} {scenario:<8} {updates:>9.0f} {batched * 1e3:>12.2f} {loop * 1e3:>18.1f} "
-                  f"{loop / batched:>5.0f}x {eps:>8.1f}", flush=True)
+            print(
+                f"{algo:<8} {scenario:<8} {updates:>9.0f} {batched * 1e3:>12.2f} {loop * 1e3:>18.1f} "
+                f"{loop / batched:>5.0f}x {eps:>8.1f}",
+                flush=True,
+            )
 
 
 def ppo(seconds: float):
@@ -199,8 +221,10 @@ def ppo(seconds: float):
     from policy.algos.ppo import PPO, PPOConfig
     from policy.crowd.config import CrowdConfig
 
-    print(f"{'dsrnn sizes':<16} {'scenario':<8} {'world steps/s':>13} {'collect steps/s':>15} "
-          f"{'update s':>8} {'min per 1M':>10}")
+    print(
+        f"{'dsrnn sizes':<16} {'scenario':<8} {'world steps/s':>13} {'collect steps/s':>15} "
+        f"{'update s':>8} {'min per 1M':>10}"
+    )
     for scenario in ("simple", "complex"):
         cfg = CrowdConfig(scenario=scenario)
         for label, net in (("ours (128/128)", {}), ("authors' (256)", dict(edge_rnn=256, output=256))):
@@ -219,9 +243,11 @@ def ppo(seconds: float):
                 algo.update(buf)
                 collect, update, rollouts = collect + t1 - t0, update + time.perf_counter() - t1, rollouts + 1
             per_rollout = algo.cfg.n_envs * algo.cfg.n_steps
-            print(f"{label:<16} {scenario:<8} {world:>13.0f} {rollouts * per_rollout / collect:>15.0f} "
-                  f"{update / rollouts:>8.3f} {(collect + update) / rollouts / per_rollout * 1e6 / 60:>10.1f}",
-                  flush=True)
+            print(
+                f"{label:<16} {scenario:<8} {world:>13.0f} {rollouts * per_rollout / collect:>15.0f} "
+                f"{update / rollouts:>8.3f} {(collect + update) / rollouts / per_rollout * 1e6 / 60:>10.1f}",
+                flush=True,
+            )
 
 
 BUSY = """
@@ -245,8 +271,10 @@ def shared(seconds: float) -> None:
     cfg = TrainConfig(algo="st2orl")
     torch.manual_seed(0)
     learner, b = make_learner(cfg, 6), batch(6, 3)
-    print(f"shared machine: ST2-ORL simple updates/s, {usable_cores()} cores; a busy process = a 1-thread "
-          "torch matmul loop")
+    print(
+        f"shared machine: ST2-ORL simple updates/s, {usable_cores()} cores; a busy process = a 1-thread "
+        "torch matmul loop"
+    )
     rows = {}
     for busy in (False, True):
         p = subprocess.Popen([sys.executable, "-c", BUSY], env={**os.environ, "OMP_NUM_THREADS": "1"}) if busy else None
@@ -263,8 +291,11 @@ def shared(seconds: float) -> None:
     idle = rows[False, default]
     for (busy, threads), r in rows.items():
         label = "default" if threads == default else "a thread per core (torch's own default)"
-        print(f"  {'busy' if busy else 'idle'} machine, {threads} thread(s) [{label}]: {r:.1f} updates/s "
-              f"({r / idle:.2f}x the idle default)", flush=True)
+        print(
+            f"  {'busy' if busy else 'idle'} machine, {threads} thread(s) [{label}]: {r:.1f} updates/s "
+            f"({r / idle:.2f}x the idle default)",
+            flush=True,
+        )
 
 
 def profile(updates: int = 20) -> None:
@@ -290,8 +321,10 @@ def main():
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     keep_freed_memory()
-    print(f"machine: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
-          f"{args.threads} thread(s), {args.seconds:g} s per row")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
+        f"{args.threads} thread(s), {args.seconds:g} s per row"
+    )
     if args.part in ("ppo", "all"):
         ppo(args.seconds)
     if args.part in ("online", "all"):
@@ -302,13 +335,16 @@ def main():
         shared(args.seconds)
     if args.part in ("online", "ppo", "shared"):
         return
-    print("offline learners, batch 128, updates/s: this package, the previous update (fa3d399) on the same "
-          "networks, and for st2orl a naive nn.MultiheadAttention ST2 under the previous update")
+    print(
+        "offline learners, batch 128, updates/s: this package, the previous update (fa3d399) on the same "
+        "networks, and for st2orl a naive nn.MultiheadAttention ST2 under the previous update"
+    )
     print(f"{'algo':<8} {'scenario':<8} {'now':>8} {'previous':>9} {'speed-up':>9}   (naive MHA, speed-up)")
     for scenario, h in (("simple", 6), ("complex", 9)):
         for algo, frames in (("st2orl", 3), ("iql", 1), ("bc", 3)):
-            cfg = TrainConfig(algo=algo, obs={"frames": frames, "robot_velocity": False, "ego_history": True,
-                                              "sort_humans": True})
+            cfg = TrainConfig(
+                algo=algo, obs={"frames": frames, "robot_velocity": False, "ego_history": True, "sort_humans": True}
+            )
             torch.manual_seed(0)
             b = batch(h, frames)
             now = make_learner(cfg, h)
@@ -320,6 +356,7 @@ def main():
                 line += f"   ({r[2]:.1f}, {r[0] / r[2]:.2f}x)"
             print(line, flush=True)
     from policy.nets import GaussianPolicy
+
     for h in (6, 9):
         pi = GaussianPolicy(encoder={"kind": "st2"}).eval()
         x = torch.randn(1, 3, h, 13)

@@ -3,6 +3,7 @@
 
 With no arguments it reads docs/results/ladder_{orca,st2orl,dsrnn}_{simple,complex}.json (test cases).
 """
+
 import json
 import sys
 from pathlib import Path
@@ -16,8 +17,9 @@ def cells(m: dict) -> str:
 
 
 def main():
-    files = [Path(a) for a in sys.argv[1:]] or [ROOT / f"docs/results/ladder_{p}_{s}.json"
-                                                 for p in ("orca", "st2orl", "dsrnn") for s in ("simple", "complex")]
+    files = [Path(a) for a in sys.argv[1:]] or [
+        ROOT / f"docs/results/ladder_{p}_{s}.json" for p in ("orca", "st2orl", "dsrnn") for s in ("simple", "complex")
+    ]
     header = None
     for f in files:
         if not f.exists():
@@ -29,8 +31,10 @@ def main():
             print("| policy | scenario | cases | " + " | ".join(rungs) + " | wall (2 workers) |")
             print("|---|---|---|" + "---|" * len(rungs) + "---|")
         row = " | ".join(cells(d["results"][r]) for r in rungs)
-        print(f"| {d['policy']} | {d['scenario']} | {d['phase']} 0–{d['episodes'] - 1} | {row} "
-              f"| {d['elapsed_s'] / 60:.1f} min |")
+        print(
+            f"| {d['policy']} | {d['scenario']} | {d['phase']} 0–{d['episodes'] - 1} | {row} "
+            f"| {d['elapsed_s'] / 60:.1f} min |"
+        )
 
 
 if __name__ == "__main__":

@@ -8,10 +8,10 @@ For each policy and scenario: export it (`turtlebot_sim.export`), then
 - the export plays the cases alone: its per-case events and times against the checkpoint's.
 Value methods use the deployable constant-velocity lookahead in both. One torch thread.
 """
+
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -70,16 +70,29 @@ def main() -> None:
                 t1 = time.perf_counter()
                 got = evaluate(make_policy(str(path), cfg), cfg, args.episodes, progress=False)
                 t2 = time.perf_counter()
-                same = sum((a["event"], a["time_s"]) == (b["event"], b["time_s"])
-                           for a, b in zip(ref["cases"], got["cases"]))
-                rows.append({"policy": name, "scenario": scenario, "cases": args.episodes, "identical_cases": same,
-                             "max_action_diff": shadow.worst, "success_torch": ref["success_rate"],
-                             "success_onnx": got["success_rate"], "onnx_eval_s": t2 - t1, "shadowed_eval_s": t1 - t0})
+                same = sum(
+                    (a["event"], a["time_s"]) == (b["event"], b["time_s"]) for a, b in zip(ref["cases"], got["cases"])
+                )
+                rows.append(
+                    {
+                        "policy": name,
+                        "scenario": scenario,
+                        "cases": args.episodes,
+                        "identical_cases": same,
+                        "max_action_diff": shadow.worst,
+                        "success_torch": ref["success_rate"],
+                        "success_onnx": got["success_rate"],
+                        "onnx_eval_s": t2 - t1,
+                        "shadowed_eval_s": t1 - t0,
+                    }
+                )
                 r = rows[-1]
-                print(f"{name:8s} {scenario:8s} identical {same}/{args.episodes}  max |da| {r['max_action_diff']:.1e}  "
-                      f"success {r['success_torch']:.3f} / {r['success_onnx']:.3f}", flush=True)
-    write_json(args.json, {"command": "python scripts/onnx_parity.py " + f"--episodes {args.episodes}",
-                           "rows": rows})
+                print(
+                    f"{name:8s} {scenario:8s} identical {same}/{args.episodes}  max |da| {r['max_action_diff']:.1e}  "
+                    f"success {r['success_torch']:.3f} / {r['success_onnx']:.3f}",
+                    flush=True,
+                )
+    write_json(args.json, {"command": "python scripts/onnx_parity.py " + f"--episodes {args.episodes}", "rows": rows})
     print(f"-> {args.json}")
 
 

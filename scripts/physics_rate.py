@@ -24,6 +24,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__)))) 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import pybullet as p  # noqa: E402
 import pybullet_data  # noqa: E402
+from adapter_levers import variant  # noqa: E402  (scripts/, next to this file)
 
 from policy.agents import make_policy  # noqa: E402
 from policy.crowd.config import CrowdConfig  # noqa: E402
@@ -31,7 +32,6 @@ from turtlebot_sim import bodies  # noqa: E402
 from turtlebot_sim.adapter import wheels_to_unicycle  # noqa: E402
 from turtlebot_sim.episode import evaluate_deploy  # noqa: E402
 from turtlebot_sim.kinematic import advance, ramp_wheels  # noqa: E402
-from adapter_levers import variant  # noqa: E402  (scripts/, next to this file)
 
 # Open-loop wheel commands (left, right rad/s) and how long each is held: straight at full speed,
 # an arc at the wheel limit, a turn in place, a stop.
@@ -44,8 +44,7 @@ def drive_error(hz: int, adapter_steps: int, iterations: int) -> tuple[float, fl
     try:
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(1 / hz, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=iterations,
-                                    physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=iterations, physicsClientId=c)
         p.loadURDF(f"{pybullet_data.getDataPath()}/plane.urdf", physicsClientId=c)
         robot = bodies.load_waffle(c, (0.0, 0.0), 0.0)
         ideal, wheels, ramp_dt = (0.0, 0.0, 0.0), (0.0, 0.0), adapter_steps / hz
@@ -67,14 +66,23 @@ def main():
     ap.add_argument("--scenario", default="complex")
     ap.add_argument("--policy", default="orca")
     ap.add_argument("--episodes", type=int, default=50, help="validation cases 0..N-1")
-    ap.add_argument("--configs", nargs="+", default=["240:50", "120:50", "60:50", "120:20"],
-                    help="physics Hz:solver iterations; the first is the reference")
-    ap.add_argument("--set", default="base", help="the control of every row, as adapter_levers.py's variants "
-                    "(e.g. robot_velocity=commanded,speed_fraction=0.75,offset=0.05)")
+    ap.add_argument(
+        "--configs",
+        nargs="+",
+        default=["240:50", "120:50", "60:50", "120:20"],
+        help="physics Hz:solver iterations; the first is the reference",
+    )
+    ap.add_argument(
+        "--set",
+        default="base",
+        help="the control of every row, as adapter_levers.py's variants "
+        "(e.g. robot_velocity=commanded,speed_fraction=0.75,offset=0.05)",
+    )
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     if args.policy != "orca":
         import torch
+
         torch.set_num_threads(1)
 
     cfg = CrowdConfig(scenario=args.scenario)
@@ -85,10 +93,14 @@ def main():
     n0, _ = rows[0][1].timing(cfg)  # the reference with its control period one physics step longer (k
     rows.insert(1, (rows[0][0] + ", period + 1 step", rows[0][1].replace(control_steps=n0 + 1)))  # 0.4% lower)
 
-    print(f"{args.policy}, {args.scenario}, validation cases 0..{args.episodes - 1}, true perception, "
-          f"{args.workers} worker(s), control {args.set}")
-    print("| physics | steps per model step | k | drive error mm / mrad | Success | Collision | Disc overlap "
-          "| flips vs first row | same time ±1 step | median / max abs dTime (s) | cases per min |")
+    print(
+        f"{args.policy}, {args.scenario}, validation cases 0..{args.episodes - 1}, true perception, "
+        f"{args.workers} worker(s), control {args.set}"
+    )
+    print(
+        "| physics | steps per model step | k | drive error mm / mrad | Success | Collision | Disc overlap "
+        "| flips vs first row | same time ±1 step | median / max abs dTime (s) | cases per min |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     ref = None
     for label, d in rows:
@@ -100,12 +112,18 @@ def main():
         cases = {c["case"]: c for c in m["cases"]}
         ref = ref or cases
         flipped = [i for i in cases if cases[i]["event"] != ref[i]["event"]]
-        dt = [abs(cases[i]["time_s"] - ref[i]["time_s"]) for i in cases
-              if cases[i]["event"] == ref[i]["event"] == "success"]
-        print(f"| {label} | {n} | {k:.4f} | {pos_err * 1e3:.1f} / {yaw_err * 1e3:.1f} | {m['success_rate']:.2f} "
-              f"| {m['collision_rate']:.2f} | {m['deploy']['model_overlap_rate']:.2f} | {len(flipped)} {flipped} "
-              f"| {sum(t <= 0.25 for t in dt) / max(1, len(dt)):.2f} | {statistics.median(dt or [0]):.2f} / "
-              f"{max(dt, default=0):.2f} | {rate:.1f} |", flush=True)
+        dt = [
+            abs(cases[i]["time_s"] - ref[i]["time_s"])
+            for i in cases
+            if cases[i]["event"] == ref[i]["event"] == "success"
+        ]
+        print(
+            f"| {label} | {n} | {k:.4f} | {pos_err * 1e3:.1f} / {yaw_err * 1e3:.1f} | {m['success_rate']:.2f} "
+            f"| {m['collision_rate']:.2f} | {m['deploy']['model_overlap_rate']:.2f} | {len(flipped)} {flipped} "
+            f"| {sum(t <= 0.25 for t in dt) / max(1, len(dt)):.2f} | {statistics.median(dt or [0]):.2f} / "
+            f"{max(dt, default=0):.2f} | {rate:.1f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

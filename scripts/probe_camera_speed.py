@@ -1,6 +1,6 @@
 """Frames/s of Camera.render and of the video writers, on a plane + robot box + 9 pedestrians.
 
-    python scripts/probe_camera_speed.py [--frames 60]
+python scripts/probe_camera_speed.py [--frames 60]
 """
 
 import argparse

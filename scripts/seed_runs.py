@@ -11,6 +11,7 @@ a run that was stopped continues with --resume, a finished one is skipped, so `t
 again after any interruption. Selection is the trainer's own (best validation success over cases
 0-499); test cases are read only by `eval`.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,6 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from policy.io import lock_holder  # noqa: E402
+
 RUNS = ROOT / "runs" / "seeds"
 SEEDS = (0, 1, 2)
 SCENARIOS = ("simple", "complex")
@@ -38,8 +40,12 @@ GRID = {
     "iql_b3": (["--algo", "iql", "--beta", "3"], {"simple": 20_000, "complex": 20_000}),
 }
 ORDER = ("st2orl", "bc", "iql", "iql_b3")
-LABEL = {"st2orl": "ST2-ORL", "bc": "BC", "iql": "IQL (β = 100, the paper's)",
-         "iql_b3": "IQL (β = 3, tuned)"}  # the long runs first, so that the two slots end together
+LABEL = {
+    "st2orl": "ST2-ORL",
+    "bc": "BC",
+    "iql": "IQL (β = 100, the paper's)",
+    "iql_b3": "IQL (β = 3, tuned)",
+}  # the long runs first, so that the two slots end together
 # Student's t, 97.5% quantile, for n - 1 degrees of freedom
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776}
 
@@ -50,15 +56,37 @@ def run_dir(name: str, scenario: str, seed: int) -> Path:
 
 def train_cmd(name: str, scenario: str, seed: int) -> list[str]:
     flags, updates = GRID[name][0], GRID[name][1][scenario]
-    return ["st2orl", "train", *flags, "--dataset", f"data/{scenario}.h5",
-            "--out", str(run_dir(name, scenario, seed).relative_to(ROOT)), "--seed", str(seed),
-            "--updates", str(updates), "--threads", "1"]
+    return [
+        "st2orl",
+        "train",
+        *flags,
+        "--dataset",
+        f"data/{scenario}.h5",
+        "--out",
+        str(run_dir(name, scenario, seed).relative_to(ROOT)),
+        "--seed",
+        str(seed),
+        "--updates",
+        str(updates),
+        "--threads",
+        "1",
+    ]
 
 
 def eval_cmd(name: str, scenario: str, seed: int) -> list[str]:
     run = run_dir(name, scenario, seed).relative_to(ROOT)
-    return ["st2orl", "evaluate", "--policy", f"{run}/policy.pt", "--scenario", scenario, "--episodes", "500",
-            "--json", f"{run}/test.json"]
+    return [
+        "st2orl",
+        "evaluate",
+        "--policy",
+        f"{run}/policy.pt",
+        "--scenario",
+        scenario,
+        "--episodes",
+        "500",
+        "--json",
+        f"{run}/test.json",
+    ]
 
 
 def jobs() -> list[tuple[str, str, int]]:
@@ -100,8 +128,14 @@ def train(slots: int) -> None:
             out.parent.mkdir(parents=True, exist_ok=True)
             log = open(f"{out}.out", "a")
             print(f"{time.strftime('%H:%M:%S')} start {shlex.join(cmd)}{' --resume' if resume else ''}", flush=True)
-            running.append((subprocess.Popen(py(cmd) + (["--resume"] if resume else []), cwd=ROOT, stdout=log,
-                                             stderr=subprocess.STDOUT), job))
+            running.append(
+                (
+                    subprocess.Popen(
+                        py(cmd) + (["--resume"] if resume else []), cwd=ROOT, stdout=log, stderr=subprocess.STDOUT
+                    ),
+                    job,
+                )
+            )
         time.sleep(5)
         for p, job in list(running):
             if p.poll() is not None:
@@ -112,7 +146,9 @@ def train(slots: int) -> None:
 def evaluate(slots: int) -> None:
     todo = [job for job in jobs() if finished(*job) and not (run_dir(*job) / "test.json").exists()]
     for i in range(0, len(todo), slots):  # `slots` at a time, one thread each
-        procs = [subprocess.Popen(py(eval_cmd(*job)), cwd=ROOT, stdout=subprocess.DEVNULL) for job in todo[i:i + slots]]
+        procs = [
+            subprocess.Popen(py(eval_cmd(*job)), cwd=ROOT, stdout=subprocess.DEVNULL) for job in todo[i : i + slots]
+        ]
         if any(p.wait() for p in procs):
             sys.exit("an evaluation failed")
 
@@ -137,9 +173,17 @@ def table() -> None:
         ck_val = [json.loads(x) for x in (run_dir(name, scenario, seed) / "log.jsonl").read_text().splitlines()]
         best = max(ck_val, key=lambda r: r["val_success"])  # what policy.pt holds: the first best
         per.setdefault(name, {}).setdefault(scenario, []).append(
-            {"seed": seed, "success": m["success_rate"], "collision": m["collision_rate"], "time": m["nav_time_s"],
-             "reward": m["reward_crowdnav_g0.99"], "efficiency": m["efficiency"],
-             "selected_update": best["update"], "val_success": best["val_success"]})
+            {
+                "seed": seed,
+                "success": m["success_rate"],
+                "collision": m["collision_rate"],
+                "time": m["nav_time_s"],
+                "reward": m["reward_crowdnav_g0.99"],
+                "efficiency": m["efficiency"],
+                "selected_update": best["update"],
+                "val_success": best["val_success"],
+            }
+        )
     out = ROOT / "docs" / "results" / "seeds.json"
     out.write_text(json.dumps(per, indent=1) + "\n")
     print(f"per-seed numbers -> {out.relative_to(ROOT)}")
@@ -151,8 +195,13 @@ def table() -> None:
             if not rows:
                 continue
             cells = []
-            for key, fmt in (("success", "{:.1f}%"), ("collision", "{:.1f}%"), ("time", "{:.2f} s"),
-                             ("reward", "{:.3f}"), ("efficiency", "{:.3f}")):
+            for key, fmt in (
+                ("success", "{:.1f}%"),
+                ("collision", "{:.1f}%"),
+                ("time", "{:.2f} s"),
+                ("reward", "{:.3f}"),
+                ("efficiency", "{:.3f}"),
+            ):
                 scale = 100 if key in ("success", "collision") else 1
                 mean, half = interval([r[key] * scale for r in rows])
                 cells.append(f"{fmt.format(mean)} ± {fmt.format(half).rstrip('%').rstrip(' s')}")
@@ -171,10 +220,17 @@ def curves() -> None:
                 rows = [json.loads(x) for x in log.read_text().splitlines()]
                 best = max(rows, key=lambda r: r["val_success"])
                 cells = [f"**{r['val_success']:.3f}**" if r is best else f"{r['val_success']:.3f}" for r in rows]
-                rate = [(b["update"] - a["update"]) / (b["wall_s"] - a["wall_s"]) for a, b in zip(rows, rows[1:])
-                        if b["wall_s"] > a["wall_s"]]
-                print(f"| {name} | {scenario} | {seed} | {' / '.join(cells)} | {best['val_time_s']:.2f} s | "
-                      f"{min(rate):.1f}–{max(rate):.1f} |" if rate else "|")
+                rate = [
+                    (b["update"] - a["update"]) / (b["wall_s"] - a["wall_s"])
+                    for a, b in zip(rows, rows[1:])
+                    if b["wall_s"] > a["wall_s"]
+                ]
+                print(
+                    f"| {name} | {scenario} | {seed} | {' / '.join(cells)} | {best['val_time_s']:.2f} s | "
+                    f"{min(rate):.1f}–{max(rate):.1f} |"
+                    if rate
+                    else "|"
+                )
 
 
 def main() -> None:

@@ -6,6 +6,7 @@ Beside it: NAME_SCENARIO.log.jsonl (the run's validation curve), NAME_SCENARIO.e
 cases 0-499, the `st2orl evaluate` metrics; for a value method with the query_env lookahead, and
 NAME_SCENARIO.cv.eval.json with cv) and NAME_SCENARIO.cmd (the commands that made them).
 """
+
 import shutil
 import subprocess
 import sys
@@ -28,8 +29,10 @@ def main():
     base = ["st2orl", "evaluate", "--policy", name, "--scenario", scenario, "--episodes", "500"]
     stem_rel = stem.relative_to(ROOT)
     if "value_rl" in ck:
-        runs = [base + ["--lookahead", "query_env", "--json", f"{stem_rel}.eval.json"],
-                base + ["--lookahead", "cv", "--json", f"{stem_rel}.cv.eval.json"]]
+        runs = [
+            base + ["--lookahead", "query_env", "--json", f"{stem_rel}.eval.json"],
+            base + ["--lookahead", "cv", "--json", f"{stem_rel}.cv.eval.json"],
+        ]
         at = f"RL episode {ck['episode']}"
     else:
         runs = [base + ["--json", f"{stem_rel}.eval.json"]]
@@ -38,16 +41,24 @@ def main():
         subprocess.run([sys.executable, "-m", "policy", *cmd[1:]], check=True, cwd=ROOT)
     threads, command = ck.get("threads", 1), ck["command"]
     if command.endswith(" --resume"):  # a continued run: resuming is exact, so one plain run gives the same
-        command = (f"{command[:-len(' --resume')]}\n# (the run was started with a smaller --updates and "
-                   "continued with this command plus --resume; a resumed run equals an uninterrupted one)")
+        command = (
+            f"{command[: -len(' --resume')]}\n# (the run was started with a smaller --updates and "
+            "continued with this command plus --resume; a resumed run equals an uninterrupted one)"
+        )
     data = ck.get("dataset")
-    collect = "" if not data else (
-        f"# its dataset (sha256 {data['sha256'][:12]}...):\nst2orl collect --scenario {data['attrs']['scenario']} "
-        f"--transitions {data['attrs']['transitions']} --seed {data['attrs']['seed']} --out {data['path']}\n")
+    collect = (
+        ""
+        if not data
+        else (
+            f"# its dataset (sha256 {data['sha256'][:12]}...):\nst2orl collect --scenario {data['attrs']['scenario']} "
+            f"--transitions {data['attrs']['transitions']} --seed {data['attrs']['seed']} --out {data['path']}\n"
+        )
+    )
     Path(f"{stem}.cmd").write_text(
         collect + f"# trained ({at}, validation success {ck['val_success']:.3f}, {threads} torch thread"
         f"{'s' * (threads > 1)}):\n{command}\n"
-        f"# evaluated on test cases 0-499:\n" + "".join(" ".join(c) + "\n" for c in runs))
+        f"# evaluated on test cases 0-499:\n" + "".join(" ".join(c) + "\n" for c in runs)
+    )
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ For each of cadrl, lstm_rl, sarl and scenario: validation success after imitatio
 curve every 1,000 RL episodes, the selected checkpoint (RL episode, transitions), the run's total
 transitions, wall time, and the test-case Efficiency at the checkpoint's and at the run's count.
 """
+
 import json
 from pathlib import Path
 
@@ -12,8 +13,10 @@ CHECKPOINTS = ROOT / "policy" / "checkpoints"
 
 
 def main():
-    print("| method | scenario | val success: imitation, then every 1,000 RL episodes | selected (RL ep, transitions) "
-          "| run total transitions | wall | Efficiency: checkpoint / run total |")
+    print(
+        "| method | scenario | val success: imitation, then every 1,000 RL episodes | selected (RL ep, transitions) "
+        "| run total transitions | wall | Efficiency: checkpoint / run total |"
+    )
     print("|---|---|---|---|---|---|---|")
     for algo in ("cadrl", "lstm_rl", "sarl"):
         for scenario in ("simple", "complex"):
@@ -27,8 +30,10 @@ def main():
             m = json.loads((CHECKPOINTS / f"{algo}_{scenario}.eval.json").read_text())
             reward = m["reward_crowdnav_g0.99"]
             curve = ", ".join(f"{r['val_success']:.2f}" for r in val)
-            print(f"| {algo} | {scenario} | {curve} | {best['episode']}, {best['transitions']:,} | {total:,} "
-                  f"| {wall / 60:.0f} min | {reward / best['transitions'] * 1e5:.3f} / {reward / total * 1e5:.3f} |")
+            print(
+                f"| {algo} | {scenario} | {curve} | {best['episode']}, {best['transitions']:,} | {total:,} "
+                f"| {wall / 60:.0f} min | {reward / best['transitions'] * 1e5:.3f} / {reward / total * 1e5:.3f} |"
+            )
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
 """The learners: the expectile loss, IQL and BC updates on a tiny dataset, resume equality, bad input."""
+
 import json
 
 import numpy as np
@@ -25,7 +26,7 @@ def tiny(tmp_path_factory):
 def test_expectile_loss_hand_cases():
     d = torch.tensor([1.0, -1.0, 2.0, 0.0])
     assert expectile_loss(d, 0.8).item() == pytest.approx((0.8 * 1 + 0.2 * 1 + 0.8 * 4 + 0) / 4)
-    assert expectile_loss(d, 0.5).item() == pytest.approx(0.5 * (d ** 2).mean().item())
+    assert expectile_loss(d, 0.5).item() == pytest.approx(0.5 * (d**2).mean().item())
     # The minimiser of E[L_tau(x - v)] over v is the tau-expectile: above the mean for tau > 0.5.
     x = torch.tensor([0.0, 0.0, 0.0, 1.0])
     v = torch.zeros((), requires_grad=True)
@@ -40,9 +41,15 @@ def test_expectile_loss_hand_cases():
 def _batch(n=64, h=6, seed=0):
     g = torch.Generator().manual_seed(seed)
     x = torch.randn(n, 3, h, 13, generator=g)
-    return {"x": x, "r": x[:, -1, 0, :6], "a": torch.randn(n, 2, generator=g) * 0.5,
-            "rew": torch.randn(n, generator=g) * 0.1, "done": (torch.rand(n, generator=g) < 0.1).float(),
-            "x2": x + 0.01, "r2": x[:, -1, 0, :6] + 0.01}
+    return {
+        "x": x,
+        "r": x[:, -1, 0, :6],
+        "a": torch.randn(n, 2, generator=g) * 0.5,
+        "rew": torch.randn(n, generator=g) * 0.1,
+        "done": (torch.rand(n, generator=g) < 0.1).float(),
+        "x2": x + 0.01,
+        "r2": x[:, -1, 0, :6] + 0.01,
+    }
 
 
 @pytest.mark.parametrize("encoder", [MLP, TINY_ST2], ids=["mlp", "st2"])
@@ -76,6 +83,7 @@ train(cfg, sys.argv[1], sys.argv[2], resume=len(sys.argv) > 3, progress=False)
 def _train(*args, wait=True):
     import subprocess
     import sys
+
     p = subprocess.Popen([sys.executable, "-c", RUN, *map(str, args)])
     return p.wait() if wait else p
 
@@ -83,6 +91,7 @@ def _train(*args, wait=True):
 def test_resume_after_kill_9_reaches_the_same_weights(tiny, tmp_path):
     import signal
     import time
+
     assert _train(tiny, tmp_path / "whole") == 0
     p = _train(tiny, tmp_path / "killed", wait=False)
     resume = tmp_path / "killed" / "resume.pt"
@@ -105,12 +114,15 @@ def test_resume_after_kill_9_reaches_the_same_weights(tiny, tmp_path):
     assert [r["update"] for r in rows] == list(range(20, 201, 20))  # no line lost or repeated
 
 
-@pytest.mark.parametrize("extra, needle", [
-    (["--updates", "0"], "--updates"),
-    (["--out", "/proc/nope/run"], "does not exist"),
-    (["--out", "/proc/run"], "not writable"),
-    (["--resume"], "no checkpoint"),
-])
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--updates", "0"], "--updates"),
+        (["--out", "/proc/nope/run"], "does not exist"),
+        (["--out", "/proc/run"], "not writable"),
+        (["--resume"], "no checkpoint"),
+    ],
+)
 def test_train_bad_input_is_one_line(tiny, tmp_path, capsys, extra, needle):
     argv = ["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "run"), *extra]
     assert main(argv) == 2
@@ -119,24 +131,76 @@ def test_train_bad_input_is_one_line(tiny, tmp_path, capsys, extra, needle):
 
 
 def test_train_refuses_other_scenario_nan_and_changed_config(tiny, tmp_path, capsys):
-    import h5py
     import shutil
+
+    import h5py
+
     bad = tmp_path / "nan.h5"
     shutil.copy(tiny, bad)
     with h5py.File(bad, "r+") as f:
         f["rewards"][3] = np.nan
     assert main(["train", "--algo", "bc", "--dataset", str(bad), "--out", str(tmp_path / "a")]) == 2
     assert "NaN" in capsys.readouterr().err
-    assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b"),
-                 "--updates", "2", "--eval-every", "2"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "bc",
+                "--dataset",
+                str(tiny),
+                "--out",
+                str(tmp_path / "b"),
+                "--updates",
+                "2",
+                "--eval-every",
+                "2",
+            ]
+        )
+        == 0
+    )
     assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b")]) == 2
     assert "not empty" in capsys.readouterr().err
-    assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b"),
-                 "--updates", "2", "--seed", "1", "--resume"]) == 2
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "bc",
+                "--dataset",
+                str(tiny),
+                "--out",
+                str(tmp_path / "b"),
+                "--updates",
+                "2",
+                "--seed",
+                "1",
+                "--resume",
+            ]
+        )
+        == 2
+    )
     assert "another training config" in capsys.readouterr().err
     # A flattening run can be extended: more updates on resume.
-    assert main(["train", "--algo", "bc", "--dataset", str(tiny), "--out", str(tmp_path / "b"),
-                 "--updates", "4", "--eval-every", "2", "--resume"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "bc",
+                "--dataset",
+                str(tiny),
+                "--out",
+                str(tmp_path / "b"),
+                "--updates",
+                "4",
+                "--eval-every",
+                "2",
+                "--resume",
+            ]
+        )
+        == 0
+    )
     assert torch.load(tmp_path / "b" / "resume.pt", weights_only=True)["update"] == 4
 
 
@@ -151,10 +215,13 @@ def test_one_backward_gives_each_network_its_own_gradient():
         target = b["rew"] + (1.0 - b["done"]) * cfg.gamma * iql.v(b["x2"], b["r2"])
     adv = q_t - iql.v(b["x"], b["r"])
     q1, q2 = iql.q(b["x"], b["r"], b["a"])
-    losses = {"v": expectile_loss(adv, cfg.tau),
-              "q": 0.5 * ((q1 - target).square().mean() + (q2 - target).square().mean()),
-              "actor": -(torch.exp(cfg.beta * adv.detach()).clamp(max=cfg.exp_clip)
-                         * iql.actor.log_prob(b["x"], b["r"], b["a"])).mean()}
+    losses = {
+        "v": expectile_loss(adv, cfg.tau),
+        "q": 0.5 * ((q1 - target).square().mean() + (q2 - target).square().mean()),
+        "actor": -(
+            torch.exp(cfg.beta * adv.detach()).clamp(max=cfg.exp_clip) * iql.actor.log_prob(b["x"], b["r"], b["a"])
+        ).mean(),
+    }
     nets = {"v": iql.v, "q": iql.q, "actor": iql.actor}
     alone = {k: torch.autograd.grad(losses[k], list(nets[k].parameters()), retain_graph=True) for k in nets}
     summed = torch.autograd.grad(sum(losses.values()), [p for k in nets for p in nets[k].parameters()])
@@ -166,11 +233,17 @@ def test_one_backward_gives_each_network_its_own_gradient():
 
 def test_the_same_command_gives_the_same_run(tiny, tmp_path):
     """Same config, dataset and thread count: an identical log (but for wall time) and identical weights."""
-    cfg = TrainConfig(algo="st2orl", updates=40, eval_every=20, eval_cases=2, learner={"encoder": TINY_ST2,
-                                                                                      "hidden": 16})
+    cfg = TrainConfig(
+        algo="st2orl", updates=40, eval_every=20, eval_cases=2, learner={"encoder": TINY_ST2, "hidden": 16}
+    )
     runs = [train(cfg, tiny, tmp_path / name, progress=False).parent for name in ("a", "b")]
-    logs = [[{k: v for k, v in json.loads(x).items() if k != "wall_s"}
-             for x in (run / "log.jsonl").read_text().splitlines()] for run in runs]
+    logs = [
+        [
+            {k: v for k, v in json.loads(x).items() if k != "wall_s"}
+            for x in (run / "log.jsonl").read_text().splitlines()
+        ]
+        for run in runs
+    ]
     assert logs[0] == logs[1] and len(logs[0]) == 2
     states = [torch.load(run / "resume.pt", weights_only=True)["learner"] for run in runs]
     for net in ("actor", "q", "q_target", "v"):
@@ -194,8 +267,13 @@ def test_threads_are_part_of_the_run(tiny, tmp_path):
     train(cfg, tiny, tmp_path / "run", progress=False)
     if usable_cores() > 1:
         with pytest.raises(UserError, match="--threads"):
-            train(TrainConfig(**{**cfg.__dict__, "threads": 2, "updates": 8}), tiny, tmp_path / "run", resume=True,
-                  progress=False)
+            train(
+                TrainConfig(**{**cfg.__dict__, "threads": 2, "updates": 8}),
+                tiny,
+                tmp_path / "run",
+                resume=True,
+                progress=False,
+            )
 
 
 def test_actor_lr_decay_is_a_cosine_to_zero():
@@ -204,13 +282,14 @@ def test_actor_lr_decay_is_a_cosine_to_zero():
     for _ in range(6):
         iql.update(_batch(n=8))
         lrs.append(iql.opt.param_groups[1]["lr"])
-    assert lrs == pytest.approx([1e-3, 1e-3 * (1 + 2 ** -0.5) / 2, 5e-4, 1e-3 * (1 - 2 ** -0.5) / 2, 0.0, 0.0])
+    assert lrs == pytest.approx([1e-3, 1e-3 * (1 + 2**-0.5) / 2, 5e-4, 1e-3 * (1 - 2**-0.5) / 2, 0.0, 0.0])
     assert all(g == 1e-3 for g in [iql.opt.param_groups[0]["lr"]])  # V and Q keep theirs
 
 
 def test_actor_ema_is_what_is_validated_and_shipped(tiny, tmp_path):
-    cfg = TrainConfig(algo="bc", updates=6, eval_every=6, eval_cases=1, actor_ema=0.5,
-                      learner={"encoder": TINY_ST2, "hidden": 8})
+    cfg = TrainConfig(
+        algo="bc", updates=6, eval_every=6, eval_cases=1, actor_ema=0.5, learner={"encoder": TINY_ST2, "hidden": 8}
+    )
     train(cfg, tiny, tmp_path / "run", progress=False)
     saved = torch.load(tmp_path / "run" / "resume.pt", weights_only=True)
     shipped = torch.load(tmp_path / "run" / "policy.pt", weights_only=True)["network"]["state_dict"]
@@ -253,8 +332,20 @@ def test_sigterm_saves_like_ctrl_c(tiny, tmp_path):
     import time
 
     out = tmp_path / "run"
-    argv = [sys.executable, "-m", "policy", "train", "--algo", "iql", "--dataset", str(tiny), "--out", str(out),
-            "--eval-cases", "1"]
+    argv = [
+        sys.executable,
+        "-m",
+        "policy",
+        "train",
+        "--algo",
+        "iql",
+        "--dataset",
+        str(tiny),
+        "--out",
+        str(out),
+        "--eval-cases",
+        "1",
+    ]
     p = subprocess.Popen(argv + ["--updates", "1000000", "--eval-every", "500000"], stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while not (out / "run.lock").exists() and time.monotonic() < deadline:

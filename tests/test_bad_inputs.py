@@ -1,14 +1,15 @@
 """Every flag of every subcommand, given bad values of its kind: exit 2, one line on stderr, no
 traceback, and no file created. The cases are generated from the parser itself, so a new flag
 is covered the day it is added."""
+
 import argparse
 
 import pytest
 
 from policy.cli import build_parser, main
 from policy.cli_args import count
-from policy.data.collect import collect
 from policy.crowd.config import CrowdConfig
+from policy.data.collect import collect
 
 # Enough for each command to run if the flag under test were accepted (all fast).
 BASE = {
@@ -22,7 +23,11 @@ BASE = {
     "sim2sim": ["--episodes", "1"],
     "export": ["--policy", "iql", "--out", "{tmp}/p.onnx", "--unicycle"],
 }
-OUTPUTS = {"out": {"render": ".png", "collect": ".h5", "train": "", "export": ".onnx"}, "json": ".json", "video": ".mp4"}
+OUTPUTS = {
+    "out": {"render": ".png", "collect": ".h5", "train": "", "export": ".onnx"},
+    "json": ".json",
+    "video": ".mp4",
+}
 INPUT_FILES = {"file", "dataset", "urdf", "policy"}
 NOT_GENERATED = {"root", "help"}  # --root is a folder Minari creates; help exits 0
 
@@ -33,7 +38,7 @@ def _bad_values(action: argparse.Action, command: str) -> list[str]:
         return []
     if dest in OUTPUTS:
         suffix = OUTPUTS[dest] if isinstance(OUTPUTS[dest], str) else OUTPUTS[dest][command]
-        return [f"/no/such/folder/x{suffix}"] + ([f"{{tmp}}/x.txt"] if suffix else [])
+        return [f"/no/such/folder/x{suffix}"] + (["{tmp}/x.txt"] if suffix else [])
     if dest in INPUT_FILES:
         return ["{tmp}/missing.pt" if dest == "policy" else "{tmp}/missing.h5", "{tmp}", "{junk}"]
     if action.choices:
@@ -72,7 +77,7 @@ def _argv(command, flag, value, fill):
         return [command, value, *base[1:]]
     if flag in base:  # the base gives it: override in place
         i = base.index(flag)
-        base = base[:i] + base[i + 2:]
+        base = base[:i] + base[i + 2 :]
     if flag == "--episodes" and command == "train":  # an online-only flag: with --algo cadrl
         base = ["--algo", "cadrl", "--out", fill["tmp"] + "/run"]
     return [command, *base, flag, value]
@@ -104,6 +109,7 @@ def _edited(src, dst, edit):
     import shutil
 
     import h5py
+
     shutil.copy(src, dst)
     with h5py.File(dst, "r+") as f:
         edit(f)
@@ -119,12 +125,16 @@ def _resize_all(f, n):
 HAND_EDITS = {
     "env_config is a list": (lambda f: f.attrs.__setitem__("env_config", "[1, 2]"), "not an object"),
     "env_config has a bad field": (lambda f: f.attrs.__setitem__("env_config", '{"dt": -1}'), "valid world config"),
-    "env_config of another scenario": (lambda f: f.attrs.__setitem__("scenario", "complex"),
-                                       "but the scenario attribute says 'complex'"),
+    "env_config of another scenario": (
+        lambda f: f.attrs.__setitem__("scenario", "complex"),
+        "but the scenario attribute says 'complex'",
+    ),
     "zero rows": (lambda f: _resize_all(f, 0), "no transitions"),
     "event code 7": (lambda f: f["infos/event"].__setitem__(-1, 7), "unknown code"),
-    "reversed episode ids": (lambda f: f["infos/episode_id"].__setitem__(slice(None), f["infos/episode_id"][()][::-1]),
-                             "decreases"),
+    "reversed episode ids": (
+        lambda f: f["infos/episode_id"].__setitem__(slice(None), f["infos/episode_id"][()][::-1]),
+        "decreases",
+    ),
     "steps out of order": (lambda f: f["infos/step"].__setitem__(3, 9), "infos/step"),
     "terminal flag off an end": (lambda f: f["terminals"].__setitem__(2, True), "disagree"),
 }
@@ -135,8 +145,11 @@ HAND_EDITS = {
 def test_hand_edited_datasets_are_refused(name, command, dataset, tmp_path, capsys):
     edit, needle = HAND_EDITS[name]
     path = _edited(dataset, tmp_path / "e.h5", edit)
-    argv = {"stats": ["stats", str(path)], "export-minari": ["export-minari", str(path), "--root", str(tmp_path / "m")],
-            "train": ["train", "--dataset", str(path), "--out", str(tmp_path / "run"), "--updates", "1"]}[command]
+    argv = {
+        "stats": ["stats", str(path)],
+        "export-minari": ["export-minari", str(path), "--root", str(tmp_path / "m")],
+        "train": ["train", "--dataset", str(path), "--out", str(tmp_path / "run"), "--updates", "1"],
+    }[command]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1, err

@@ -9,12 +9,41 @@ from policy.cli import main
 
 def test_evaluate_writes_metrics_json(tmp_path, capsys):
     out = tmp_path / "m.json"
-    assert main(["evaluate", "--policy", "orca", "--scenario", "simple", "--episodes", "5",
-                 "--safety-space", "0.2", "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "orca",
+                "--scenario",
+                "simple",
+                "--episodes",
+                "5",
+                "--safety-space",
+                "0.2",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     m = json.loads(out.read_text())
-    for key in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s", "reward_crowdnav_g0.9",
-                "reward_crowdnav_g0.99", "reward_paper", "efficiency", "min_separation_m",
-                "discomfort_frequency", "episodes", "scenario", "policy", "config"):
+    for key in (
+        "success_rate",
+        "collision_rate",
+        "timeout_rate",
+        "nav_time_s",
+        "reward_crowdnav_g0.9",
+        "reward_crowdnav_g0.99",
+        "reward_paper",
+        "efficiency",
+        "min_separation_m",
+        "discomfort_frequency",
+        "episodes",
+        "scenario",
+        "policy",
+        "config",
+    ):
         assert key in m
     assert m["episodes"] == 5 and m["efficiency"] is None and m["config"]["safety_space"] == 0.2
     assert m["success_rate"] + m["collision_rate"] + m["timeout_rate"] == pytest.approx(1.0)
@@ -22,30 +51,37 @@ def test_evaluate_writes_metrics_json(tmp_path, capsys):
 
 
 def test_cli_typo_is_one_line_exit_2():
-    r = subprocess.run([sys.executable, "-m", "policy", "evaluate", "--scenario", "simpel"],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "policy", "evaluate", "--scenario", "simpel"], capture_output=True, text=True
+    )
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "simpel" in r.stderr
     r = subprocess.run([sys.executable, "-m", "policy", "evaluat"], capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["evaluate", "--episodes", "0"], "--episodes"),
-    (["evaluate", "--policy", "nope", "--episodes", "1"], "--policy"),
-    (["evaluate", "--json", "/no/such/dir/m.json", "--episodes", "1"], "does not exist"),
-    (["evaluate", "--safety-space", "-1", "--episodes", "1"], "--safety-space"),
-    (["render", "--out", "x.txt"], ".png"),
-    (["train", "--algo", "dsrnn", "--out", "r", "--episodes", "5"], "--episodes: a setting of the value-network"),
-    (["train", "--algo", "sarl", "--out", "r", "--env-steps", "5"], "--env-steps: a setting of the PPO method"),
-    (["train", "--algo", "st2orl", "--dataset", "d.h5", "--out", "r", "--env-steps", "5"], "--env-steps: a setting"),
-    (["train", "--algo", "dsrnn", "--out", "r", "--dataset", "d.h5"], "--dataset: a setting of the offline"),
-    (["evaluate", "--policy", "st2orl", "--lookahead", "cv", "--episodes", "1"], "--lookahead: only the value"),
-    (["render", "--policy", "orca", "bc", "--lookahead", "cv", "--out", "x.png"], "--lookahead: only the value"),
-    (["deploy", "--policy", "orca", "--lookahead", "cv", "--episodes", "1"], "--lookahead: only the value"),
-    (["train", "--algo", "bc", "--dataset", "d.h5", "--out", "r", "--threads", "0"], "--threads: 1.."),
-    (["deploy", "--episodes", "1", "--video", "v.mp4", "--width", "641"], "--width must be an even number"),
-    (["deploy", "--episodes", "1", "--video", "v.mp4", "--height", "100000"], "in 16..4096"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["evaluate", "--episodes", "0"], "--episodes"),
+        (["evaluate", "--policy", "nope", "--episodes", "1"], "--policy"),
+        (["evaluate", "--json", "/no/such/dir/m.json", "--episodes", "1"], "does not exist"),
+        (["evaluate", "--safety-space", "-1", "--episodes", "1"], "--safety-space"),
+        (["render", "--out", "x.txt"], ".png"),
+        (["train", "--algo", "dsrnn", "--out", "r", "--episodes", "5"], "--episodes: a setting of the value-network"),
+        (["train", "--algo", "sarl", "--out", "r", "--env-steps", "5"], "--env-steps: a setting of the PPO method"),
+        (
+            ["train", "--algo", "st2orl", "--dataset", "d.h5", "--out", "r", "--env-steps", "5"],
+            "--env-steps: a setting",
+        ),
+        (["train", "--algo", "dsrnn", "--out", "r", "--dataset", "d.h5"], "--dataset: a setting of the offline"),
+        (["evaluate", "--policy", "st2orl", "--lookahead", "cv", "--episodes", "1"], "--lookahead: only the value"),
+        (["render", "--policy", "orca", "bc", "--lookahead", "cv", "--out", "x.png"], "--lookahead: only the value"),
+        (["deploy", "--policy", "orca", "--lookahead", "cv", "--episodes", "1"], "--lookahead: only the value"),
+        (["train", "--algo", "bc", "--dataset", "d.h5", "--out", "r", "--threads", "0"], "--threads: 1.."),
+        (["deploy", "--episodes", "1", "--video", "v.mp4", "--width", "641"], "--width must be an even number"),
+        (["deploy", "--episodes", "1", "--video", "v.mp4", "--height", "100000"], "in 16..4096"),
+    ],
+)
 def test_user_errors_are_one_line(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
@@ -64,7 +100,9 @@ def test_render_png_and_video(tmp_path):
 def test_a_bug_keeps_its_traceback(monkeypatch):
     """Only UserError is a user mistake: a policy returning the wrong shape is a bug, not exit 2."""
     import numpy as np
+
     from policy.agents import OrcaPolicy
+
     monkeypatch.setattr(OrcaPolicy, "act", lambda self, state, obs=None: np.zeros(3))
     with pytest.raises(RuntimeError, match="returned shape"):
         main(["evaluate", "--episodes", "2"])

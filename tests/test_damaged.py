@@ -1,6 +1,7 @@
 """Loading trusts nothing: a checkpoint of any kind with a non-finite weight or normalisation is
 refused at load with one line naming the file, and a non-finite action stops a rollout with one
 line naming the policy and the case, before any metrics file is written."""
+
 import numpy as np
 import pytest
 import torch
@@ -12,8 +13,9 @@ from policy.errors import UserError
 from policy.rollout import evaluate
 
 # every kind of acting network; the value networks and DS-RNN read raw rows (no normalisation)
-CASES = ([(n, "weight") for n in ("st2orl", "iql", "bc", "cadrl", "lstm_rl", "sarl", "dsrnn")]
-         + [(n, "norm") for n in ("st2orl", "iql", "bc")])
+CASES = [(n, "weight") for n in ("st2orl", "iql", "bc", "cadrl", "lstm_rl", "sarl", "dsrnn")] + [
+    (n, "norm") for n in ("st2orl", "iql", "bc")
+]
 
 
 def _damage(name: str, tmp_path, where: str):
@@ -59,8 +61,9 @@ def small_disk(tmp_path, request):
 
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={request.param}", "tmpfs", str(mnt)],
-                      capture_output=True).returncode:
+    if subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={request.param}", "tmpfs", str(mnt)], capture_output=True
+    ).returncode:
         pytest.skip("cannot mount a small tmpfs here (needs root)")
     yield mnt
     subprocess.run(["umount", "-l", str(mnt)], check=False)

@@ -1,4 +1,5 @@
 """What learned policies see: the same features from the dataset as when acting, and no robot motion."""
+
 import numpy as np
 import pytest
 import torch
@@ -55,6 +56,7 @@ def test_ego_history_removes_the_robots_own_motion():
     humans = np.column_stack([rng.normal(0, 2, (4, 2)), np.zeros((4, 2)), np.full(4, 0.3)])
     robots = np.array([[0.1 * k, -4 + 0.5 * k, 0.1, 0.5, 0.3, 0, 4, 1, 0] for k in range(3)])
     from policy.crowd.state import joint_state
+
     obs = np.stack([joint_state(CrowdState(r, humans)) for r in robots])[None].astype(np.float32)
     assert not np.allclose(obs[0, 0], obs[0, 2], atol=1e-3)
     ego = ego_frames(obs, robots[None])

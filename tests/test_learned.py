@@ -1,4 +1,5 @@
 """A learned policy through the whole seam: train, save, load by path and by name, every command."""
+
 import json
 import shutil
 
@@ -23,8 +24,12 @@ def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("learned")
     collect(CrowdConfig(scenario="complex"), 1500, root / "tiny.h5", progress=False)
     torch.set_num_threads(1)
-    path = train(TrainConfig(algo="bc", updates=300, eval_every=150, eval_cases=4, learner=MLP),
-                 root / "tiny.h5", root / "run", progress=False)
+    path = train(
+        TrainConfig(algo="bc", updates=300, eval_every=150, eval_cases=4, learner=MLP),
+        root / "tiny.h5",
+        root / "run",
+        progress=False,
+    )
     return root, path
 
 
@@ -46,9 +51,27 @@ def test_every_command_runs_it_by_path(trained, tmp_path, capsys):
     assert m["scenario"] == "complex" and m["policy"] == "bc"  # the checkpoint's scenario by default
     assert m["efficiency"] == pytest.approx(m["reward_crowdnav_g0.99"] / 1500 * 1e5)
     assert "safety_space" not in m["config"] and m["config"]["checkpoint"] == str(path)
-    assert main(["render", "--policy", "orca", str(path), "--scenario", "complex", "--case", "0",
-                 "--out", str(tmp_path / "t.png"), "--time-limit", "3"]) == 0  # one panel per policy
+    assert (
+        main(
+            [
+                "render",
+                "--policy",
+                "orca",
+                str(path),
+                "--scenario",
+                "complex",
+                "--case",
+                "0",
+                "--out",
+                str(tmp_path / "t.png"),
+                "--time-limit",
+                "3",
+            ]
+        )
+        == 0
+    )  # one panel per policy
     import matplotlib.image
+
     h, w, _ = matplotlib.image.imread(tmp_path / "t.png").shape
     assert w > 1.6 * h
     assert main(["deploy", "--policy", str(path), "--episodes", "1", "--time-limit", "2"]) == 0
@@ -64,6 +87,7 @@ def test_shipped_name_resolves_to_the_scenario(trained, tmp_path, monkeypatch):
     robot = np.tile([0, -4, 0, 0, 0.3, 0, 4, 1, 0], (2, 1)).astype(float)
     policy.reset(2)
     from policy.crowd.state import CrowdState
+
     assert policy.act(CrowdState(robot, np.zeros((2, 9, 5))), obs).shape == (2, 2)
     with pytest.raises(ValueError, match="no shipped checkpoint for scenario simple"):
         agents.make_policy("bc", CrowdConfig(scenario="simple"))
@@ -77,15 +101,18 @@ def _edited(path, folder, change):
     return folder / "edited.pt"
 
 
-@pytest.mark.parametrize("make, needle", [
-    (lambda p, d: p, "trained with scenario 'complex'"),                  # the other scenario
-    (lambda p, d: (d / "x.pt").write_text("hello") and d / "x.pt", "not a PyTorch checkpoint"),
-    (lambda p, d: d / "missing.pt", "no such checkpoint"),
-    (lambda p, d: p.parent / "resume.pt", "not an st2orl policy checkpoint"),
-    (lambda p, d: _edited(p, d, lambda c: c["network"].update({"class": "VNet"})), "not an acting network"),
-    (lambda p, d: _edited(p, d, lambda c: c.pop("norm")), "lacks norm"),
-    (lambda p, d: _edited(p, d, lambda c: c["norm"].update({"mean": torch.zeros(4)})), "damaged checkpoint"),
-])
+@pytest.mark.parametrize(
+    "make, needle",
+    [
+        (lambda p, d: p, "trained with scenario 'complex'"),  # the other scenario
+        (lambda p, d: (d / "x.pt").write_text("hello") and d / "x.pt", "not a PyTorch checkpoint"),
+        (lambda p, d: d / "missing.pt", "no such checkpoint"),
+        (lambda p, d: p.parent / "resume.pt", "not an st2orl policy checkpoint"),
+        (lambda p, d: _edited(p, d, lambda c: c["network"].update({"class": "VNet"})), "not an acting network"),
+        (lambda p, d: _edited(p, d, lambda c: c.pop("norm")), "lacks norm"),
+        (lambda p, d: _edited(p, d, lambda c: c["norm"].update({"mean": torch.zeros(4)})), "damaged checkpoint"),
+    ],
+)
 def test_mismatched_or_foreign_checkpoint_is_one_line(trained, tmp_path, capsys, make, needle):
     root, path = trained
     bad = make(path, tmp_path)

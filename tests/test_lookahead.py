@@ -1,4 +1,5 @@
 """The value methods' lookahead: the action set, the batched scoring against the world itself."""
+
 import math
 
 import numpy as np
@@ -70,7 +71,7 @@ def test_batched_lookahead_equals_the_per_action_loop():
     torch.manual_seed(0)
     net = VALUE_NETS["sarl"]()
     with torch.no_grad():
-        q = q_values(net, reward, done, joint, 0.9 ** 0.25).numpy()
+        q = q_values(net, reward, done, joint, 0.9**0.25).numpy()
     for i in range(4):
         robot, humans = state.robot[i], state.humans[i]
         for k in range(81):
@@ -88,7 +89,7 @@ def test_batched_lookahead_equals_the_per_action_loop():
             x = torch.from_numpy(joint_state(CrowdState(r2, h2)).astype(np.float32))[None]
             terminal = res.event in ("collision", "success")
             v = 0.0 if terminal else net(x).item()
-            assert q[i, k] == pytest.approx(res.reward + 0.9 ** 0.25 * v, abs=1e-5)
+            assert q[i, k] == pytest.approx(res.reward + 0.9**0.25 * v, abs=1e-5)
 
 
 def test_query_env_needs_the_2d_world():

@@ -1,4 +1,5 @@
 """A non-editable install deploys: the URDFs ship as package data and nothing reads the checkout."""
+
 import os
 import shutil
 import subprocess
@@ -28,8 +29,7 @@ def test_deploy_from_an_installed_wheel(tmp_path):
             shutil.copytree(REPO / name, src / name, ignore=shutil.ignore_patterns("__pycache__"))
         else:
             shutil.copy(REPO / name, src / name)
-    _run(sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
-         "-w", tmp_path / "dist", src)
+    _run(sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", tmp_path / "dist", src)
     venv = tmp_path / "venv"
     _run(sys.executable, "-m", "venv", "--without-pip", venv)
     py = venv / "bin" / "python"
@@ -39,13 +39,39 @@ def test_deploy_from_an_installed_wheel(tmp_path):
     deps = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
     (site / "st2orl_deps.pth").write_text("\n".join(sorted(deps)) + "\n")
     wheel = next((tmp_path / "dist").glob("st2orl-*.whl"))
-    _run(sys.executable, "-m", "pip", "--python", py, "install", "-q", "--no-deps", "--no-index",
-         "--disable-pip-version-check", wheel)
+    _run(
+        sys.executable,
+        "-m",
+        "pip",
+        "--python",
+        py,
+        "install",
+        "-q",
+        "--no-deps",
+        "--no-index",
+        "--disable-pip-version-check",
+        wheel,
+    )
 
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    where = _run(py, "-c", "import policy, turtlebot_sim.bodies as b; print(policy.__file__, b.WAFFLE_URDF, "
-                 "b.PEDESTRIAN_URDF)", cwd=tmp_path, env=env).split()
+    where = _run(
+        py,
+        "-c",
+        "import policy, turtlebot_sim.bodies as b; print(policy.__file__, b.WAFFLE_URDF, b.PEDESTRIAN_URDF)",
+        cwd=tmp_path,
+        env=env,
+    ).split()
     assert all(Path(f).is_relative_to(site) and Path(f).is_file() for f in where), where
-    out = _run(venv / "bin" / "st2orl", "deploy", "--policy", "orca", "--scenario", "simple", "--episodes", "1",
-               cwd=tmp_path, env=env)
+    out = _run(
+        venv / "bin" / "st2orl",
+        "deploy",
+        "--policy",
+        "orca",
+        "--scenario",
+        "simple",
+        "--episodes",
+        "1",
+        cwd=tmp_path,
+        env=env,
+    )
     assert "pybullet+truth" in out

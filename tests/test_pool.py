@@ -1,5 +1,6 @@
 """The one worker pool: results in job order, failures surfaced, no blocking on a full pipe, and
 workers that die with their parent (kill -9 included)."""
+
 import os
 import signal
 import subprocess
@@ -79,8 +80,9 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
 def test_workers_die_with_a_killed_parent():
-    parent = subprocess.Popen([sys.executable, "-c", CHILD], stdout=subprocess.PIPE, text=True,
-                              cwd=os.path.dirname(os.path.dirname(__file__)))
+    parent = subprocess.Popen(
+        [sys.executable, "-c", CHILD], stdout=subprocess.PIPE, text=True, cwd=os.path.dirname(os.path.dirname(__file__))
+    )
     workers = [int(x) for x in parent.stdout.readline().split()]
     assert len(workers) == 2 and all(_alive(w) for w in workers)
     parent.send_signal(signal.SIGKILL)

@@ -1,5 +1,6 @@
 """DS-RNN and PPO: recurrent state across episode boundaries, GAE and the clipped losses on hand
 cases, exact resume, and the trained checkpoint acting through the common runner."""
+
 import math
 
 import numpy as np
@@ -13,14 +14,27 @@ from policy.errors import UserError
 from policy.nets.dsrnn import DSRNN, masked_gru
 from policy.rollout import evaluate
 
-TINY = dict(n_envs=4, n_steps=8, epochs=2, minibatches=2, eval_cases=3, eval_every=10_000,
-            net=dict(edge_rnn=8, node_rnn=8, embedding=8, attention=8, output=16))
+TINY = dict(
+    n_envs=4,
+    n_steps=8,
+    epochs=2,
+    minibatches=2,
+    eval_cases=3,
+    eval_every=10_000,
+    net=dict(edge_rnn=8, node_rnn=8, embedding=8, attention=8, output=16),
+)
 
 
 def test_gae_on_a_hand_case():
     """One row; the episode ends after step 1, so step 1 bootstraps nothing and step 0 does not see step 2."""
-    adv, ret = gae(np.array([[1.0], [0.0], [2.0]]), np.array([[0.5], [0.4], [0.3]]), np.array([[0.0], [1.0], [0.0]]),
-                   np.array([1.0]), gamma=0.9, lam=0.8)
+    adv, ret = gae(
+        np.array([[1.0], [0.0], [2.0]]),
+        np.array([[0.5], [0.4], [0.3]]),
+        np.array([[0.0], [1.0], [0.0]]),
+        np.array([1.0]),
+        gamma=0.9,
+        lam=0.8,
+    )
     # t=2: 2 + 0.9 * 1.0 - 0.3 = 2.6;  t=1: 0 - 0.4 = -0.4;  t=0: (1 + 0.9 * 0.4 - 0.5) + 0.9 * 0.8 * -0.4
     np.testing.assert_allclose(adv[:, 0], [0.572, -0.4, 2.6])
     np.testing.assert_allclose(ret[:, 0], [1.072, 0.0, 2.9])
@@ -28,8 +42,15 @@ def test_gae_on_a_hand_case():
 
 def test_ppo_losses_on_a_hand_case():
     logp = torch.tensor([math.log(1.5), math.log(0.5)], requires_grad=True)
-    policy, value = ppo_losses(logp, torch.zeros(2), torch.tensor([1.0, -1.0]), torch.tensor([1.0, 0.1]),
-                               torch.zeros(2), torch.tensor([0.5, 1.0]), clip=0.2)
+    policy, value = ppo_losses(
+        logp,
+        torch.zeros(2),
+        torch.tensor([1.0, -1.0]),
+        torch.tensor([1.0, 0.1]),
+        torch.zeros(2),
+        torch.tensor([0.5, 1.0]),
+        clip=0.2,
+    )
     # ratio 1.5 with A = +1 is clipped to 1.2; ratio 0.5 with A = -1 to 0.8: -(1.2 - 0.8) / 2
     assert policy.item() == pytest.approx(-0.2)
     # value 1.0 clipped to 0.2 (loss max(0.25, 0.09)); value 0.1 within the clip (0.81)
@@ -60,7 +81,7 @@ def test_sequence_forward_equals_step_by_step_acting():
     mean, value, h_seq = net(joint, net.initial_hidden(2), masks)
     h = net.initial_hidden(2)
     for t in range(5):
-        m, v, h = net(joint[t:t + 1], h, masks[t:t + 1])
+        m, v, h = net(joint[t : t + 1], h, masks[t : t + 1])
         torch.testing.assert_close(m[0], mean[t])
         torch.testing.assert_close(v[0], value[t])
     torch.testing.assert_close(h, h_seq)
@@ -75,9 +96,9 @@ def test_a_reset_row_does_not_see_the_previous_episode():
     net = algo.net
     for t, row in (restarts + torch.tensor([1, 0])).tolist():
         with torch.no_grad():
-            mean, _, _ = net(buf["obs"][t:t + 1, row:row + 1], net.initial_hidden(1), torch.ones(1, 1))
-            logp = gaussian_logp(mean[0], net.log_std, buf["actions"][t, row:row + 1])
-        torch.testing.assert_close(logp, buf["logp"][t, row:row + 1])
+            mean, _, _ = net(buf["obs"][t : t + 1, row : row + 1], net.initial_hidden(1), torch.ones(1, 1))
+            logp = gaussian_logp(mean[0], net.log_std, buf["actions"][t, row : row + 1])
+        torch.testing.assert_close(logp, buf["logp"][t, row : row + 1])
     assert buf["dones"].sum() == len(buf["events"]) == (buf["masks"][1:] == 0).sum() + (1 - algo.masks).sum()
 
 
@@ -94,16 +115,16 @@ def test_resume_reaches_the_same_network(tmp_path):
         assert torch.equal(v, b["ppo"]["net"][k]), k
     assert a["ppo"]["envs"] == b["ppo"]["envs"]
     with pytest.raises(UserError, match="another training config"):
-        train_ppo(PPOConfig(env_steps=4 * steps, **{**TINY, "epochs": 3}), cfg, tmp_path / "b", resume=True,
-                  progress=False)
+        train_ppo(
+            PPOConfig(env_steps=4 * steps, **{**TINY, "epochs": 3}), cfg, tmp_path / "b", resume=True, progress=False
+        )
     with pytest.raises(UserError, match="past --env-steps"):
         train_ppo(PPOConfig(env_steps=steps, **TINY), cfg, tmp_path / "b", resume=True, progress=False)
 
 
 def test_trained_checkpoint_acts_through_the_runner(tmp_path):
     cfg = CrowdConfig()
-    path = train_ppo(PPOConfig(env_steps=TINY["n_envs"] * TINY["n_steps"], **TINY), cfg, tmp_path / "r",
-                     progress=False)
+    path = train_ppo(PPOConfig(env_steps=TINY["n_envs"] * TINY["n_steps"], **TINY), cfg, tmp_path / "r", progress=False)
     policy = make_policy(str(path), cfg)
     assert policy.name == "dsrnn" and policy.train_transitions == TINY["n_envs"] * TINY["n_steps"]
     m = evaluate(policy, cfg, 4, phase="val", progress=False, batch=2)  # rows drop out as episodes end

@@ -1,4 +1,5 @@
 """The rollout seam: lock-step equals one-at-a-time, per-row state, the goal frame, shape bugs."""
+
 import numpy as np
 import pytest
 
@@ -69,11 +70,13 @@ def test_evaluate_batch_size_does_not_change_results():
 
 def test_noisy_policy_rows_are_independent():
     """An episode's noise comes from its own generator: the same episode in any batch is the same."""
+
     def run(episodes):
         rngs = [np.random.default_rng([5, e]) for e in episodes]
         worlds = [CrowdWorld(CFG) for _ in episodes]
-        eps = run_episodes(worlds, NoisyPolicy(OrcaPolicy(CFG), 0.1, rngs), [2000 + e for e in episodes],
-                           episodes, record=True)
+        eps = run_episodes(
+            worlds, NoisyPolicy(OrcaPolicy(CFG), 0.1, rngs), [2000 + e for e in episodes], episodes, record=True
+        )
         return {e.case: np.asarray(e.actions) for e in eps}
 
     alone, together = run([4]), run([1, 4, 9])
@@ -115,5 +118,4 @@ def test_goal_frame_round_trip_and_meaning():
     # The joint state's robot velocity columns are exactly the goal-frame velocity.
     humans = rng.normal(0, 2, (50, 3, 5))
     robot[:, 2:4] = a
-    np.testing.assert_allclose(joint_state(CrowdState(robot, humans))[:, 0, 4:6], to_goal_frame(a, robot),
-                               atol=1e-12)
+    np.testing.assert_allclose(joint_state(CrowdState(robot, humans))[:, 0, 4:6], to_goal_frame(a, robot), atol=1e-12)

@@ -1,4 +1,5 @@
 """CADRL / LSTM-RL / SARL: the networks, CrowdNav's targets, transition counting, resume."""
+
 import numpy as np
 import pytest
 import torch
@@ -12,8 +13,7 @@ from policy.errors import UserError
 from policy.nets import VALUE_NETS
 from policy.rollout import evaluate
 
-TINY = dict(il_episodes=16, rl_episodes=20, train_batches=2, eval_every=10, eval_cases=4, il_epochs=2,
-            capacity=2_000)
+TINY = dict(il_episodes=16, rl_episodes=20, train_batches=2, eval_every=10, eval_cases=4, il_epochs=2, capacity=2_000)
 
 
 @pytest.mark.parametrize("algo", sorted(VALUE_NETS))
@@ -49,7 +49,7 @@ def test_sarl_weights_are_a_distribution():
 
 
 def test_imitation_targets_are_discounted_returns():
-    g = 0.9 ** 0.25
+    g = 0.9**0.25
     r = np.array([0.1, 0.2, 1.0])
     assert np.allclose(returns(r, g), [0.1 + g * 0.2 + g * g * 1.0, 0.2 + g * 1.0, 1.0])
 
@@ -105,14 +105,18 @@ def test_resume_reaches_the_same_network(tmp_path):
     for k, v in a["value_rl"]["net"].items():
         assert torch.equal(v, b["value_rl"]["net"][k]), k
     with pytest.raises(UserError, match="another training config"):
-        train_value(ValueRLConfig(algo="lstm_rl", **{**TINY, "train_batches": 3}), cfg, tmp_path / "b",
-                    resume=True, progress=False)
+        train_value(
+            ValueRLConfig(algo="lstm_rl", **{**TINY, "train_batches": 3}),
+            cfg,
+            tmp_path / "b",
+            resume=True,
+            progress=False,
+        )
 
 
 def test_trained_checkpoint_acts_in_both_modes(tmp_path):
     cfg = CrowdConfig()
-    path = train_value(ValueRLConfig(algo="sarl", **{**TINY, "rl_episodes": 0}), cfg, tmp_path / "r",
-                       progress=False)
+    path = train_value(ValueRLConfig(algo="sarl", **{**TINY, "rl_episodes": 0}), cfg, tmp_path / "r", progress=False)
     for mode in ("query_env", "cv"):
         policy = make_policy(str(path), cfg, lookahead=mode)
         assert policy.name == "sarl" and policy.mode == mode and policy.train_transitions > 0
@@ -130,8 +134,9 @@ def test_a_running_training_holds_its_folder(tmp_path):
         (tmp_path / "run").mkdir()
         (tmp_path / "run" / "run.lock").write_text(str(holder.pid))
         with pytest.raises(UserError, match=f"another training run \\(pid {holder.pid}\\)"):
-            train_value(ValueRLConfig(algo="cadrl", **TINY), CrowdConfig(), tmp_path / "run", force=True,
-                        progress=False)
+            train_value(
+                ValueRLConfig(algo="cadrl", **TINY), CrowdConfig(), tmp_path / "run", force=True, progress=False
+            )
         assert [p.name for p in (tmp_path / "run").iterdir()] == ["run.lock"]
     finally:
         holder.kill()

@@ -159,8 +159,12 @@ def test_a_full_disk_is_an_error_and_keeps_the_previous_video(tmp_path, h264):
 
     path = tmp_path / "v.mp4"
     path.write_bytes(b"previous video")
-    r = subprocess.run([sys.executable, "-c", FULL_DISK_SCRIPT, str(path), "1" if h264 else "0"],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", FULL_DISK_SCRIPT, str(path), "1" if h264 else "0"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert "USERERROR" in r.stdout, r.stdout + r.stderr
     line = r.stdout.split("USERERROR", 1)[1].strip()
     assert str(path) in line and "\n" not in line

@@ -48,8 +48,9 @@ from turtlebot_sim.options import DEFAULT_OFFSET, DEFAULT_TURN_FIRST
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION
 
 
-def holonomic_to_unicycle(vx: float, vy: float, yaw: float, offset: float = 0.1,
-                          allow_reverse: bool = True) -> tuple[float, float]:
+def holonomic_to_unicycle(
+    vx: float, vy: float, yaw: float, offset: float = 0.1, allow_reverse: bool = True
+) -> tuple[float, float]:
     """World-frame holonomic velocity -> unicycle (v, omega) via the offset point.
 
     With `allow_reverse=False`, a command behind the robot (v < 0) becomes a
@@ -68,24 +69,32 @@ def holonomic_to_unicycle(vx: float, vy: float, yaw: float, offset: float = 0.1,
     return v, omega
 
 
-def unicycle_to_wheels(v: float, omega: float, wheel_radius: float = WHEEL_RADIUS,
-                       separation: float = WHEEL_SEPARATION) -> tuple[float, float]:
+def unicycle_to_wheels(
+    v: float, omega: float, wheel_radius: float = WHEEL_RADIUS, separation: float = WHEEL_SEPARATION
+) -> tuple[float, float]:
     """Unicycle (v, omega) -> (left, right) wheel angular rates in rad/s."""
     half = 0.5 * separation * omega
     return (v - half) / wheel_radius, (v + half) / wheel_radius
 
 
-def wheels_to_unicycle(left: float, right: float, wheel_radius: float = WHEEL_RADIUS,
-                       separation: float = WHEEL_SEPARATION) -> tuple[float, float]:
+def wheels_to_unicycle(
+    left: float, right: float, wheel_radius: float = WHEEL_RADIUS, separation: float = WHEEL_SEPARATION
+) -> tuple[float, float]:
     """(left, right) wheel rates in rad/s -> unicycle (v, omega)."""
     v = 0.5 * wheel_radius * (right + left)
     omega = wheel_radius * (right - left) / separation
     return v, omega
 
 
-def limit_unicycle(v: float, omega: float, max_v: float = MAX_LINEAR, max_omega: float = MAX_ANGULAR,
-                   max_wheel: float = MAX_WHEEL_SPEED, wheel_radius: float = WHEEL_RADIUS,
-                   separation: float = WHEEL_SEPARATION) -> tuple[float, float]:
+def limit_unicycle(
+    v: float,
+    omega: float,
+    max_v: float = MAX_LINEAR,
+    max_omega: float = MAX_ANGULAR,
+    max_wheel: float = MAX_WHEEL_SPEED,
+    wheel_radius: float = WHEEL_RADIUS,
+    separation: float = WHEEL_SEPARATION,
+) -> tuple[float, float]:
     """Scale (v, omega) by one factor <= 1 so every limit holds.
 
     The factor is the smallest needed for |v| <= max_v, |omega| <= max_omega
@@ -93,8 +102,7 @@ def limit_unicycle(v: float, omega: float, max_v: float = MAX_LINEAR, max_omega:
     the wheels' ratio) unchanged, so the robot follows the same arc, slower.
     """
     left, right = unicycle_to_wheels(v, omega, wheel_radius, separation)
-    need = max(abs(v) / max_v, abs(omega) / max_omega,
-               max(abs(left), abs(right)) / max_wheel)
+    need = max(abs(v) / max_v, abs(omega) / max_omega, max(abs(left), abs(right)) / max_wheel)
     if need <= 1.0:
         return v, omega
     return v / need, omega / need
@@ -139,6 +147,7 @@ def unicycle_command(config: AdapterConfig, vx: float, vy: float, yaw: float) ->
 def command(config: AdapterConfig, vx: float, vy: float, yaw: float) -> tuple[float, float]:
     """Holonomic world-frame (vx, vy) at heading `yaw` -> limited (left, right) rad/s."""
     v, omega = unicycle_command(config, vx, vy, yaw)
-    v, omega = limit_unicycle(v, omega, config.max_v, config.max_omega, config.max_wheel,
-                              config.wheel_radius, config.separation)
+    v, omega = limit_unicycle(
+        v, omega, config.max_v, config.max_omega, config.max_wheel, config.wheel_radius, config.separation
+    )
     return unicycle_to_wheels(v, omega, config.wheel_radius, config.separation)

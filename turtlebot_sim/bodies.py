@@ -14,9 +14,9 @@ import yourdfpy
 from lxml import etree
 
 from policy.errors import UserError
+
 # The robot spec lives in waffle; MAX_ANGULAR, MAX_LINEAR and WHEEL_SEPARATION are re-exported.
-from turtlebot_sim.waffle import (MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS,  # noqa: F401
-                                  WHEEL_SEPARATION)
+from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION  # noqa: F401
 
 # Package data (pyproject), so an installed wheel finds them too; the top-level urdf/ links here.
 URDF_DIR = Path(__file__).resolve().parent / "urdf"
@@ -46,21 +46,25 @@ def check_urdf(path: str | Path) -> Path:
     """Fail with a clear one-line message before PyBullet prints its own unhelpful one."""
     path = Path(path)
     if not path.is_file():
-        raise UrdfError(f"URDF not found: {path}; pass an existing file as urdf_path "
-                        f"or restore the default in {URDF_DIR}")
+        raise UrdfError(
+            f"URDF not found: {path}; pass an existing file as urdf_path or restore the default in {URDF_DIR}"
+        )
     # lxml first: yourdfpy turns XML syntax errors into vague messages.
     try:
         root = etree.parse(str(path), etree.XMLParser(resolve_entities=False)).getroot()
     except (OSError, etree.XMLSyntaxError) as exc:
-        raise UrdfError(f"URDF {path} is not valid XML ({_one_line(exc)}); fix the file "
-                        f"or pass a valid urdf_path") from None
+        raise UrdfError(
+            f"URDF {path} is not valid XML ({_one_line(exc)}); fix the file or pass a valid urdf_path"
+        ) from None
     if root.tag != "robot":
         raise UrdfError(f"URDF {path} has root <{root.tag}>, not <robot>; fix the file or pass a valid urdf_path")
     try:
         robot = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
     except Exception as exc:  # yourdfpy raises whatever its parser hit (KeyError, ValueError, ...)
-        raise UrdfError(f"URDF {path} is not a valid robot ({type(exc).__name__}: {_one_line(exc)}); "
-                        f"fix the file or pass a valid urdf_path") from None
+        raise UrdfError(
+            f"URDF {path} is not a valid robot ({type(exc).__name__}: {_one_line(exc)}); "
+            f"fix the file or pass a valid urdf_path"
+        ) from None
     if not robot.robot.links:
         raise UrdfError(f"URDF {path} defines no links; fix the file or pass a valid urdf_path")
     return path
@@ -102,9 +106,13 @@ class Waffle:
             speeds = [prev + max(-dw, min(dw, w - prev)) for w, prev in zip(speeds, self.wheel_targets)]
         self.wheel_targets = (speeds[0], speeds[1])
         p.setJointMotorControlArray(
-            self.body_id, [self.left_wheel, self.right_wheel], p.VELOCITY_CONTROL,
-            targetVelocities=speeds, forces=[WHEEL_TORQUE_CAP] * 2,
-            physicsClientId=self.client_id)
+            self.body_id,
+            [self.left_wheel, self.right_wheel],
+            p.VELOCITY_CONTROL,
+            targetVelocities=speeds,
+            forces=[WHEEL_TORQUE_CAP] * 2,
+            physicsClientId=self.client_id,
+        )
 
     def pose(self) -> tuple[float, float, float]:
         """(x, y, yaw) of base_footprint in the world frame."""
@@ -124,20 +132,33 @@ def load_waffle(client_id: int, xy=(0.0, 0.0), yaw: float = 0.0, urdf_path=None)
     # instead of ones recomputed from the collision boxes.
     flags = p.URDF_USE_IMPLICIT_CYLINDER | p.URDF_USE_INERTIA_FROM_FILE
     try:
-        body = p.loadURDF(str(path), basePosition=(xy[0], xy[1], 0.0), baseOrientation=_quat_from_yaw(yaw),
-                          flags=flags, physicsClientId=client_id)
+        body = p.loadURDF(
+            str(path),
+            basePosition=(xy[0], xy[1], 0.0),
+            baseOrientation=_quat_from_yaw(yaw),
+            flags=flags,
+            physicsClientId=client_id,
+        )
     except p.error as exc:
-        raise UrdfError(f"PyBullet cannot load URDF {path} ({_one_line(exc)}); check the client id "
-                        f"and the file's geometry") from None
+        raise UrdfError(
+            f"PyBullet cannot load URDF {path} ({_one_line(exc)}); check the client id and the file's geometry"
+        ) from None
     joints = _joint_indices(client_id, body)
     links = _link_indices(client_id, body)
     missing = [n for n in WHEEL_JOINTS if n not in joints] + [n for n in CASTER_LINKS if n not in links]
     if missing:
         raise UrdfError(f"URDF {path} lacks {', '.join(missing)}; use a Waffle URDF with these names")
     for name in CASTER_LINKS:
-        p.changeDynamics(body, links[name], lateralFriction=0.0, spinningFriction=0.0, rollingFriction=0.0,
-                         contactStiffness=CASTER_CONTACT_STIFFNESS, contactDamping=CASTER_CONTACT_DAMPING,
-                         physicsClientId=client_id)
+        p.changeDynamics(
+            body,
+            links[name],
+            lateralFriction=0.0,
+            spinningFriction=0.0,
+            rollingFriction=0.0,
+            contactStiffness=CASTER_CONTACT_STIFFNESS,
+            contactDamping=CASTER_CONTACT_DAMPING,
+            physicsClientId=client_id,
+        )
     robot = Waffle(client_id, body, joints[WHEEL_JOINTS[0]], joints[WHEEL_JOINTS[1]])
     robot.set_wheel_speeds(0.0, 0.0)
     return robot
@@ -154,17 +175,20 @@ def _link_indices(client_id: int, body: int) -> dict[str, int]:
     return {p.getJointInfo(body, j, physicsClientId=client_id)[12].decode(): j for j in range(n)}
 
 
-def add_pedestrian(client_id: int, xy, radius: float = 0.3, height: float = 1.7,
-                   rgba=PEDESTRIAN_RGBA) -> int:
+def add_pedestrian(client_id: int, xy, radius: float = 0.3, height: float = 1.7, rgba=PEDESTRIAN_RGBA) -> int:
     """A mass-0 upright cylinder standing on the floor; move it with set_pedestrian_velocity.
 
     Built with createMultiBody rather than from pedestrian.urdf: it skips the file parse and is faster.
     """
     col = p.createCollisionShape(p.GEOM_CYLINDER, radius=radius, height=height, physicsClientId=client_id)
-    vis = p.createVisualShape(p.GEOM_CYLINDER, radius=radius, length=height, rgbaColor=rgba,
-                              physicsClientId=client_id)
-    return p.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis,
-                             basePosition=(xy[0], xy[1], height / 2.0), physicsClientId=client_id)
+    vis = p.createVisualShape(p.GEOM_CYLINDER, radius=radius, length=height, rgbaColor=rgba, physicsClientId=client_id)
+    return p.createMultiBody(
+        baseMass=0.0,
+        baseCollisionShapeIndex=col,
+        baseVisualShapeIndex=vis,
+        basePosition=(xy[0], xy[1], height / 2.0),
+        physicsClientId=client_id,
+    )
 
 
 def set_pedestrian_velocity(client_id: int, body: int, xy, vxy) -> None:
@@ -174,10 +198,10 @@ def set_pedestrian_velocity(client_id: int, body: int, xy, vxy) -> None:
     ~2 mm penetration; teleporting alone would penetrate up to ~50 mm per step.
     """
     z = p.getBasePositionAndOrientation(body, physicsClientId=client_id)[0][2]
-    p.resetBasePositionAndOrientation(body, (xy[0], xy[1], z), (0.0, 0.0, 0.0, 1.0),
-                                      physicsClientId=client_id)
-    p.resetBaseVelocity(body, linearVelocity=(vxy[0], vxy[1], 0.0), angularVelocity=(0.0, 0.0, 0.0),
-                        physicsClientId=client_id)
+    p.resetBasePositionAndOrientation(body, (xy[0], xy[1], z), (0.0, 0.0, 0.0, 1.0), physicsClientId=client_id)
+    p.resetBaseVelocity(
+        body, linearVelocity=(vxy[0], vxy[1], 0.0), angularVelocity=(0.0, 0.0, 0.0), physicsClientId=client_id
+    )
 
 
 def in_contact(client_id: int, a: int, b: int) -> bool:

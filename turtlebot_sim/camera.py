@@ -43,13 +43,15 @@ class CameraConfig:
 
     def __post_init__(self):
         if self.name not in CAMERA_NAMES:
-            raise UserError(
-                f"CameraConfig.name: unknown camera {self.name!r}; valid names: {', '.join(CAMERA_NAMES)}"
-            )
+            raise UserError(f"CameraConfig.name: unknown camera {self.name!r}; valid names: {', '.join(CAMERA_NAMES)}")
         for field in ("width", "height"):
             value = getattr(self, field)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= value <= 4096 \
-                    or value % 2:  # video encoders need even sizes; past 4096 an offscreen frame is a GiB
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, np.integer))
+                or not 16 <= value <= 4096
+                or value % 2
+            ):  # video encoders need even sizes; past 4096 an offscreen frame is a GiB
                 raise UserError(f"CameraConfig.{field} must be an even number of pixels in 16..4096, got {value!r}")
         if not 0.0 < self.fov < math.pi:
             raise UserError(f"CameraConfig.fov must be in (0, pi) radians, got {self.fov!r}")
@@ -134,8 +136,12 @@ class Camera:
         return np.ascontiguousarray(rgba[:, :, :3])  # contiguous so cv2 can draw on it
 
 
-def overlay(frame: np.ndarray, lines: list[str], highlight: tuple[int, tuple] | None = None,
-            legend: list[tuple[str, tuple, str]] = ()) -> np.ndarray:
+def overlay(
+    frame: np.ndarray,
+    lines: list[str],
+    highlight: tuple[int, tuple] | None = None,
+    legend: list[tuple[str, tuple, str]] = (),
+) -> np.ndarray:
     """A copy of ``frame`` with ``lines`` top-left on a dark panel, line ``highlight[0]`` in colour
     ``highlight[1]`` (the episode's outcome), and a ``legend`` panel bottom-left: (label, RGB, mark) rows,
     mark one of "ring", "cross", "line". Sizes follow the frame's height, so it reads at any size."""

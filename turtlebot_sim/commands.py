@@ -15,9 +15,18 @@ from policy.cli_args import add_threads_arg, add_world_args, check_count, count,
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY
 from policy.errors import UserError
 from policy.threads import usable_cores
-from turtlebot_sim.options import (CAMERA_NAMES, DEFAULT_OFFSET, DEFAULT_PHYSICS_HZ,
-                                   DEFAULT_ROBOT_VELOCITY, DEFAULT_SOLVER_ITERATIONS, DEFAULT_SPEED_FRACTION,
-                                   DEFAULT_TURN_FIRST, PERCEPTIONS, ROBOT_VELOCITIES, SPEED_MODES)
+from turtlebot_sim.options import (
+    CAMERA_NAMES,
+    DEFAULT_OFFSET,
+    DEFAULT_PHYSICS_HZ,
+    DEFAULT_ROBOT_VELOCITY,
+    DEFAULT_SOLVER_ITERATIONS,
+    DEFAULT_SPEED_FRACTION,
+    DEFAULT_TURN_FIRST,
+    PERCEPTIONS,
+    ROBOT_VELOCITIES,
+    SPEED_MODES,
+)
 
 
 def _import_pybullet_quietly():
@@ -43,35 +52,71 @@ def _import_pybullet_quietly():
 def _add_deploy_args(p):
     add_world_args(p, query_env=False)
     add_threads_arg(p)  # each worker process runs one thread
-    p.add_argument("--episodes", type=count, default=500, help="cases 0..N-1: test up to 1000 "
-                   "(seeds 1000..1999), val up to 1000 (seeds 0..999)")
-    p.add_argument("--phase", choices=("test", "val"), default="test",
-                   help="test cases (seeds 1000+) or validation cases (seeds 0-999, for tuning the harness)")
+    p.add_argument(
+        "--episodes",
+        type=count,
+        default=500,
+        help="cases 0..N-1: test up to 1000 (seeds 1000..1999), val up to 1000 (seeds 0..999)",
+    )
+    p.add_argument(
+        "--phase",
+        choices=("test", "val"),
+        default="test",
+        help="test cases (seeds 1000+) or validation cases (seeds 0-999, for tuning the harness)",
+    )
     p.add_argument("--json", help="write the metrics here")
-    p.add_argument("--workers", type=count, default=1,
-                   help="processes for the PyBullet cases, one PyBullet client each (the episodes are the same "
-                        "for any number)")
-    p.add_argument("--speed-mode", choices=SPEED_MODES, default="similarity",
-                   help="similarity: crowd slowed by k = speed fraction x 0.26 / v_pref; real: 1 m/s humans")
+    p.add_argument(
+        "--workers",
+        type=count,
+        default=1,
+        help="processes for the PyBullet cases, one PyBullet client each (the episodes are the same for any number)",
+    )
+    p.add_argument(
+        "--speed-mode",
+        choices=SPEED_MODES,
+        default="similarity",
+        help="similarity: crowd slowed by k = speed fraction x 0.26 / v_pref; real: 1 m/s humans",
+    )
     p.add_argument("--miss-prob", type=float, default=0.0, help="tracker perception: detection miss probability")
-    p.add_argument("--max-range", type=float, default=None, help="tracker perception: detection range, m "
-                                                                   "(the LDS reaches 3.5)")
+    p.add_argument(
+        "--max-range", type=float, default=None, help="tracker perception: detection range, m (the LDS reaches 3.5)"
+    )
     p.add_argument("--urdf", default=None, help="robot URDF (default: the packaged turtlebot3_waffle.urdf)")
     g = p.add_argument_group("the robot's control (defaults: docs/deviations.md)")
     g.add_argument("--physics-hz", type=count, default=DEFAULT_PHYSICS_HZ, help="PyBullet steps per real second")
-    g.add_argument("--solver-iterations", type=count, default=DEFAULT_SOLVER_ITERATIONS,
-                   help="PyBullet constraint-solver iterations per step")
-    g.add_argument("--robot-velocity", choices=ROBOT_VELOCITIES, default=DEFAULT_ROBOT_VELOCITY,
-                   help="the robot's own velocity in the policy's state: odometry's mean over the last step, "
-                        "or the holonomic command (as in the 2D world)")
-    g.add_argument("--speed-fraction", type=float, default=DEFAULT_SPEED_FRACTION,
-                   help="similarity: v_pref maps to this share of the Waffle's 0.26 m/s, leaving the wheels "
-                        "headroom to turn at speed")
-    g.add_argument("--adapter-offset", type=float, default=DEFAULT_OFFSET,
-                   help="m, distance of the adapter's tracked point ahead of the axle (its only gain: "
-                        "omega = lateral speed / offset)")
-    g.add_argument("--turn-first", type=float, default=DEFAULT_TURN_FIRST,
-                   help="rad: turn in place while the heading error to the command exceeds this (default: never)")
+    g.add_argument(
+        "--solver-iterations",
+        type=count,
+        default=DEFAULT_SOLVER_ITERATIONS,
+        help="PyBullet constraint-solver iterations per step",
+    )
+    g.add_argument(
+        "--robot-velocity",
+        choices=ROBOT_VELOCITIES,
+        default=DEFAULT_ROBOT_VELOCITY,
+        help="the robot's own velocity in the policy's state: odometry's mean over the last step, "
+        "or the holonomic command (as in the 2D world)",
+    )
+    g.add_argument(
+        "--speed-fraction",
+        type=float,
+        default=DEFAULT_SPEED_FRACTION,
+        help="similarity: v_pref maps to this share of the Waffle's 0.26 m/s, leaving the wheels "
+        "headroom to turn at speed",
+    )
+    g.add_argument(
+        "--adapter-offset",
+        type=float,
+        default=DEFAULT_OFFSET,
+        help="m, distance of the adapter's tracked point ahead of the axle (its only gain: "
+        "omega = lateral speed / offset)",
+    )
+    g.add_argument(
+        "--turn-first",
+        type=float,
+        default=DEFAULT_TURN_FIRST,
+        help="rad: turn in place while the heading error to the command exceeds this (default: never)",
+    )
 
 
 def _check_control_args(args) -> None:
@@ -87,12 +132,21 @@ def _check_control_args(args) -> None:
     check_count("--solver-iterations", args.solver_iterations, 1)
     check_count("--workers", args.workers, 1, usable_cores())  # more processes than cores only share them
     if 1 <= args.episodes < args.workers:
-        print(f"st2orl {args.command}: --workers {args.workers}: {args.episodes} case(s), so "
-              f"{args.episodes} worker(s)", file=sys.stderr)
+        print(
+            f"st2orl {args.command}: --workers {args.workers}: {args.episodes} case(s), so {args.episodes} worker(s)",
+            file=sys.stderr,
+        )
 
 
-def _deploy_config(args, perception: str, camera: str = "topdown", width: int = 640, height: int = 480,
-                   frames_per_step: int = 3, overlay: bool = True):
+def _deploy_config(
+    args,
+    perception: str,
+    camera: str = "topdown",
+    width: int = 640,
+    height: int = 480,
+    frames_per_step: int = 3,
+    overlay: bool = True,
+):
     from turtlebot_sim.adapter import AdapterConfig
     from turtlebot_sim.camera import CameraConfig
     from turtlebot_sim.tracker import DetectorConfig
@@ -100,12 +154,20 @@ def _deploy_config(args, perception: str, camera: str = "topdown", width: int = 
 
     _check_control_args(args)
     adapter = AdapterConfig(offset=args.adapter_offset, turn_first=args.turn_first)
-    return DeployConfig(perception=perception, speed_mode=args.speed_mode, physics_hz=args.physics_hz,
-                        solver_iterations=args.solver_iterations,
-                        robot_velocity=args.robot_velocity, speed_fraction=args.speed_fraction, adapter=adapter,
-                        detector=DetectorConfig(miss_prob=args.miss_prob, max_range=args.max_range),
-                        camera=CameraConfig(name=camera, width=width, height=height),
-                        frames_per_step=frames_per_step, overlay=overlay, urdf_path=args.urdf)
+    return DeployConfig(
+        perception=perception,
+        speed_mode=args.speed_mode,
+        physics_hz=args.physics_hz,
+        solver_iterations=args.solver_iterations,
+        robot_velocity=args.robot_velocity,
+        speed_fraction=args.speed_fraction,
+        adapter=adapter,
+        detector=DetectorConfig(miss_prob=args.miss_prob, max_range=args.max_range),
+        camera=CameraConfig(name=camera, width=width, height=height),
+        frames_per_step=frames_per_step,
+        overlay=overlay,
+        urdf_path=args.urdf,
+    )
 
 
 def _setup(args):
@@ -122,30 +184,45 @@ def _setup(args):
 
 
 def _deploy_line(d: dict) -> str:
-    rmse = ("-" if d["tracker_rmse_pos_m"] is None
-            else f"{d['tracker_rmse_pos_m']:.3f} m / {d['tracker_rmse_vel_mps']:.3f} m/s")
+    rmse = (
+        "-"
+        if d["tracker_rmse_pos_m"] is None
+        else f"{d['tracker_rmse_pos_m']:.3f} m / {d['tracker_rmse_vel_mps']:.3f} m/s"
+    )
     split = ", ".join(f"{name} {frac:.0%}" for name, frac in d["time_split"].items() if (frac or 0) >= 0.005)
-    return (f"pybullet+{d['perception']} ({d['speed_mode']}, k={d['k']:.4f}): path {d['path_length_all_m']:.2f} m, "
-            f"tracker RMSE {rmse}, {d['real_time_factor']:.1f}x real time ({split})")
+    return (
+        f"pybullet+{d['perception']} ({d['speed_mode']}, k={d['k']:.4f}): path {d['path_length_all_m']:.2f} m, "
+        f"tracker RMSE {rmse}, {d['real_time_factor']:.1f}x real time ({split})"
+    )
 
 
 def cmd_deploy(args):
     _import_pybullet_quietly()
     from policy.io import replacing, write_json
     from policy.metrics import table_header, table_row
-    from turtlebot_sim.episode import evaluate_deploy
     from policy.video import check_writable
+    from turtlebot_sim.episode import evaluate_deploy
 
     if args.video:
         check_writable(args.video)
     notes = replacing(args.video), replacing(args.json)
     if args.h264 and (args.width % 2 or args.height % 2):
         raise UserError(f"--h264 needs an even --width and --height, got {args.width}x{args.height}")
-    deploy = _deploy_config(args, args.perception, args.camera, args.width, args.height,
-                            args.frames_per_step, not args.no_overlay)
+    deploy = _deploy_config(
+        args, args.perception, args.camera, args.width, args.height, args.frames_per_step, not args.no_overlay
+    )
     cfg, policy, extra = _setup(args)
-    m = evaluate_deploy(policy, cfg, deploy, args.episodes, video=args.video, h264=args.h264,
-                        extra_config=extra, phase=args.phase, workers=args.workers)
+    m = evaluate_deploy(
+        policy,
+        cfg,
+        deploy,
+        args.episodes,
+        video=args.video,
+        h264=args.h264,
+        extra_config=extra,
+        phase=args.phase,
+        workers=args.workers,
+    )
     print(table_header())
     print(table_row(m))
     print(_deploy_line(m["deploy"]))
@@ -172,8 +249,10 @@ def _check_ladder_args(args) -> None:
         return
     for flag, value, default in (("--miss-prob", args.miss_prob, 0.0), ("--max-range", args.max_range, None)):
         if value != default:
-            raise UserError(f"{flag}: --ladder fixes its tracker rungs (5: no misses, unlimited range; 6: 10% "
-                            f"missed, 3.5 m); drop {flag} or drop --ladder")
+            raise UserError(
+                f"{flag}: --ladder fixes its tracker rungs (5: no misses, unlimited range; 6: 10% "
+                f"missed, 3.5 m); drop {flag} or drop --ladder"
+            )
 
 
 def cmd_sim2sim(args):
@@ -185,14 +264,22 @@ def cmd_sim2sim(args):
     base = _deploy_config(args, "truth")
     cfg, policy, extra = _setup(args)
     note = replacing(args.json)
-    rows = LADDER if args.ladder else [Rung(label, "2d") if perception is None else Rung(label, "pybullet", perception)
-                                       for label, perception in SIM2SIM_ROWS]
+    rows = (
+        LADDER
+        if args.ladder
+        else [
+            Rung(label, "2d") if perception is None else Rung(label, "pybullet", perception)
+            for label, perception in SIM2SIM_ROWS
+        ]
+    )
     t0 = time.perf_counter()
     results = run_rows(rows, policy, cfg, base, args.episodes, args.phase, args.workers, extra)
     elapsed = time.perf_counter() - t0
     table = sim2sim_table(results, "rung" if args.ladder else "world")
-    print(f"{policy.name}, {cfg.scenario}, {args.phase} cases 0..{args.episodes - 1}, speed mode {args.speed_mode}, "
-          f"{args.workers} worker(s), {elapsed / 60:.1f} min")
+    print(
+        f"{policy.name}, {cfg.scenario}, {args.phase} cases 0..{args.episodes - 1}, speed mode {args.speed_mode}, "
+        f"{args.workers} worker(s), {elapsed / 60:.1f} min"
+    )
     print(table)
     for label, m in results.items():
         if "perception" in m.get("deploy", {}):
@@ -201,12 +288,23 @@ def cmd_sim2sim(args):
     if args.ladder:
         print("\n".join(changed))
     if args.json:
-        write_json(args.json, {"policy": policy.name, "scenario": cfg.scenario, "phase": args.phase,
-                               "episodes": args.episodes, "speed_mode": args.speed_mode, "workers": args.workers,
-                               "elapsed_s": elapsed, "deploy": base.to_dict(), "table": table,
-                               "rows": [{"label": r.label, "world": r.world, "perception": r.perception}
-                                        for r in rows],
-                               "results": results, "flips": flips(results)})
+        write_json(
+            args.json,
+            {
+                "policy": policy.name,
+                "scenario": cfg.scenario,
+                "phase": args.phase,
+                "episodes": args.episodes,
+                "speed_mode": args.speed_mode,
+                "workers": args.workers,
+                "elapsed_s": elapsed,
+                "deploy": base.to_dict(),
+                "table": table,
+                "rows": [{"label": r.label, "world": r.world, "perception": r.perception} for r in rows],
+                "results": results,
+                "flips": flips(results),
+            },
+        )
         print(f"metrics -> {args.json}{note}")
 
 
@@ -216,8 +314,9 @@ def cmd_export(args):
     from policy.io import check_output, replacing
 
     if args.policy == "orca" or args.policy.endswith(".onnx"):
-        raise UserError(f"--policy {args.policy}: not a learned policy's checkpoint; give a shipped learned "
-                        "policy or a .pt file")
+        raise UserError(
+            f"--policy {args.policy}: not a learned policy's checkpoint; give a shipped learned policy or a .pt file"
+        )
     check_output(args.out, (".onnx",))
     if (args.speed_scale is not None or args.offset != DEFAULT_OFFSET) and not args.unicycle:
         raise UserError("--speed-scale, --offset: shape the unicycle output; add --unicycle")
@@ -230,47 +329,74 @@ def cmd_export(args):
     speed = (1.0 if args.speed_scale is None else args.speed_scale) if args.unicycle else None
     info = export_onnx(read_checkpoint(path), args.out, speed, args.offset)
     shapes = ", ".join(f"{name} {tuple(info['shapes'][name])}" for name in info["inputs"])
-    print(f"{info['algo']} ({info['env_config']['scenario']}, {path}) -> {args.out}{note}: inputs {shapes}; "
-          f"outputs {', '.join(info['outputs'])} (docs/robot_interface.md)")
+    print(
+        f"{info['algo']} ({info['env_config']['scenario']}, {path}) -> {args.out}{note}: inputs {shapes}; "
+        f"outputs {', '.join(info['outputs'])} (docs/robot_interface.md)"
+    )
 
 
 def add_commands(sub):
     """Register the harness's subcommands on the `st2orl` subparsers."""
     p = sub.add_parser("deploy", help="run a policy on the PyBullet TurtleBot3 Waffle (headless)")
     _add_deploy_args(p)
-    p.add_argument("--perception", choices=PERCEPTIONS, default="truth",
-                   help="truth: true pedestrian states; tracker: noisy detections through the Kalman tracker")
+    p.add_argument(
+        "--perception",
+        choices=PERCEPTIONS,
+        default="truth",
+        help="truth: true pedestrian states; tracker: noisy detections through the Kalman tracker",
+    )
     p.add_argument("--video", help="MP4 of the first episode (test case 0)")
     p.add_argument("--camera", choices=CAMERA_NAMES, default="topdown", help="video viewpoint")
     p.add_argument("--width", type=int, default=640, help="video width, pixels")
     p.add_argument("--height", type=int, default=480, help="video height, pixels")
-    p.add_argument("--frames-per-step", type=int, default=3,
-                   help="video frames per model step (the video plays in model time: fps = this / dt)")
+    p.add_argument(
+        "--frames-per-step",
+        type=int,
+        default=3,
+        help="video frames per model step (the video plays in model time: fps = this / dt)",
+    )
     p.add_argument("--no-overlay", action="store_true", help="no time/event/distance text on the video")
     p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
     p.set_defaults(func=cmd_deploy)
 
-    p = sub.add_parser("export", help="a learned policy as one ONNX graph for a robot: world-frame states in, "
-                       "velocity out (docs/robot_interface.md; needs pip install 'st2orl[onnx]')")
+    p = sub.add_parser(
+        "export",
+        help="a learned policy as one ONNX graph for a robot: world-frame states in, "
+        "velocity out (docs/robot_interface.md; needs pip install 'st2orl[onnx]')",
+    )
     p.add_argument("--policy", required=True, help="a shipped learned policy or a checkpoint path (.pt)")
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
-                   help="the shipped policy's scenario (default simple; a path carries its own)")
+    p.add_argument(
+        "--scenario",
+        choices=sorted(SCENARIOS),
+        default=None,
+        help="the shipped policy's scenario (default simple; a path carries its own)",
+    )
     p.add_argument("--format", choices=("onnx",), default="onnx")
     p.add_argument("--out", required=True, help="FILE.onnx")
-    p.add_argument("--unicycle", action="store_true",
-                   help="also output the differential-drive (v, omega) through the harness's adapter law and "
-                        "the Waffle's limits")
-    p.add_argument("--speed-scale", type=float, default=None,
-                   help="with --unicycle: real m/s per model m/s (default 1; the harness's dynamic similarity "
-                        "is k = 0.1948)")
+    p.add_argument(
+        "--unicycle",
+        action="store_true",
+        help="also output the differential-drive (v, omega) through the harness's adapter law and the Waffle's limits",
+    )
+    p.add_argument(
+        "--speed-scale",
+        type=float,
+        default=None,
+        help="with --unicycle: real m/s per model m/s (default 1; the harness's dynamic similarity is k = 0.1948)",
+    )
     p.add_argument("--offset", type=float, default=DEFAULT_OFFSET, help="with --unicycle: the adapter's offset (m)")
     p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser("sim2sim", help="the same test cases in 2D, PyBullet + truth and PyBullet + tracker "
-                       "(--ladder: six rungs that each add one thing)")
+    p = sub.add_parser(
+        "sim2sim",
+        help="the same test cases in 2D, PyBullet + truth and PyBullet + tracker "
+        "(--ladder: six rungs that each add one thing)",
+    )
     _add_deploy_args(p)
-    p.add_argument("--ladder", action="store_true",
-                   help="six rungs: 2D holonomic, 2D unicycle, + wheels and control period, PyBullet + truth, "
-                        "+ tracker, + 3.5 m range and 10%% missed detections; lists the cases that flip")
+    p.add_argument(
+        "--ladder",
+        action="store_true",
+        help="six rungs: 2D holonomic, 2D unicycle, + wheels and control period, PyBullet + truth, "
+        "+ tracker, + 3.5 m range and 10%% missed detections; lists the cases that flip",
+    )
     p.set_defaults(func=cmd_sim2sim)
-

@@ -28,48 +28,68 @@ from turtlebot_sim.world import TIMERS, BulletWorld, DeployConfig
 
 @dataclass
 class DeployStats:
-    sim_time_s: float             # PyBullet seconds simulated (model time / k)
+    sim_time_s: float  # PyBullet seconds simulated (model time / k)
     wall_time_s: float
-    timers: dict                  # wall seconds per part: physics, crowd, tracking, policy, rendering
+    timers: dict  # wall seconds per part: physics, crowd, tracking, policy, rendering
     path_length_m: float
-    track_sq_pos: float = 0.0     # sums over matched (live, true) tracks and model steps
+    track_sq_pos: float = 0.0  # sums over matched (live, true) tracks and model steps
     track_sq_vel: float = 0.0
     track_n: int = 0
-    false_tracks: int = 0         # live tracks left without a pedestrian, summed over steps
-    model_overlap: bool = False   # d_min <= 0 at some step: the 2D world's collision test
+    false_tracks: int = 0  # live tracks left without a pedestrian, summed over steps
+    model_overlap: bool = False  # d_min <= 0 at some step: the 2D world's collision test
 
     @property
     def real_time_factor(self) -> float:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
-_MARK = (40, 200, 60)      # RGB: the robot's model disc, heading and goal, drawn over the render
-_TRAIL = (30, 30, 30)      # the robot's path so far
+_MARK = (40, 200, 60)  # RGB: the robot's model disc, heading and goal, drawn over the render
+_TRAIL = (30, 30, 30)  # the robot's path so far
 _PED_TRAIL = (150, 60, 0)  # the pedestrians' last TRAIL_S seconds (their bodies are bodies.PEDESTRIAN_RGBA)
 _OUTCOME = {SUCCESS: (90, 230, 90), COLLISION: (255, 80, 80), TIMEOUT: (255, 200, 60)}
-TRAIL_S = 2.0              # model seconds of pedestrian trail
-HOLD_S = 1.0               # the last frame is held this long, so the outcome can be read
-LEGEND = [("robot (0.3 m disc, heading)", _MARK, "ring"), ("goal", _MARK, "cross"), ("robot path", _TRAIL, "line"),
-          (f"pedestrians, last {TRAIL_S:g} s", _PED_TRAIL, "line")]
+TRAIL_S = 2.0  # model seconds of pedestrian trail
+HOLD_S = 1.0  # the last frame is held this long, so the outcome can be read
+LEGEND = [
+    ("robot (0.3 m disc, heading)", _MARK, "ring"),
+    ("goal", _MARK, "cross"),
+    ("robot path", _TRAIL, "line"),
+    (f"pedestrians, last {TRAIL_S:g} s", _PED_TRAIL, "line"),
+]
 
 
-def _annotate(frame: np.ndarray, world: BulletWorld, t_model: float, event: str, d_min: float | None,
-              pose, trail: list, ped_trails: np.ndarray) -> np.ndarray:
+def _annotate(
+    frame: np.ndarray,
+    world: BulletWorld,
+    t_model: float,
+    event: str,
+    d_min: float | None,
+    pose,
+    trail: list,
+    ped_trails: np.ndarray,
+) -> np.ndarray:
     """Marks scaled to the frame (the robot's model disc with a heading arrow, a cross on its goal, the
     robot's path and short pedestrian trails), the time, event and min distance top-left (the outcome
     in colour there, not over the crowd) and a legend bottom-left."""
     done = event != RUNNING
-    lines = [f"t {t_model:5.2f} s model, {t_model / world.cfg.dt * world.control_period:5.1f} s real",
-             f"{event.upper()} at {t_model:.2f} s" if done else event,
-             "min dist -" if d_min is None else f"min dist {d_min:+.2f} m"]
+    lines = [
+        f"t {t_model:5.2f} s model, {t_model / world.cfg.dt * world.control_period:5.1f} s real",
+        f"{event.upper()} at {t_model:.2f} s" if done else event,
+        "min dist -" if d_min is None else f"min dist {d_min:+.2f} m",
+    ]
     x, y, yaw = pose
     r = world.cfg.radius
     a = np.linspace(0.0, 2 * np.pi, 25)
     ring = np.column_stack([x + r * np.cos(a), y + r * np.sin(a), np.full_like(a, 0.01)])
     gx, gy = world.robot_goal
     g = 1.5 * r
-    fixed = [[x, y, 0.01], [x + 2 * r * np.cos(yaw), y + 2 * r * np.sin(yaw), 0.01],
-             [gx - g, gy, 0.01], [gx + g, gy, 0.01], [gx, gy - g, 0.01], [gx, gy + g, 0.01]]
+    fixed = [
+        [x, y, 0.01],
+        [x + 2 * r * np.cos(yaw), y + 2 * r * np.sin(yaw), 0.01],
+        [gx - g, gy, 0.01],
+        [gx + g, gy, 0.01],
+        [gx, gy - g, 0.01],
+        [gx, gy + g, 0.01],
+    ]
     peds = np.concatenate([ped_trails, np.full(ped_trails.shape[:2] + (1,), 0.01)], -1).reshape(-1, 3)
     marks = np.vstack([ring, fixed, peds, [(px, py, 0.01) for px, py in trail]])
     uv = project(world.camera, marks, pose)
@@ -81,10 +101,10 @@ def _annotate(frame: np.ndarray, world: BulletWorld, t_model: float, event: str,
         steps = ped_trails.shape[0]
         for h in range(ped_trails.shape[1]):  # rows are (step, human): one polyline per human
             if steps > 1:
-                line = np.ascontiguousarray(px[31:31 + n_ped].reshape(steps, -1, 2)[:, h])
+                line = np.ascontiguousarray(px[31 : 31 + n_ped].reshape(steps, -1, 2)[:, h])
                 cv2.polylines(out, [line], False, _PED_TRAIL, thick, cv2.LINE_AA)
         if len(trail) > 1:
-            cv2.polylines(out, [px[31 + n_ped:]], False, _TRAIL, thick, cv2.LINE_AA)
+            cv2.polylines(out, [px[31 + n_ped :]], False, _TRAIL, thick, cv2.LINE_AA)
         cv2.polylines(out, [px[:25]], True, _MARK, thick, cv2.LINE_AA)
         cv2.arrowedLine(out, tuple(px[25]), tuple(px[26]), _MARK, thick, cv2.LINE_AA, tipLength=0.35)
         for i in (27, 29):
@@ -112,16 +132,26 @@ class VideoObserver:
         self.peds = [*self.peds, np.array(world.crowd.pos, float)][-keep:]
         for j, (t_model, frame, pose) in enumerate(world.frames):
             event = res.event if j == len(world.frames) - 1 else RUNNING
-            self._add(world, frame, t_model, event, self.d_so_far, pose,
-                      hold=round(HOLD_S * self.recorder.fps) if res.done and event != RUNNING else 0)
+            self._add(
+                world,
+                frame,
+                t_model,
+                event,
+                self.d_so_far,
+                pose,
+                hold=round(HOLD_S * self.recorder.fps) if res.done and event != RUNNING else 0,
+            )
         if res.done:
             world.capture = False
 
     def _add(self, world, frame, t_model, event, d_min, pose, hold: int = 0):
         t0 = time.perf_counter()
         self.trail.append(pose[:2])
-        out = (_annotate(frame, world, t_model, event, d_min, pose, self.trail, np.stack(self.peds))
-               if world.deploy.overlay else frame)
+        out = (
+            _annotate(frame, world, t_model, event, d_min, pose, self.trail, np.stack(self.peds))
+            if world.deploy.overlay
+            else frame
+        )
         for _ in range(1 + hold):
             self.recorder.add(out)
         self.seconds += time.perf_counter() - t0  # overlay and encoding belong to the video's cost
@@ -140,8 +170,14 @@ class StopObserver:
         self.check()
 
 
-def run_episode(world: BulletWorld, policy: Policy, case: int, phase: str = "test",
-                recorder: VideoRecorder | None = None, check=None) -> tuple[Episode, DeployStats]:
+def run_episode(
+    world: BulletWorld,
+    policy: Policy,
+    case: int,
+    phase: str = "test",
+    recorder: VideoRecorder | None = None,
+    check=None,
+) -> tuple[Episode, DeployStats]:
     """One case through the common runner; frames are rendered only when a recorder is given.
     `check()` is called after every step (it raises to stop the case)."""
     t_start = time.perf_counter()
@@ -152,9 +188,17 @@ def run_episode(world: BulletWorld, policy: Policy, case: int, phase: str = "tes
     timers["policy"] += ep.policy_s
     timers["rendering"] += sum(v.seconds for v in video)
     sq_pos, sq_vel, n = world.track_sq
-    stats = DeployStats(sim_time_s=world.real_time, wall_time_s=time.perf_counter() - t_start, timers=timers,
-                        path_length_m=ep.path_length(), track_sq_pos=sq_pos, track_sq_vel=sq_vel, track_n=n,
-                        false_tracks=world.false_tracks, model_overlap=min(ep.d_min) <= 0)
+    stats = DeployStats(
+        sim_time_s=world.real_time,
+        wall_time_s=time.perf_counter() - t_start,
+        timers=timers,
+        path_length_m=ep.path_length(),
+        track_sq_pos=sq_pos,
+        track_sq_vel=sq_vel,
+        track_n=n,
+        false_tracks=world.false_tracks,
+        model_overlap=min(ep.d_min) <= 0,
+    )
     return ep, stats
 
 
@@ -177,8 +221,9 @@ def deploy_metrics(stats: list[DeployStats], cfg: CrowdConfig, deploy: DeployCon
         "tracker_rmse_pos_m": math.sqrt(sum(s.track_sq_pos for s in stats) / n_track) if tracked else None,
         # Velocity errors are in model units (what the policy sees); real-world errors are k times these.
         "tracker_rmse_vel_mps": math.sqrt(sum(s.track_sq_vel for s in stats) / n_track) if tracked else None,
-        "tracker_false_track_rate": (sum(s.false_tracks for s in stats) / (n_track + sum(s.false_tracks for s in stats))
-                                     if tracked else None),
+        "tracker_false_track_rate": (
+            sum(s.false_tracks for s in stats) / (n_track + sum(s.false_tracks for s in stats)) if tracked else None
+        ),
         # Episodes whose model discs overlapped (2D's collision test); collision_rate counts body contact.
         "model_overlap_rate": float(np.mean([s.model_overlap for s in stats])),
         "sim_time_s": sim,
@@ -190,13 +235,15 @@ def deploy_metrics(stats: list[DeployStats], cfg: CrowdConfig, deploy: DeployCon
     }
 
 
-def deploy_summary(results: list, policy: Policy, cfg: CrowdConfig, deploy: DeployConfig,
-                   extra_config: dict | None = None) -> dict:
+def deploy_summary(
+    results: list, policy: Policy, cfg: CrowdConfig, deploy: DeployConfig, extra_config: dict | None = None
+) -> dict:
     """`summarize()`'s metrics of (Episode, DeployStats, ...) results plus a "deploy" block; each
     case also gets its return and whether the model discs overlapped."""
     eps, stats = [r[0] for r in results], [r[1] for r in results]
-    out = summarize(eps, cfg, policy.name, policy.train_transitions,
-                    {**(extra_config or {}), "deploy": deploy.to_dict()})
+    out = summarize(
+        eps, cfg, policy.name, policy.train_transitions, {**(extra_config or {}), "deploy": deploy.to_dict()}
+    )
     for row, ep, st in zip(out["cases"], eps, stats):
         row["reward"] = discounted_return(ep.rewards_crowdnav, 0.99, cfg.dt, cfg.v_pref)
         row["disc_overlap"] = st.model_overlap
@@ -204,24 +251,39 @@ def deploy_summary(results: list, policy: Policy, cfg: CrowdConfig, deploy: Depl
     return out
 
 
-def deploy_jobs(deploy: DeployConfig, episodes: int, phase: str = "test", video: str | None = None,
-                h264: bool = False) -> list[Job]:
+def deploy_jobs(
+    deploy: DeployConfig, episodes: int, phase: str = "test", video: str | None = None, h264: bool = False
+) -> list[Job]:
     """Cases 0..episodes-1 of `phase`; the video (if any) records the first one only: one case is
     what a reader watches, and rendering every episode would dominate the run time."""
     case_seed(phase, episodes - 1)  # the range is checked before any work
     return [Job(deploy, phase, i, video if i == 0 else None, h264) for i in range(episodes)]
 
 
-def evaluate_deploy(policy: Policy, cfg: CrowdConfig, deploy: DeployConfig, episodes: int,
-                    video: str | None = None, h264: bool = False, progress: bool = True,
-                    extra_config: dict | None = None, phase: str = "test", workers: int = 1) -> dict:
+def evaluate_deploy(
+    policy: Policy,
+    cfg: CrowdConfig,
+    deploy: DeployConfig,
+    episodes: int,
+    video: str | None = None,
+    h264: bool = False,
+    progress: bool = True,
+    extra_config: dict | None = None,
+    phase: str = "test",
+    workers: int = 1,
+) -> dict:
     """Cases 0..episodes-1 of `phase` in PyBullet on `workers` processes (the same episodes for any
     number); `summarize()`'s metrics plus a "deploy" block."""
     jobs = deploy_jobs(deploy, episodes, phase, video, h264)
-    results, _ = run_jobs(jobs, policy, cfg, workers, desc=f"{policy.name} {cfg.scenario} pybullet+{deploy.perception}",
-                          progress=progress)
+    results, _ = run_jobs(
+        jobs, policy, cfg, workers, desc=f"{policy.name} {cfg.scenario} pybullet+{deploy.perception}", progress=progress
+    )
     out = deploy_summary(results, policy, cfg, deploy, extra_config)
     if video is not None:
-        out["deploy"]["video"] = {"path": str(video), "frames": results[0][2], "fps": deploy.frames_per_step / cfg.dt,
-                                  "case": 0}
+        out["deploy"]["video"] = {
+            "path": str(video),
+            "frames": results[0][2],
+            "fps": deploy.frames_per_step / cfg.dt,
+            "case": 0,
+        }
     return out

@@ -14,6 +14,7 @@ states and calls the graph; it needs neither torch nor this package.
 The geometry runs in float64 with the same cast points as the numpy path, so an exported policy
 acts as the torch one does to about 1e-6 (tests/test_export.py, `st2orl evaluate --policy X.onnx`).
 """
+
 from __future__ import annotations
 
 import io
@@ -59,10 +60,21 @@ def joint_rows(robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
     rx, ry = humans[..., 0] - px, humans[..., 1] - py
     hvx, hvy, hr = humans[..., 2], humans[..., 3], humans[..., 4]
     one = torch.ones_like(rx)
-    cols = [_hypot(gx - px, gy - py) * one, v_pref * one, 0 * one, r * one,
-            (vx * c + vy * s) * one, (vy * c - vx * s) * one,
-            rx * c + ry * s, ry * c - rx * s, hvx * c + hvy * s, hvy * c - hvx * s,
-            hr, _hypot(rx, ry), r + hr]
+    cols = [
+        _hypot(gx - px, gy - py) * one,
+        v_pref * one,
+        0 * one,
+        r * one,
+        (vx * c + vy * s) * one,
+        (vy * c - vx * s) * one,
+        rx * c + ry * s,
+        ry * c - rx * s,
+        hvx * c + hvy * s,
+        hvy * c - hvx * s,
+        hr,
+        _hypot(rx, ry),
+        r + hr,
+    ]
     return torch.stack(cols, dim=-1)
 
 
@@ -76,14 +88,15 @@ def ego_rows(obs: torch.Tensor, robot: torch.Tensor) -> torch.Tensor:
     shift = robot.double()[:, :, None, :2] - robot.double()[:, -1:, None, :2]
     wx, wy = px * c - py * s + shift[..., 0], px * s + py * c + shift[..., 1]
     wvx, wvy = vx * c - vy * s, vx * s + vy * c
-    moved = torch.stack([wx * cn + wy * sn, wy * cn - wx * sn, wvx * cn + wvy * sn, wvy * cn - wvx * sn,
-                         o[..., 10], _hypot(wx, wy)], dim=-1).float()
+    moved = torch.stack(
+        [wx * cn + wy * sn, wy * cn - wx * sn, wvx * cn + wvy * sn, wvy * cn - wvx * sn, o[..., 10], _hypot(wx, wy)],
+        dim=-1,
+    ).float()
     robot_now = obs[:, -1:, :, :6].expand(-1, obs.shape[1], -1, -1)
     return torch.cat([robot_now, moved, obs[..., 12:]], dim=-1)
 
 
-def unicycle(action: torch.Tensor, yaw: torch.Tensor, v_pref: float, speed_scale: float,
-             offset: float) -> torch.Tensor:
+def unicycle(action: torch.Tensor, yaw: torch.Tensor, v_pref: float, speed_scale: float, offset: float) -> torch.Tensor:
     """What the harness does with an action, for tensors: the norm clipped to v_pref (as the worlds do),
     times the speed scale, then turtlebot_sim.adapter's offset-point law and the Waffle's limits."""
     norm = _hypot(action[..., 0], action[..., 1])
@@ -100,8 +113,16 @@ def unicycle(action: torch.Tensor, yaw: torch.Tensor, v_pref: float, speed_scale
 class ActorGraph(nn.Module):
     """An offline actor (ST2-ORL, IQL, BC) from world-frame histories to a world-frame action."""
 
-    def __init__(self, actor: nn.Module, spec: ObsSpec, mean: np.ndarray, scale: np.ndarray, v_pref: float,
-                 speed_scale: float | None = None, offset: float = DEFAULT_OFFSET):
+    def __init__(
+        self,
+        actor: nn.Module,
+        spec: ObsSpec,
+        mean: np.ndarray,
+        scale: np.ndarray,
+        v_pref: float,
+        speed_scale: float | None = None,
+        offset: float = DEFAULT_OFFSET,
+    ):
         super().__init__()
         self.actor, self.spec, self.v_pref = actor.eval(), spec, v_pref
         self.speed_scale, self.offset = speed_scale, offset
@@ -112,7 +133,7 @@ class ActorGraph(nn.Module):
         obs = joint_rows(robot.double(), humans.double()).float()  # FrameStack keeps float32
         if self.spec.ego_history and self.spec.frames > 1:
             obs = ego_rows(obs, robot)
-        obs = obs[:, FRAMES - self.spec.frames:]
+        obs = obs[:, FRAMES - self.spec.frames :]
         if self.spec.sort_humans:
             d = obs[:, -1, :, 11]  # ONNX's TopK breaks ties by index: numpy's stable argsort
             order = torch.topk(d, d.shape[1], dim=1, largest=False, sorted=True).indices
@@ -130,8 +151,7 @@ class ActorGraph(nn.Module):
 class RecurrentGraph(nn.Module):
     """DS-RNN's acting step: the state now and the hidden state before it -> action and hidden after."""
 
-    def __init__(self, net: nn.Module, v_pref: float, speed_scale: float | None = None,
-                 offset: float = DEFAULT_OFFSET):
+    def __init__(self, net: nn.Module, v_pref: float, speed_scale: float | None = None, offset: float = DEFAULT_OFFSET):
         super().__init__()
         self.net, self.v_pref, self.speed_scale, self.offset = net.eval(), v_pref, speed_scale, offset
 
@@ -143,7 +163,11 @@ class RecurrentGraph(nn.Module):
         action = torch.stack([uv[:, 0] * c - uv[:, 1] * s, uv[:, 0] * s + uv[:, 1] * c], dim=-1).float()
         if self.speed_scale is None:
             return action, hidden
-        return action, hidden, unicycle(action.double(), robot.double()[:, 8], self.v_pref, self.speed_scale, self.offset).float()
+        return (
+            action,
+            hidden,
+            unicycle(action.double(), robot.double()[:, 8], self.v_pref, self.speed_scale, self.offset).float(),
+        )
 
 
 def graph_for(ckpt: dict, speed_scale: float | None = None, offset: float = DEFAULT_OFFSET):
@@ -157,25 +181,43 @@ def graph_for(ckpt: dict, speed_scale: float | None = None, offset: float = DEFA
     unicycle_out = [] if speed_scale is None else ["unicycle"]
     if kind == "GaussianPolicy":
         spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
-        graph = ActorGraph(net, spec, ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy(), v_pref,
-                           speed_scale, offset)
-        return graph, (torch.zeros(2, FRAMES, 9), torch.zeros(2, FRAMES, h, 5)), ["robot", "humans"], \
-            ["action", *unicycle_out]
+        graph = ActorGraph(
+            net, spec, ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy(), v_pref, speed_scale, offset
+        )
+        return (
+            graph,
+            (torch.zeros(2, FRAMES, 9), torch.zeros(2, FRAMES, h, 5)),
+            ["robot", "humans"],
+            ["action", *unicycle_out],
+        )
     if kind == "DSRNN":
         graph = RecurrentGraph(net, v_pref, speed_scale, offset)
-        return graph, (torch.zeros(2, 9), torch.zeros(2, h, 5), net.initial_hidden(2)), \
-            ["robot", "humans", "hidden"], ["action", "hidden_out", *unicycle_out]
+        return (
+            graph,
+            (torch.zeros(2, 9), torch.zeros(2, h, 5), net.initial_hidden(2)),
+            ["robot", "humans", "hidden"],
+            ["action", "hidden_out", *unicycle_out],
+        )
     if speed_scale is not None:
-        raise UserError(f"--unicycle: a {ckpt['algo']} value network returns values, not a velocity; "
-                        "export it without --unicycle (the lookahead picks the action)")
+        raise UserError(
+            f"--unicycle: a {ckpt['algo']} value network returns values, not a velocity; "
+            "export it without --unicycle (the lookahead picks the action)"
+        )
     return net.eval(), (torch.zeros(2, h, JOINT_DIM),), ["joint"], ["value"]
 
 
 def describe(ckpt: dict, inputs: list[str], outputs: list[str], speed_scale: float | None, offset: float) -> dict:
     """What a robot-side caller needs to know, stored in the ONNX file's metadata."""
-    out = {"algo": ckpt["algo"], "network": ckpt["network"]["class"], "inputs": inputs, "outputs": outputs,
-           "frames": FRAMES, "env_config": ckpt["env_config"], "train_transitions": ckpt["train_transitions"],
-           "interface": "docs/robot_interface.md"}
+    out = {
+        "algo": ckpt["algo"],
+        "network": ckpt["network"]["class"],
+        "inputs": inputs,
+        "outputs": outputs,
+        "frames": FRAMES,
+        "env_config": ckpt["env_config"],
+        "train_transitions": ckpt["train_transitions"],
+        "interface": "docs/robot_interface.md",
+    }
     if speed_scale is not None:
         out["unicycle"] = {"speed_scale": speed_scale, "offset": offset}
     if "value_rl" in ckpt:
@@ -201,15 +243,24 @@ def export_onnx(ckpt: dict, out: Path, speed_scale: float | None = None, offset:
     try:
         with warnings.catch_warnings(), redirect_stdout(io.StringIO()), torch.no_grad():
             warnings.simplefilter("ignore")
-            program = torch.onnx.export(graph.eval(), example, input_names=inputs, output_names=outputs,
-                                        dynamic_shapes=tuple(shapes[n] for n in inputs), opset_version=OPSET,
-                                        dynamo=True, verbose=False)
+            program = torch.onnx.export(
+                graph.eval(),
+                example,
+                input_names=inputs,
+                output_names=outputs,
+                dynamic_shapes=tuple(shapes[n] for n in inputs),
+                opset_version=OPSET,
+                dynamo=True,
+                verbose=False,
+            )
     finally:
         torch_log.setLevel(level)
     model = program.model_proto
     info = describe(ckpt, inputs, outputs, speed_scale, offset)
-    info["shapes"] = {v.name: [d.dim_param or d.dim_value for d in v.type.tensor_type.shape.dim]
-                      for v in [*model.graph.input, *model.graph.output]}
+    info["shapes"] = {
+        v.name: [d.dim_param or d.dim_value for d in v.type.tensor_type.shape.dim]
+        for v in [*model.graph.input, *model.graph.output]
+    }
     onnx.helper.set_model_props(model, {METADATA: json.dumps(info)})
     atomic_write(out, lambda tmp: tmp.write_bytes(model.SerializeToString()))
     return info

@@ -18,6 +18,7 @@ metres as the model-unit robot would. The state's robot velocity is the mean vel
 last step in model units (`DeployConfig.robot_velocity` "measured", as in PyBullet) or the
 commanded holonomic one ("commanded", as in 2D training).
 """
+
 from __future__ import annotations
 
 import math
@@ -47,8 +48,9 @@ def advance(x: float, y: float, yaw: float, v: float, omega: float, t: float) ->
     return x + r * (math.sin(yaw1) - math.sin(yaw)), y - r * (math.cos(yaw1) - math.cos(yaw)), yaw1
 
 
-def ramp_wheels(left: float, right: float, prev: tuple[float, float], dt: float | None,
-                max_wheel: float, wheel_radius: float) -> tuple[float, float]:
+def ramp_wheels(
+    left: float, right: float, prev: tuple[float, float], dt: float | None, max_wheel: float, wheel_radius: float
+) -> tuple[float, float]:
     """`bodies.Waffle.set_wheel_speeds`'s targets without PyBullet: each wheel clamped on its own,
     then (with dt) moved from `prev` at no more than WHEEL_ACCEL_LIMIT of rim acceleration."""
     speeds = [max(-max_wheel, min(max_wheel, w)) for w in (left, right)]
@@ -61,8 +63,7 @@ def ramp_wheels(left: float, right: float, prev: tuple[float, float], dt: float 
 class UnicycleWorld(CrowdWorld):
     """The 2D world with a unicycle robot (rung ``unicycle`` or ``waffle``; see the module docstring)."""
 
-    def __init__(self, cfg: CrowdConfig | None = None, deploy: DeployConfig | None = None,
-                 rung: str = "waffle"):
+    def __init__(self, cfg: CrowdConfig | None = None, deploy: DeployConfig | None = None, rung: str = "waffle"):
         super().__init__(cfg)
         cfg = self.cfg
         self.deploy = deploy = deploy or DeployConfig()
@@ -124,8 +125,10 @@ class UnicycleWorld(CrowdWorld):
 
         dg_prev = self.goal_distance()
         self.robot_pos, self.yaw = (x, y), math.remainder(yaw, math.tau)
-        self.robot_vel = ((ax, ay) if self.deploy.robot_velocity == "commanded"
-                          else ((x - x0) / cfg.dt, (y - y0) / cfg.dt))
+        self.robot_vel = (
+            (ax, ay) if self.deploy.robot_velocity == "commanded" else ((x - x0) / cfg.dt, (y - y0) / cfg.dt)
+        )
         self.steps += 1
-        return score_step(cfg, d_min, dg_prev, self.goal_distance(), self.steps,
-                          discomfort_scale=self._discomfort_scale)
+        return score_step(
+            cfg, d_min, dg_prev, self.goal_distance(), self.steps, discomfort_scale=self._discomfort_scale
+        )

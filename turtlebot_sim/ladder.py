@@ -16,10 +16,11 @@ the tracker runs once per model step, ~1 Hz real, where the LDS spins at 5 Hz).
 `st2orl sim2sim` without --ladder runs rows like 1, 4 and 5 through the same machinery. PyBullet rows run in
 `turtlebot_sim.workers` processes, all rows' cases in one queue; the 2D rows run meanwhile here.
 """
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from tqdm import tqdm
 
@@ -33,15 +34,15 @@ from turtlebot_sim.tracker import DetectorConfig
 from turtlebot_sim.workers import run_jobs
 from turtlebot_sim.world import DeployConfig
 
-LDS_RANGE = 3.5       # m, the LDS-01's reach (model metres = real metres under similarity)
-LDS_MISS_PROB = 0.1   # rung 6's missed detections
+LDS_RANGE = 3.5  # m, the LDS-01's reach (model metres = real metres under similarity)
+LDS_MISS_PROB = 0.1  # rung 6's missed detections
 
 
 @dataclass(frozen=True)
 class Rung:
     label: str
-    world: str                   # 2d | unicycle | waffle | pybullet
-    perception: str = "truth"    # pybullet rows
+    world: str  # 2d | unicycle | waffle | pybullet
+    perception: str = "truth"  # pybullet rows
     detector: DetectorConfig | None = None  # None: the run's own (its --miss-prob and --max-range)
 
     def deploy(self, base: DeployConfig) -> DeployConfig:
@@ -54,34 +55,60 @@ LADDER = (
     Rung("3 2D unicycle, wheels, control period", "waffle"),
     Rung("4 PyBullet + truth", "pybullet", "truth"),
     Rung("5 PyBullet + tracker", "pybullet", "tracker", DetectorConfig()),
-    Rung("6 PyBullet + tracker, 3.5 m, 10% missed", "pybullet", "tracker",
-         DetectorConfig(miss_prob=LDS_MISS_PROB, max_range=LDS_RANGE)),
+    Rung(
+        "6 PyBullet + tracker, 3.5 m, 10% missed",
+        "pybullet",
+        "tracker",
+        DetectorConfig(miss_prob=LDS_MISS_PROB, max_range=LDS_RANGE),
+    ),
 )
 
 
-def evaluate_unicycle(policy, cfg: CrowdConfig, deploy: DeployConfig, rung: str, episodes: int,
-                      phase: str = "test", progress: bool = True, extra_config: dict | None = None) -> dict:
+def evaluate_unicycle(
+    policy,
+    cfg: CrowdConfig,
+    deploy: DeployConfig,
+    rung: str,
+    episodes: int,
+    phase: str = "test",
+    progress: bool = True,
+    extra_config: dict | None = None,
+) -> dict:
     """`policy.rollout.evaluate` with `UnicycleWorld`s: the same lock-step batches, so rungs 1 and 2
     differ only in how the robot moves. Each case also gets its return."""
     seeds = [case_seed(phase, i) for i in range(episodes)]
     worlds = [UnicycleWorld(cfg, deploy, rung) for _ in range(min(policy.lockstep, episodes))]
     eps = []
-    with tqdm(total=episodes, desc=f"{policy.name} {cfg.scenario} {rung}", unit="ep", disable=not progress,
-              leave=False) as bar:
+    with tqdm(
+        total=episodes, desc=f"{policy.name} {cfg.scenario} {rung}", unit="ep", disable=not progress, leave=False
+    ) as bar:
         for first in range(0, episodes, len(worlds)):
             chunk = range(first, min(first + len(worlds), episodes))
-            eps += run_episodes(worlds[:len(chunk)], policy, seeds[first:chunk.stop], chunk)
+            eps += run_episodes(worlds[: len(chunk)], policy, seeds[first : chunk.stop], chunk)
             bar.update(len(chunk))
-    out = summarize(eps, cfg, policy.name, policy.train_transitions,
-                    {**(extra_config or {}), "unicycle": rung, "deploy": deploy.to_dict()})
+    out = summarize(
+        eps,
+        cfg,
+        policy.name,
+        policy.train_transitions,
+        {**(extra_config or {}), "unicycle": rung, "deploy": deploy.to_dict()},
+    )
     for row, ep in zip(out["cases"], eps):
         row["reward"] = discounted_return(ep.rewards_crowdnav, 0.99, cfg.dt, cfg.v_pref)
     return out
 
 
-def run_rows(rows: Sequence[Rung], policy, cfg: CrowdConfig, base: DeployConfig, episodes: int,
-             phase: str = "test", workers: int = 1, extra_config: dict | None = None,
-             progress: bool = True) -> dict:
+def run_rows(
+    rows: Sequence[Rung],
+    policy,
+    cfg: CrowdConfig,
+    base: DeployConfig,
+    episodes: int,
+    phase: str = "test",
+    workers: int = 1,
+    extra_config: dict | None = None,
+    progress: bool = True,
+) -> dict:
     """{row label: metrics} for cases 0..episodes-1 of `phase` in every row's world."""
     pybullet = [r for r in rows if r.world == "pybullet"]
     jobs = [job for r in pybullet for job in deploy_jobs(r.deploy(base), episodes, phase)]
@@ -90,17 +117,18 @@ def run_rows(rows: Sequence[Rung], policy, cfg: CrowdConfig, base: DeployConfig,
         out = {}
         for r in rows:
             if r.world == "2d":
-                out[r.label] = evaluate(policy, cfg, episodes, phase=phase, progress=progress,
-                                        extra_config=extra_config)
+                out[r.label] = evaluate(
+                    policy, cfg, episodes, phase=phase, progress=progress, extra_config=extra_config
+                )
             elif r.world != "pybullet":
-                out[r.label] = evaluate_unicycle(policy, cfg, base, r.world, episodes, phase, progress,
-                                                 extra_config)
+                out[r.label] = evaluate_unicycle(policy, cfg, base, r.world, episodes, phase, progress, extra_config)
         return out
 
-    results, flat = run_jobs(jobs, policy, cfg, workers, desc=f"{policy.name} {cfg.scenario} pybullet",
-                             progress=progress, meanwhile=two_d)
+    results, flat = run_jobs(
+        jobs, policy, cfg, workers, desc=f"{policy.name} {cfg.scenario} pybullet", progress=progress, meanwhile=two_d
+    )
     for i, r in enumerate(pybullet):
-        part = results[i * episodes:(i + 1) * episodes]
+        part = results[i * episodes : (i + 1) * episodes]
         flat[r.label] = deploy_summary(part, policy, cfg, r.deploy(base), extra_config)
     return {r.label: flat[r.label] for r in rows}
 
@@ -112,14 +140,19 @@ def rows_table(results: dict, first: str = "world") -> str:
     contact, and the Waffle is smaller than its disc. Disc overlap applies the 2D test in every
     world (in 2D it equals Collision), so the two definitions can be compared.
     """
-    lines = [f"| {first} | Success | Collision | Timeout | Time (s) | Reward | Disc overlap |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"| {first} | Success | Collision | Timeout | Time (s) | Reward | Disc overlap |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for label, m in results.items():
         t = "-" if m["nav_time_s"] is None else f"{m['nav_time_s']:.2f}"
-        overlap = m["deploy"]["model_overlap_rate"] if "model_overlap_rate" in m.get("deploy", {}) \
-            else m["collision_rate"]
-        lines.append(f"| {label} | {m['success_rate']:.2f} | {m['collision_rate']:.2f} | {m['timeout_rate']:.2f} "
-                     f"| {t} | {m['reward_crowdnav_g0.99']:.3f} | {overlap:.2f} |")
+        overlap = (
+            m["deploy"]["model_overlap_rate"] if "model_overlap_rate" in m.get("deploy", {}) else m["collision_rate"]
+        )
+        lines.append(
+            f"| {label} | {m['success_rate']:.2f} | {m['collision_rate']:.2f} | {m['timeout_rate']:.2f} "
+            f"| {t} | {m['reward_crowdnav_g0.99']:.3f} | {overlap:.2f} |"
+        )
     return "\n".join(lines)
 
 

@@ -1,15 +1,15 @@
 """The harness's named choices, in a module without pybullet so the CLI can list them cheaply."""
 
-PERCEPTIONS = ("truth", "tracker")     # true pedestrian states, or noisy detections through the Kalman tracker
-SPEED_MODES = ("similarity", "real")   # crowd slowed by k = 0.26 / v_pref (dynamic similarity), or 1 m/s humans
+PERCEPTIONS = ("truth", "tracker")  # true pedestrian states, or noisy detections through the Kalman tracker
+SPEED_MODES = ("similarity", "real")  # crowd slowed by k = 0.26 / v_pref (dynamic similarity), or 1 m/s humans
 CAMERA_NAMES = ("topdown", "chase")
 ROBOT_VELOCITIES = ("measured", "commanded")  # the robot's own velocity in the state: odometry's mean over the last
-                                              # step, or the holonomic command (what the 2D world and its data hold)
+# step, or the holonomic command (what the 2D world and its data hold)
 
 # Control defaults of the harness (the CLI's and DeployConfig's), chosen by measurement: docs/deviations.md.
-DEFAULT_PHYSICS_HZ = 120        # 240 before issue 12
+DEFAULT_PHYSICS_HZ = 120  # 240 before issue 12
 DEFAULT_SOLVER_ITERATIONS = 20  # PyBullet's own default is 50
 DEFAULT_ROBOT_VELOCITY = "commanded"  # "measured" before issue 12
-DEFAULT_SPEED_FRACTION = 0.75   # 1.0 before issue 12: k = 0.1948 instead of 0.2597
-DEFAULT_OFFSET = 0.05           # m; 0.1 before issue 12
+DEFAULT_SPEED_FRACTION = 0.75  # 1.0 before issue 12: k = 0.1948 instead of 0.2597
+DEFAULT_OFFSET = 0.05  # m; 0.1 before issue 12
 DEFAULT_TURN_FIRST = None  # rad; None: never turn in place first

@@ -68,22 +68,24 @@ def _int(x) -> bool:
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    sigma: float = 0.05                # m, std of Gaussian position noise per axis
-    miss_prob: float = 0.0             # probability a pedestrian is not detected
-    max_range: float | None = None     # m; the LDS reaches 3.5 m; None = unlimited
+    sigma: float = 0.05  # m, std of Gaussian position noise per axis
+    miss_prob: float = 0.0  # probability a pedestrian is not detected
+    max_range: float | None = None  # m; the LDS reaches 3.5 m; None = unlimited
 
     def __post_init__(self):
         c = "DetectorConfig"
         _check(c, "sigma", self.sigma, _finite(self.sigma) and self.sigma >= 0, ">= 0")
-        _check(c, "miss_prob", self.miss_prob,
-               _finite(self.miss_prob) and 0 <= self.miss_prob <= 1, "in [0, 1]")
-        _check(c, "max_range", self.max_range,
-               self.max_range is None or (_finite(self.max_range) and self.max_range > 0),
-               "None or > 0")
+        _check(c, "miss_prob", self.miss_prob, _finite(self.miss_prob) and 0 <= self.miss_prob <= 1, "in [0, 1]")
+        _check(
+            c,
+            "max_range",
+            self.max_range,
+            self.max_range is None or (_finite(self.max_range) and self.max_range > 0),
+            "None or > 0",
+        )
 
 
-def detect(true_xy: np.ndarray, robot_xy: np.ndarray, config: DetectorConfig,
-           rng: np.random.Generator) -> np.ndarray:
+def detect(true_xy: np.ndarray, robot_xy: np.ndarray, config: DetectorConfig, rng: np.random.Generator) -> np.ndarray:
     """Noisy detections (M, 2) of the pedestrians at `true_xy` (N, 2), shuffled.
 
     Range is judged on the true position.  The rng draws the same amount for
@@ -105,7 +107,7 @@ MODELS = ("cv", "ca", "imm")
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    dt: float = 0.25                   # s, measurement period (one update() call)
+    dt: float = 0.25  # s, measurement period (one update() call)
     # Motion model of each track (see make_filter): cv = constant velocity, ca = constant
     # acceleration, imm = two constant-velocity models whose velocity jumps once per period.
     model: str = "cv"
@@ -116,30 +118,31 @@ class TrackerConfig:
     # and the prior probability that a period is a manoeuvre (scripts/bench_tracker.py --tune).
     imm_jump_sigma: tuple = (0.01, 0.55)
     imm_manoeuvre_prob: float = 0.1
-    meas_sigma: float = 0.05           # m, detection std per axis
-    init_vel_sigma: float = 1.0        # m/s, velocity std of a new track
-    gate: float = 16.0                 # squared Mahalanobis gate (chi2, 2 dof: 16 ~ p=0.9997)
-    max_coast: int = 4                 # consecutive misses a confirmed track survives
-    confirm: int = 3                   # hits before a track is reported
+    meas_sigma: float = 0.05  # m, detection std per axis
+    init_vel_sigma: float = 1.0  # m/s, velocity std of a new track
+    gate: float = 16.0  # squared Mahalanobis gate (chi2, 2 dof: 16 ~ p=0.9997)
+    max_coast: int = 4  # consecutive misses a confirmed track survives
+    confirm: int = 3  # hits before a track is reported
     placeholder_distance: float = 10.0  # m, see module docstring
 
     def __post_init__(self):
         c = "TrackerConfig"
         _check(c, "model", self.model, self.model in MODELS, f"one of {', '.join(MODELS)}")
-        for name in ("dt", "process_noise", "meas_sigma", "init_vel_sigma", "gate",
-                     "placeholder_distance"):
+        for name in ("dt", "process_noise", "meas_sigma", "init_vel_sigma", "gate", "placeholder_distance"):
             v = getattr(self, name)
             _check(c, name, v, _finite(v) and v > 0, "> 0")
         js = self.imm_jump_sigma
-        _check(c, "imm_jump_sigma", js,
-               isinstance(js, tuple) and len(js) == 2 and all(_finite(x) for x in js)
-               and 0 < js[0] < js[1], "a tuple (quiet, manoeuvre) with 0 < quiet < manoeuvre")
+        _check(
+            c,
+            "imm_jump_sigma",
+            js,
+            isinstance(js, tuple) and len(js) == 2 and all(_finite(x) for x in js) and 0 < js[0] < js[1],
+            "a tuple (quiet, manoeuvre) with 0 < quiet < manoeuvre",
+        )
         p = self.imm_manoeuvre_prob
         _check(c, "imm_manoeuvre_prob", p, _finite(p) and 0 < p < 1, "in (0, 1)")
-        _check(c, "max_coast", self.max_coast, _int(self.max_coast) and self.max_coast >= 0,
-               "an int >= 0")
-        _check(c, "confirm", self.confirm, _int(self.confirm) and self.confirm >= 1,
-               "an int >= 1")
+        _check(c, "max_coast", self.max_coast, _int(self.max_coast) and self.max_coast >= 0, "an int >= 0")
+        _check(c, "confirm", self.confirm, _int(self.confirm) and self.confirm >= 1, "an int >= 1")
 
 
 # --- filters ------------------------------------------------------------------------------------
@@ -158,12 +161,19 @@ def kinematic(order: int, dt: float, q: float, noise: str = "white") -> tuple[np
            new velocity at each step boundary, a straight line in between.
     """
     n = order + 1
-    F = np.array([[dt ** (j - i) / math.factorial(j - i) if j >= i else 0.0 for j in range(n)]
-                  for i in range(n)])
+    F = np.array([[dt ** (j - i) / math.factorial(j - i) if j >= i else 0.0 for j in range(n)] for i in range(n)])
     if noise == "white":
-        Q = np.array([[q * dt ** (2 * n - 1 - i - j) / (math.factorial(n - 1 - i)
-                       * math.factorial(n - 1 - j) * (2 * n - 1 - i - j)) for j in range(n)]
-                      for i in range(n)])
+        Q = np.array(
+            [
+                [
+                    q
+                    * dt ** (2 * n - 1 - i - j)
+                    / (math.factorial(n - 1 - i) * math.factorial(n - 1 - j) * (2 * n - 1 - i - j))
+                    for j in range(n)
+                ]
+                for i in range(n)
+            ]
+        )
     elif noise == "jump":
         g = F[:, -1:]  # the jump, carried through the period by F
         Q = q * (g @ g.T)
@@ -281,8 +291,7 @@ def make_filter(cfg: TrackerConfig):
     """
     if cfg.model == "imm":
         P0 = initial_covariance(cfg, 4)
-        models = [KalmanModel(*kinematic(1, cfg.dt, s**2, "jump"), P0, cfg.meas_sigma)
-                  for s in cfg.imm_jump_sigma]
+        models = [KalmanModel(*kinematic(1, cfg.dt, s**2, "jump"), P0, cfg.meas_sigma) for s in cfg.imm_jump_sigma]
         prior = np.array([1 - cfg.imm_manoeuvre_prob, cfg.imm_manoeuvre_prob])
         return IMMModel(models, np.tile(prior, (2, 1)), prior)
     order = 1 if cfg.model == "cv" else 2
@@ -297,8 +306,7 @@ class Tracker:
     """Gated-Hungarian multi-target tracker with stable output slots."""
 
     def __init__(self, num_slots: int, radius: float, config: TrackerConfig = TrackerConfig()):
-        _check("Tracker", "num_slots", num_slots, _int(num_slots) and num_slots >= 1,
-               "an int >= 1")
+        _check("Tracker", "num_slots", num_slots, _int(num_slots) and num_slots >= 1, "an int >= 1")
         _check("Tracker", "radius", radius, _finite(radius) and radius > 0, "> 0")
         self.num_slots, self.radius, self.config = int(num_slots), float(radius), config
         self._R = config.meas_sigma**2 * np.eye(2)
@@ -336,8 +344,7 @@ class Tracker:
         away = away / norm if norm > 1e-9 else np.array([-1.0, 0.0])
         return robot + self.config.placeholder_distance * away
 
-    def update(self, detections: np.ndarray, robot_xy: np.ndarray,
-               robot_goal_xy: np.ndarray) -> np.ndarray:
+    def update(self, detections: np.ndarray, robot_xy: np.ndarray, robot_goal_xy: np.ndarray) -> np.ndarray:
         """Advance one measurement period; returns (num_slots, 5) [px, py, vx, vy, radius]."""
         cfg = self.config
         z = np.asarray(detections, dtype=float).reshape(-1, 2)
@@ -351,9 +358,9 @@ class Tracker:
             # Each filter's predicted position per model (one for a KF); a detection's distance to a
             # track is its smallest over the models, so an IMM keeps a walker that manoeuvres.
             modes = [self._kfs[i].modes for i in active]
-            mean = np.array([[x[:2, 0] for x, _ in m] for m in modes])           # (T, K, 2)
-            S = np.array([[P[:2, :2] for _, P in m] for m in modes]) + self._R   # (T, K, 2, 2)
-            diff = z[None, None, :, :] - mean[:, :, None, :]                     # (T, K, M, 2)
+            mean = np.array([[x[:2, 0] for x, _ in m] for m in modes])  # (T, K, 2)
+            S = np.array([[P[:2, :2] for _, P in m] for m in modes]) + self._R  # (T, K, 2, 2)
+            diff = z[None, None, :, :] - mean[:, :, None, :]  # (T, K, M, 2)
             d2 = np.einsum("tkmi,tkij,tkmj->tkm", diff, np.linalg.inv(S), diff).min(axis=1)
             rows, cols = linear_sum_assignment(np.where(d2 <= cfg.gate, d2, _INFEASIBLE))
             for r, c in zip(rows, cols):
@@ -391,8 +398,7 @@ class Tracker:
         return out
 
 
-def tracking_errors(estimate: np.ndarray, truth: np.ndarray,
-                    live_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tracking_errors(estimate: np.ndarray, truth: np.ndarray, live_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per live slot, position and velocity error against the matched pedestrian.
 
     estimate: (K, 5) tracker output; truth: (N, 4) rows [px, py, vx, vy];

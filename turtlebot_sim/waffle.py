@@ -5,8 +5,8 @@ them without a physics engine. Values are ROBOTIS's published ones, as used by t
 software; the URDF places the wheels to match.
 """
 
-WHEEL_RADIUS = 0.033      # m
+WHEEL_RADIUS = 0.033  # m
 WHEEL_SEPARATION = 0.287  # m, wheel track
-MAX_LINEAR = 0.26         # m/s
-MAX_ANGULAR = 1.82        # rad/s
-MAX_WHEEL_SPEED = 8.06    # rad/s per wheel (77 rpm)
+MAX_LINEAR = 0.26  # m/s
+MAX_ANGULAR = 1.82  # rad/s
+MAX_WHEEL_SPEED = 8.06  # rad/s per wheel (77 rpm)

@@ -9,12 +9,13 @@ Workers (`policy.pool.Pool`) are forked, so they inherit the policy the parent a
 re-loading). Fork them before the parent runs torch: a forked child of a process whose thread pools
 have started can hang.
 """
+
 from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Callable, Iterable
 
 from tqdm import tqdm
 
@@ -23,6 +24,7 @@ from policy.interrupt import CtrlC
 from policy.pool import Pool
 from policy.video import VideoRecorder, discard_temp_videos
 from turtlebot_sim.world import BulletWorld, DeployConfig
+
 
 @dataclass(frozen=True)
 class Job:
@@ -51,8 +53,9 @@ class CaseRunner:
         if job.video is None:
             return (*run_episode(world, self.policy, job.case, job.phase, check=check), None)
         d = job.deploy
-        with VideoRecorder(job.video, fps=d.frames_per_step / self.cfg.dt, size=(d.camera.width, d.camera.height),
-                           h264=job.h264) as rec:
+        with VideoRecorder(
+            job.video, fps=d.frames_per_step / self.cfg.dt, size=(d.camera.width, d.camera.height), h264=job.h264
+        ) as rec:
             ep, stats = run_episode(world, self.policy, job.case, job.phase, recorder=rec, check=check)
         return ep, stats, rec.frames
 
@@ -69,8 +72,15 @@ def _case_worker(policy, cfg: CrowdConfig):
     return CaseRunner(policy, cfg).run
 
 
-def run_jobs(jobs: Iterable[Job], policy, cfg: CrowdConfig, workers: int = 1, desc: str = "deploy",
-             progress: bool = True, meanwhile: Callable[[], object] | None = None):
+def run_jobs(
+    jobs: Iterable[Job],
+    policy,
+    cfg: CrowdConfig,
+    workers: int = 1,
+    desc: str = "deploy",
+    progress: bool = True,
+    meanwhile: Callable[[], object] | None = None,
+):
     """Every job's (Episode, DeployStats, frames), in job order, on `workers` processes.
 
     `meanwhile` is this process's own work while the workers run (the 2D rows); with workers it
@@ -81,8 +91,11 @@ def run_jobs(jobs: Iterable[Job], policy, cfg: CrowdConfig, workers: int = 1, de
     out = [None] * len(jobs)
     bar = None
     n = min(workers, len(jobs))
-    pool = Pool(n, lambda: _case_worker(policy, cfg), "deploy worker",
-                "run the command again, with fewer --workers") if n > 1 else None
+    pool = (
+        Pool(n, lambda: _case_worker(policy, cfg), "deploy worker", "run the command again, with fewer --workers")
+        if n > 1
+        else None
+    )
     try:
         with CtrlC() as ctrl_c:
             results = pool.in_order(jobs, ctrl_c) if pool is not None else None  # the workers start here

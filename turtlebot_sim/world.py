@@ -49,9 +49,9 @@ possible; such a step is rewarded as the deepest discomfort, not as a collision 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-import dataclasses
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -66,8 +66,15 @@ from policy.errors import UserError
 from turtlebot_sim import adapter, bodies
 from turtlebot_sim.adapter import AdapterConfig
 from turtlebot_sim.camera import Camera, CameraConfig
-from turtlebot_sim.options import (DEFAULT_PHYSICS_HZ, DEFAULT_ROBOT_VELOCITY, DEFAULT_SOLVER_ITERATIONS,
-                                   DEFAULT_SPEED_FRACTION, PERCEPTIONS, ROBOT_VELOCITIES, SPEED_MODES)
+from turtlebot_sim.options import (
+    DEFAULT_PHYSICS_HZ,
+    DEFAULT_ROBOT_VELOCITY,
+    DEFAULT_SOLVER_ITERATIONS,
+    DEFAULT_SPEED_FRACTION,
+    PERCEPTIONS,
+    ROBOT_VELOCITIES,
+    SPEED_MODES,
+)
 from turtlebot_sim.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
 
 TIMERS = ("physics", "crowd", "tracking", "policy", "rendering")
@@ -88,15 +95,15 @@ def _positive_int(x) -> bool:
 class DeployConfig:
     """How the PyBullet world runs a policy; the scenario itself is a `CrowdConfig`."""
 
-    perception: str = "truth"          # truth | tracker
-    speed_mode: str = "similarity"     # similarity | real (see the module docstring)
+    perception: str = "truth"  # truth | tracker
+    speed_mode: str = "similarity"  # similarity | real (see the module docstring)
     physics_hz: int = DEFAULT_PHYSICS_HZ
     solver_iterations: int = DEFAULT_SOLVER_ITERATIONS  # PyBullet's constraint-solver iterations per step
-    control_steps: int | None = None   # physics steps per model step; None: from the speed mode
-    adapter_steps: int | None = None   # physics steps between adapter updates; None: ADAPTER_HZ at any rate
+    control_steps: int | None = None  # physics steps per model step; None: from the speed mode
+    adapter_steps: int | None = None  # physics steps between adapter updates; None: ADAPTER_HZ at any rate
     robot_velocity: str = DEFAULT_ROBOT_VELOCITY  # the robot's velocity in the state (ROBOT_VELOCITIES)
     speed_fraction: float = DEFAULT_SPEED_FRACTION  # similarity: v_pref maps to this share of the top speed
-    wheel_ramp: bool = True            # limit wheel acceleration so the tyres do not slip
+    wheel_ramp: bool = True  # limit wheel acceleration so the tyres do not slip
     adapter: AdapterConfig = AdapterConfig()
     detector: DetectorConfig = DetectorConfig()
     # ORCA humans change velocity at once every model step; TrackerConfig's 0.1 (tuned on smooth
@@ -106,34 +113,42 @@ class DeployConfig:
     # of success on validation cases 0-99 (docs/deviations.md, Tracker): q = 1 stays.
     tracker: TrackerConfig = TrackerConfig(process_noise=1.0)
     camera: CameraConfig = CameraConfig()
-    frames_per_step: int = 3           # video frames per model step, when recording (12 fps at dt 0.25)
-    overlay: bool = True               # time, event and min distance on video frames
+    frames_per_step: int = 3  # video frames per model step, when recording (12 fps at dt 0.25)
+    overlay: bool = True  # time, event and min distance on video frames
     tracker_warmup: int | None = None  # tracker updates on the still crowd before t = 0; None: confirm - 1
-    urdf_path: str | None = None       # None: bodies.WAFFLE_URDF
-    pedestrian_height: float = 1.7     # m
+    urdf_path: str | None = None  # None: bodies.WAFFLE_URDF
+    pedestrian_height: float = 1.7  # m
 
     def __post_init__(self):
         if self.perception not in PERCEPTIONS:
-            raise UserError(f"DeployConfig.perception: unknown {self.perception!r}; "
-                            f"choose one of {', '.join(PERCEPTIONS)}")
+            raise UserError(
+                f"DeployConfig.perception: unknown {self.perception!r}; choose one of {', '.join(PERCEPTIONS)}"
+            )
         if self.speed_mode not in SPEED_MODES:
-            raise UserError(f"DeployConfig.speed_mode: unknown {self.speed_mode!r}; "
-                            f"choose one of {', '.join(SPEED_MODES)}")
+            raise UserError(
+                f"DeployConfig.speed_mode: unknown {self.speed_mode!r}; choose one of {', '.join(SPEED_MODES)}"
+            )
         for name in ("physics_hz", "solver_iterations", "frames_per_step"):
             if not _positive_int(getattr(self, name)):
                 raise UserError(f"DeployConfig.{name} must be an int >= 1, got {getattr(self, name)!r}")
         if self.adapter_steps is not None and not _positive_int(self.adapter_steps):
             raise UserError(f"DeployConfig.adapter_steps must be None or an int >= 1, got {self.adapter_steps!r}")
         if self.robot_velocity not in ROBOT_VELOCITIES:
-            raise UserError(f"DeployConfig.robot_velocity: unknown {self.robot_velocity!r}; "
-                            f"choose one of {', '.join(ROBOT_VELOCITIES)}")
+            raise UserError(
+                f"DeployConfig.robot_velocity: unknown {self.robot_velocity!r}; "
+                f"choose one of {', '.join(ROBOT_VELOCITIES)}"
+            )
         w = self.tracker_warmup
         if w is not None and not (isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 0):
             raise UserError(f"DeployConfig.tracker_warmup must be None or an int >= 0, got {w!r}")
         if self.control_steps is not None and not _positive_int(self.control_steps):
             raise UserError(f"DeployConfig.control_steps must be None or an int >= 1, got {self.control_steps!r}")
-        for name, cls in (("adapter", AdapterConfig), ("detector", DetectorConfig),
-                          ("tracker", TrackerConfig), ("camera", CameraConfig)):
+        for name, cls in (
+            ("adapter", AdapterConfig),
+            ("detector", DetectorConfig),
+            ("tracker", TrackerConfig),
+            ("camera", CameraConfig),
+        ):
             if not isinstance(getattr(self, name), cls):
                 raise UserError(f"DeployConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
         f = self.speed_fraction
@@ -145,8 +160,14 @@ class DeployConfig:
 
     def timing(self, cfg: CrowdConfig) -> tuple[int, float]:
         """(physics steps per model step, speed scale k) of this deployment in world `cfg`."""
-        return control_timing(cfg.dt, cfg.v_pref, self.adapter.max_v * self.speed_fraction, self.speed_mode,
-                              self.physics_hz, self.control_steps)
+        return control_timing(
+            cfg.dt,
+            cfg.v_pref,
+            self.adapter.max_v * self.speed_fraction,
+            self.speed_mode,
+            self.physics_hz,
+            self.control_steps,
+        )
 
     @property
     def adapter_steps_at_rate(self) -> int:
@@ -156,7 +177,7 @@ class DeployConfig:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def replace(self, **changes) -> "DeployConfig":
+    def replace(self, **changes) -> DeployConfig:
         return dataclasses.replace(self, **changes)
 
 
@@ -165,8 +186,9 @@ def adapter_blocks(n: int, m: int) -> list[int]:
     return [min(m, n - j0) for j0 in range(0, n, m)]
 
 
-def control_timing(dt: float, v_pref: float, max_speed: float, speed_mode: str, physics_hz: int,
-                   control_steps: int | None = None) -> tuple[int, float]:
+def control_timing(
+    dt: float, v_pref: float, max_speed: float, speed_mode: str, physics_hz: int, control_steps: int | None = None
+) -> tuple[int, float]:
     """(physics steps per model step, speed scale k) for a model step of dt seconds.
 
     similarity: k = max_speed / v_pref, period dt / k rounded up to whole physics steps, then k
@@ -177,11 +199,14 @@ def control_timing(dt: float, v_pref: float, max_speed: float, speed_mode: str, 
     if speed_mode == "real":
         n = round(exact)
         if abs(exact - n) > 1e-9 or n < 1:
-            raise UserError(f"CrowdConfig.dt ({dt} s) must be a whole number of physics steps at "
-                            f"DeployConfig.physics_hz={physics_hz} in real speed mode")
+            raise UserError(
+                f"CrowdConfig.dt ({dt} s) must be a whole number of physics steps at "
+                f"DeployConfig.physics_hz={physics_hz} in real speed mode"
+            )
         if control_steps is not None and control_steps != n:
-            raise UserError(f"DeployConfig.control_steps must be {n} (dt * physics_hz) in real speed mode, "
-                            f"got {control_steps}")
+            raise UserError(
+                f"DeployConfig.control_steps must be {n} (dt * physics_hz) in real speed mode, got {control_steps}"
+            )
         return n, 1.0
     if speed_mode != "similarity":
         raise UserError(f"speed_mode: unknown {speed_mode!r}; choose one of {', '.join(SPEED_MODES)}")
@@ -191,8 +216,10 @@ def control_timing(dt: float, v_pref: float, max_speed: float, speed_mode: str, 
     else:
         n = int(control_steps)
         if exact / n > k_max + 1e-12:
-            raise UserError(f"DeployConfig.control_steps={n} makes k = {exact / n:.4f} > robot max speed / "
-                            f"v_pref = {k_max:.4f}; use at least {math.ceil(exact / k_max - 1e-9)}")
+            raise UserError(
+                f"DeployConfig.control_steps={n} makes k = {exact / n:.4f} > robot max speed / "
+                f"v_pref = {k_max:.4f}; use at least {math.ceil(exact / k_max - 1e-9)}"
+            )
     return n, exact / n
 
 
@@ -210,13 +237,14 @@ class BulletWorld:
         if deploy.perception == "tracker" and not math.isclose(deploy.tracker.dt, cfg.dt):
             # The tracker runs in model time: positions are geometry-identical to training, so its
             # velocity estimates come out in model units without rescaling.
-            raise UserError(f"DeployConfig.tracker.dt ({deploy.tracker.dt}) must equal CrowdConfig.dt "
-                            f"({cfg.dt}): the tracker runs once per model step")
+            raise UserError(
+                f"DeployConfig.tracker.dt ({deploy.tracker.dt}) must equal CrowdConfig.dt "
+                f"({cfg.dt}): the tracker runs once per model step"
+            )
         self.urdf = bodies.check_urdf(bodies.WAFFLE_URDF if deploy.urdf_path is None else deploy.urdf_path)
         self.model = CrowdWorld(cfg)  # the 2D world: its reset spawns the crowd; its Crowd steps it
         self.crowd = self.model.crowd
-        self.tracker = (Tracker(cfg.human_num, cfg.radius, deploy.tracker)
-                        if deploy.perception == "tracker" else None)
+        self.tracker = Tracker(cfg.human_num, cfg.radius, deploy.tracker) if deploy.perception == "tracker" else None
         self._radii_sum = [r + cfg.radius for r in self.crowd.radius]
         self._discomfort_scale = 0.5 * cfg.dt if cfg.crowdnav_discomfort else 1.0
         self._reach = [r + ROBOT_REACH for r in self.crowd.radius]
@@ -232,7 +260,7 @@ class BulletWorld:
             p.disconnect(physicsClientId=self.client)
             self.client = None
 
-    def __enter__(self) -> "BulletWorld":
+    def __enter__(self) -> BulletWorld:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -265,7 +293,7 @@ class BulletWorld:
 
     def reset(self, seed: int) -> CrowdState:
         """Episode `seed`: the 2D world's case with that seed, rebuilt from a fresh simulation."""
-        cfg, c = self.cfg, self.client
+        c = self.client
         self.timers = dict.fromkeys(TIMERS, 0.0)
         t0 = time.perf_counter()
         # resetSimulation then the same set-up each episode: the same commands then give
@@ -273,8 +301,9 @@ class BulletWorld:
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
         p.setTimeStep(self.physics_dt, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=self.deploy.solver_iterations,
-                                    physicsClientId=c)
+        p.setPhysicsEngineParameter(
+            deterministicOverlappingPairs=1, numSolverIterations=self.deploy.solver_iterations, physicsClientId=c
+        )
         self.plane = p.loadURDF(f"{pybullet_data.getDataPath()}/plane.urdf", physicsClientId=c)
 
         self.model.reset(seed)
@@ -286,8 +315,10 @@ class BulletWorld:
         yaw = math.atan2(gy - self.robot_pos[1], gx - self.robot_pos[0])  # start facing the goal
         self.robot = bodies.load_waffle(c, self.robot_pos, yaw, urdf_path=self.urdf)
         self.yaw = yaw
-        self.peds = [bodies.add_pedestrian(c, xy, radius=r, height=self.deploy.pedestrian_height)
-                     for xy, r in zip(self.crowd.pos, self.crowd.radius)]
+        self.peds = [
+            bodies.add_pedestrian(c, xy, radius=r, height=self.deploy.pedestrian_height)
+            for xy, r in zip(self.crowd.pos, self.crowd.radius)
+        ]
         self.steps = 0
         self.contact = False
         self.frames: list[tuple] = []  # (model time, RGB, robot pose) rendered during the last step
@@ -305,8 +336,11 @@ class BulletWorld:
             warmup = self.deploy.tracker_warmup
             for _ in range(self.deploy.tracker.confirm - 1 if warmup is None else warmup):
                 truth = self.true_humans()
-                self.tracker.update(detect(truth[:, :2], self.robot_pos, self.deploy.detector, self.rng),
-                                    self.robot_pos, self.robot_goal)
+                self.tracker.update(
+                    detect(truth[:, :2], self.robot_pos, self.deploy.detector, self.rng),
+                    self.robot_pos,
+                    self.robot_goal,
+                )
         self._perceive()
         return self.state()
 
@@ -376,8 +410,11 @@ class BulletWorld:
 
         n, m, acfg = self.steps_per_control, self.deploy.adapter_steps_at_rate, self.deploy.adapter
         ramp_dt = m * self.physics_dt if self.deploy.wheel_ramp else None
-        render_at = ({round(n * (i + 1) / self.deploy.frames_per_step) for i in range(self.deploy.frames_per_step)}
-                     if self.capture else set())
+        render_at = (
+            {round(n * (i + 1) / self.deploy.frames_per_step) for i in range(self.deploy.frames_per_step)}
+            if self.capture
+            else set()
+        )
         self.frames = []
         robot, rid = self.robot, self.robot.body_id
         x0, y0 = self.robot_pos
@@ -395,8 +432,11 @@ class BulletWorld:
             robot.set_wheel_speeds(*adapter.command(acfg, cmd_x, cmd_y, yaw), dt=ramp_dt)
             # Only pedestrians that can reach the robot within this block get a contact query.
             f = j0 / n
-            near = [b for b, (sx, sy), (dx, dy), reach in zip(self.peds, start, disp, self._reach)
-                    if math.hypot(sx + f * dx - x, sy + f * dy - y) <= reach + closing]
+            near = [
+                b
+                for b, (sx, sy), (dx, dy), reach in zip(self.peds, start, disp, self._reach)
+                if math.hypot(sx + f * dx - x, sy + f * dy - y) <= reach + closing
+            ]
             for j in range(j0, min(j0 + m, n)):
                 p.stepSimulation(physicsClientId=c)
                 if near and not self.contact:
@@ -412,12 +452,12 @@ class BulletWorld:
         d_min = swept_distance(start, disp, samples, self._radii_sum)
         dg_prev = self.goal_distance()
         self.robot_pos, self.yaw = (x, y), yaw
-        self.robot_vel = ((ax, ay) if self.deploy.robot_velocity == "commanded"
-                          else ((x - x0) / cfg.dt, (y - y0) / cfg.dt))  # mean velocity, model units
+        self.robot_vel = (
+            (ax, ay) if self.deploy.robot_velocity == "commanded" else ((x - x0) / cfg.dt, (y - y0) / cfg.dt)
+        )  # mean velocity, model units
         self.steps += 1
         self._perceive()
-        return score_step(cfg, d_min, dg_prev, self.goal_distance(), self.steps, self.contact,
-                          self._discomfort_scale)
+        return score_step(cfg, d_min, dg_prev, self.goal_distance(), self.steps, self.contact, self._discomfort_scale)
 
 
 def swept_distance(start, disp, samples, radii_sum) -> float:
@@ -432,7 +472,6 @@ def swept_distance(start, disp, samples, radii_sum) -> float:
         rel_disp = [((f1 - f0) * dx - (x1 - x0), (f1 - f0) * dy - (y1 - y0)) for dx, dy in disp]
         best = min(best, min(swept_surface_distance(rel_pos, rel_disp, 1.0, radii_sum)))
     return best
-
 
 
 _swept_distance = swept_distance  # the name the world's tests know

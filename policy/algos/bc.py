@@ -1,4 +1,5 @@
 """Behaviour cloning: the Gaussian policy's maximum likelihood on the dataset's actions."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -9,8 +10,8 @@ from policy.nets import GaussianPolicy
 
 @dataclass
 class BCConfig:
-    lr: float = 5e-4           # the paper's learning rate for every network
-    batch_size: int = 128      # the paper's batch
+    lr: float = 5e-4  # the paper's learning rate for every network
+    batch_size: int = 128  # the paper's batch
     encoder: dict = field(default_factory=lambda: {"kind": "st2"})
     hidden: int = 256
 
@@ -28,7 +29,7 @@ class BC:
         self.opt.step()
         return {"actor_loss": loss.item()}
 
-    def to(self, device: str) -> "BC":
+    def to(self, device: str) -> BC:
         self.actor.to(device)
         return self
 

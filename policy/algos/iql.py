@@ -7,6 +7,7 @@
 
 ST2-ORL and the IQL baseline differ only in their encoders (`encoder`).
 """
+
 from __future__ import annotations
 
 import copy
@@ -21,22 +22,24 @@ from policy.nets import GaussianPolicy, TwinQ, VNet
 
 @dataclass
 class IQLConfig:
-    tau: float = 0.8           # the paper's expectile
-    beta: float = 100.0        # the paper's inverse temperature
-    exp_clip: float = 100.0    # CORL's clip of exp(beta * advantage)
-    gamma: float = 0.9 ** 0.25  # the paper's 0.9 per second of travel at v_pref 1, dt 0.25 (CrowdNav)
-    polyak: float = 0.005      # CORL's target update rate
+    tau: float = 0.8  # the paper's expectile
+    beta: float = 100.0  # the paper's inverse temperature
+    exp_clip: float = 100.0  # CORL's clip of exp(beta * advantage)
+    gamma: float = 0.9**0.25  # the paper's 0.9 per second of travel at v_pref 1, dt 0.25 (CrowdNav)
+    polyak: float = 0.005  # CORL's target update rate
     lr: float = 5e-4
     batch_size: int = 128
     encoder: dict = field(default_factory=lambda: {"kind": "st2"})
     hidden: int = 256
-    actor_lr_decay: int = 0    # > 0: the actor's lr falls to 0 by a cosine over this many updates (the IQL authors')
+    actor_lr_decay: int = 0  # > 0: the actor's lr falls to 0 by a cosine over this many updates (the IQL authors')
 
     def __post_init__(self):
-        for flag, value, ok, bound in (("--tau", self.tau, 0 < self.tau < 1, "in (0, 1)"),
-                                       ("--beta", self.beta, self.beta > 0, "> 0"),
-                                       ("--exp-clip", self.exp_clip, self.exp_clip > 0, "> 0"),
-                                       ("--gamma", self.gamma, 0 < self.gamma < 1, "in (0, 1)")):
+        for flag, value, ok, bound in (
+            ("--tau", self.tau, 0 < self.tau < 1, "in (0, 1)"),
+            ("--beta", self.beta, self.beta > 0, "> 0"),
+            ("--exp-clip", self.exp_clip, self.exp_clip > 0, "> 0"),
+            ("--gamma", self.gamma, 0 < self.gamma < 1, "in (0, 1)"),
+        ):
             if not ok:  # NaN fails every comparison, so it lands here too
                 raise UserError(f"{flag}: must be {bound}, got {value}")
         if self.actor_lr_decay < 0:
@@ -72,8 +75,10 @@ class IQL:
         self.v = VNet(encoder=cfg.encoder, hidden=cfg.hidden)
         # One Adam over the three networks: Adam is per parameter, so this is three Adams at one lr,
         # stepped by one fused kernel instead of one small op per tensor.
-        self.opt = adam([{"params": [*self.v.parameters(), *self.q.parameters()]},
-                         {"params": list(self.actor.parameters())}], cfg.lr)
+        self.opt = adam(
+            [{"params": [*self.v.parameters(), *self.q.parameters()]}, {"params": list(self.actor.parameters())}],
+            cfg.lr,
+        )
         self._q_params, self._target_params = list(self.q.parameters()), list(self.q_target.parameters())
         self.steps = 0
 
@@ -97,22 +102,30 @@ class IQL:
         self.opt.zero_grad(set_to_none=True)
         (v_loss + q_loss + actor_loss).backward()
         if cfg.actor_lr_decay:
-            self.opt.param_groups[1]["lr"] = cfg.lr * 0.5 * (1 + math.cos(math.pi * min(self.steps, cfg.actor_lr_decay)
-                                                                            / cfg.actor_lr_decay))
+            self.opt.param_groups[1]["lr"] = (
+                cfg.lr * 0.5 * (1 + math.cos(math.pi * min(self.steps, cfg.actor_lr_decay) / cfg.actor_lr_decay))
+            )
         self.opt.step()
         self.steps += 1
         lerp_params(self._target_params, self._q_params, cfg.polyak)
-        return {"v_loss": v_loss.item(), "q_loss": q_loss.item(), "actor_loss": actor_loss.item(),
-                "adv_mean": adv.mean().item(), "weight_clipped": (weight >= cfg.exp_clip).float().mean().item()}
+        return {
+            "v_loss": v_loss.item(),
+            "q_loss": q_loss.item(),
+            "actor_loss": actor_loss.item(),
+            "adv_mean": adv.mean().item(),
+            "weight_clipped": (weight >= cfg.exp_clip).float().mean().item(),
+        }
 
-    def to(self, device: str) -> "IQL":
+    def to(self, device: str) -> IQL:
         for net in (self.actor, self.q, self.q_target, self.v):
             net.to(device)
         return self
 
     def state_dict(self) -> dict:
-        return {"steps": self.steps, **{name: getattr(self, name).state_dict()
-                                        for name in ("actor", "q", "q_target", "v", "opt")}}
+        return {
+            "steps": self.steps,
+            **{name: getattr(self, name).state_dict() for name in ("actor", "q", "q_target", "v", "opt")},
+        }
 
     def load_state_dict(self, d: dict) -> None:
         self.steps = d["steps"]

@@ -14,6 +14,7 @@ folder gets policy.pt (best validation success), log.jsonl and resume.pt, saved 
 boundaries. Resume is exact: each world's running episode is rebuilt by replaying its seed and
 actions, and the hidden states, optimiser and generator come back as they were.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,12 +46,12 @@ REWARDS = ("paper", "dsrnn")
 
 @dataclass
 class PPOConfig:
-    env_steps: int = 1_000_000   # the paper's Efficiency budget (Reward 0.905 / Efficiency 0.090)
-    n_envs: int = 16             # the authors' help text: 16 processes
-    n_steps: int = 30            # the authors' rollout and sequence length
+    env_steps: int = 1_000_000  # the paper's Efficiency budget (Reward 0.905 / Efficiency 0.090)
+    n_envs: int = 16  # the authors' help text: 16 processes
+    n_steps: int = 30  # the authors' rollout and sequence length
     epochs: int = 5
     minibatches: int = 2
-    lr: float = 3e-4             # the authors' 4e-5 is for 1e7 steps; see docs/deviations.md
+    lr: float = 3e-4  # the authors' 4e-5 is for 1e7 steps; see docs/deviations.md
     adam_eps: float = 1e-5
     gamma: float = 0.99
     gae_lambda: float = 0.95
@@ -58,17 +59,22 @@ class PPOConfig:
     value_coef: float = 0.5
     entropy_coef: float = 0.0
     max_grad_norm: float = 0.5
-    reward: str = "paper"        # paper: eq. 5 | dsrnn: the DS-RNN authors' (+10 / -20 / discomfort / 2 x progress)
-    eval_every: int = 50_000     # env steps between validation runs
+    reward: str = "paper"  # paper: eq. 5 | dsrnn: the DS-RNN authors' (+10 / -20 / discomfort / 2 x progress)
+    eval_every: int = 50_000  # env steps between validation runs
     eval_cases: int = 100
     seed: int = 0
     save_every_s: float = 120.0
     net: dict = field(default_factory=dict)  # DSRNN kwargs beyond human_num
 
     def __post_init__(self):
-        for flag, value, low in (("--env-steps", self.env_steps, 1), ("--eval-every", self.eval_every, 1),
-                                 ("n_envs", self.n_envs, 1), ("n_steps", self.n_steps, 1),
-                                 ("epochs", self.epochs, 1), ("minibatches", self.minibatches, 1)):
+        for flag, value, low in (
+            ("--env-steps", self.env_steps, 1),
+            ("--eval-every", self.eval_every, 1),
+            ("n_envs", self.n_envs, 1),
+            ("n_steps", self.n_steps, 1),
+            ("epochs", self.epochs, 1),
+            ("minibatches", self.minibatches, 1),
+        ):
             if value < low:
                 raise UserError(f"{flag}: must be >= {low}, got {value}")
         if self.minibatches > self.n_envs:
@@ -84,8 +90,9 @@ class PPOConfig:
 
 
 # --- the maths, pure functions -------------------------------------------------------------------
-def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, last_value: np.ndarray, gamma: float,
-        lam: float) -> tuple[np.ndarray, np.ndarray]:
+def gae(
+    rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, last_value: np.ndarray, gamma: float, lam: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Advantages and returns (T, N) of a rollout; dones[t] is True where step t ended an episode
     (nothing is bootstrapped across it) and last_value is V of the state after the last step."""
     adv = np.zeros_like(rewards)
@@ -99,8 +106,15 @@ def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, last_value: 
     return adv, adv + values
 
 
-def ppo_losses(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor, value: torch.Tensor,
-               value_old: torch.Tensor, returns: torch.Tensor, clip: float) -> tuple[torch.Tensor, torch.Tensor]:
+def ppo_losses(
+    logp: torch.Tensor,
+    logp_old: torch.Tensor,
+    adv: torch.Tensor,
+    value: torch.Tensor,
+    value_old: torch.Tensor,
+    returns: torch.Tensor,
+    clip: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """PPO's clipped surrogate (to minimise) and the authors' clipped value loss."""
     ratio = torch.exp(logp - logp_old)
     policy = -torch.min(ratio * adv, ratio.clamp(1 - clip, 1 + clip) * adv).mean()
@@ -157,8 +171,11 @@ class VecCrowd:
             dg = w.goal_distance()
             res = w.step(a)
             self.actions[i].append(a)
-            rewards[i] = (res.reward if self.reward == "paper"
-                          else dsrnn_reward(res.event, res.d_min, dg - w.goal_distance(), w.cfg.dt))
+            rewards[i] = (
+                res.reward
+                if self.reward == "paper"
+                else dsrnn_reward(res.event, res.d_min, dg - w.goal_distance(), w.cfg.dt)
+            )
             if res.done:
                 dones[i] = 1.0
                 events.append(res.event)
@@ -166,8 +183,11 @@ class VecCrowd:
         return rewards, dones, events
 
     def state_dict(self) -> dict:
-        return {"next_episode": self.next_episode, "episode": list(self.episode),
-                "actions": [list(a) for a in self.actions]}
+        return {
+            "next_episode": self.next_episode,
+            "episode": list(self.episode),
+            "actions": [list(a) for a in self.actions],
+        }
 
     def load_state_dict(self, d: dict) -> None:
         self.next_episode, self.episode = d["next_episode"], list(d["episode"])
@@ -201,8 +221,17 @@ class PPO:
         """`n_steps` lock-step steps of every world with sampled actions; the buffer of the update."""
         cfg, net = self.cfg, self.net
         T, N = cfg.n_steps, cfg.n_envs
-        buf = {"obs": [], "masks": [], "actions": [], "logp": [], "values": [], "rewards": np.zeros((T, N)),
-               "dones": np.zeros((T, N)), "hidden0": self.hidden, "events": []}
+        buf = {
+            "obs": [],
+            "masks": [],
+            "actions": [],
+            "logp": [],
+            "values": [],
+            "rewards": np.zeros((T, N)),
+            "dones": np.zeros((T, N)),
+            "hidden0": self.hidden,
+            "events": [],
+        }
         net.eval()
         with torch.no_grad():
             for t in range(T):
@@ -213,16 +242,27 @@ class PPO:
                 world_action = from_goal_frame(action.numpy().astype(float), state.robot)
                 buf["rewards"][t], buf["dones"][t], events = self.envs.step(world_action)
                 buf["events"] += events
-                for key, x in (("obs", joint), ("masks", self.masks), ("actions", action), ("values", value[0]),
-                               ("logp", gaussian_logp(mean[0], net.log_std, action))):
+                for key, x in (
+                    ("obs", joint),
+                    ("masks", self.masks),
+                    ("actions", action),
+                    ("values", value[0]),
+                    ("logp", gaussian_logp(mean[0], net.log_std, action)),
+                ):
                     buf[key].append(x)
                 self.masks = torch.from_numpy(1.0 - buf["dones"][t]).float()
             _, joint = self.observe()
             _, last_value, _ = net(joint[None], self.hidden, self.masks[None])
         for key in ("obs", "masks", "actions", "logp", "values"):
             buf[key] = torch.stack(buf[key])
-        adv, ret = gae(buf["rewards"], buf["values"].numpy().astype(float), buf["dones"],
-                       last_value[0].numpy().astype(float), cfg.gamma, cfg.gae_lambda)
+        adv, ret = gae(
+            buf["rewards"],
+            buf["values"].numpy().astype(float),
+            buf["dones"],
+            last_value[0].numpy().astype(float),
+            cfg.gamma,
+            cfg.gae_lambda,
+        )
         buf["returns"] = torch.from_numpy(ret).float()
         buf["adv"] = torch.from_numpy((adv - adv.mean()) / (adv.std() + 1e-5)).float()
         return buf
@@ -236,8 +276,15 @@ class PPO:
                 rows = torch.from_numpy(rows)
                 mean, value, _ = net(buf["obs"][:, rows], buf["hidden0"][rows], buf["masks"][:, rows])
                 logp = gaussian_logp(mean, net.log_std, buf["actions"][:, rows])
-                policy_loss, value_loss = ppo_losses(logp, buf["logp"][:, rows], buf["adv"][:, rows], value,
-                                                     buf["values"][:, rows], buf["returns"][:, rows], cfg.clip)
+                policy_loss, value_loss = ppo_losses(
+                    logp,
+                    buf["logp"][:, rows],
+                    buf["adv"][:, rows],
+                    value,
+                    buf["values"][:, rows],
+                    buf["returns"][:, rows],
+                    cfg.clip,
+                )
                 entropy = (net.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
                 loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
                 self.opt.zero_grad(set_to_none=True)
@@ -245,14 +292,23 @@ class PPO:
                 torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.max_grad_norm)
                 self.opt.step()
                 stats.append((policy_loss.item(), value_loss.item()))
-        return {"policy_loss": float(np.mean([s[0] for s in stats])), "value_loss": float(np.mean([s[1] for s in stats]))}
+        return {
+            "policy_loss": float(np.mean([s[0] for s in stats])),
+            "value_loss": float(np.mean([s[1] for s in stats])),
+        }
 
     def policy(self, transitions: int | None = None) -> RecurrentPolicy:
         return RecurrentPolicy(self.net, name="dsrnn", train_transitions=transitions)
 
     def state_dict(self) -> dict:
-        return {"net": self.net.state_dict(), "opt": self.opt.state_dict(), "rng": self.rng.bit_generator.state,
-                "envs": self.envs.state_dict(), "hidden": self.hidden, "masks": self.masks}
+        return {
+            "net": self.net.state_dict(),
+            "opt": self.opt.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "envs": self.envs.state_dict(),
+            "hidden": self.hidden,
+            "masks": self.masks,
+        }
 
     def load_state_dict(self, d: dict) -> None:
         self.net.load_state_dict(d["net"])
@@ -262,8 +318,9 @@ class PPO:
         self.hidden, self.masks = d["hidden"], d["masks"]
 
 
-def train_ppo(cfg: PPOConfig, env: CrowdConfig, out, resume: bool = False, force: bool = False,
-              progress: bool = True) -> Path:
+def train_ppo(
+    cfg: PPOConfig, env: CrowdConfig, out, resume: bool = False, force: bool = False, progress: bool = True
+) -> Path:
     """PPO in `out`: log.jsonl, policy.pt (best validation success), resume.pt."""
     with run_folder(out, resume, force):
         return _train(cfg, env, Path(out), resume, progress)
@@ -272,16 +329,21 @@ def train_ppo(cfg: PPOConfig, env: CrowdConfig, out, resume: bool = False, force
 def _train(cfg: PPOConfig, env: CrowdConfig, out: Path, resume: bool, progress: bool) -> Path:
     resume_file, policy_file = out / "resume.pt", out / "policy.pt"
     # What a resumed run must share; --env-steps may grow, so a rising curve can be extended.
-    run = {"ppo": {k: v for k, v in asdict(cfg).items() if k not in ("env_steps", "save_every_s")},
-           "env_config": env.to_dict()}
+    run = {
+        "ppo": {k: v for k, v in asdict(cfg).items() if k not in ("env_steps", "save_every_s")},
+        "env_config": env.to_dict(),
+    }
     algo = PPO(cfg, env)
     s = {"rollouts": 0, "transitions": 0, "best": -1.0, "next_eval": cfg.eval_every, "log": []}
     if resume:
-        saved = load_matching(resume_file, RESUME_VERSION, "ppo", run,
-                              "--scenario/--seed/--gamma (--env-steps may grow)")
+        saved = load_matching(
+            resume_file, RESUME_VERSION, "ppo", run, "--scenario/--seed/--gamma (--env-steps may grow)"
+        )
         if saved["state"]["transitions"] > cfg.env_steps:
-            raise UserError(f"--resume: {resume_file} is at {saved['state']['transitions']} env steps, "
-                            f"past --env-steps {cfg.env_steps}")
+            raise UserError(
+                f"--resume: {resume_file} is at {saved['state']['transitions']} env steps, "
+                f"past --env-steps {cfg.env_steps}"
+            )
         algo.load_state_dict(saved["ppo"])
         s = saved["state"]
     t0 = time.monotonic() - s.get("wall_s", 0.0)
@@ -295,19 +357,38 @@ def _train(cfg: PPOConfig, env: CrowdConfig, out: Path, resume: bool, progress: 
 
     def validate() -> dict:
         m = evaluate(algo.policy(), env, cfg.eval_cases, phase="val", progress=False)
-        row = {"phase": "val", "rollouts": s["rollouts"], "transitions": s["transitions"], **validation_row(m),
-               "std": [round(x, 4) for x in algo.net.log_std.exp().tolist()], "wall_s": clock()}
+        row = {
+            "phase": "val",
+            "rollouts": s["rollouts"],
+            "transitions": s["transitions"],
+            **validation_row(m),
+            "std": [round(x, 4) for x in algo.net.log_std.exp().tolist()],
+            "wall_s": clock(),
+        }
         s["log"].append(row)
         if m["success_rate"] > s["best"]:
             s["best"] = m["success_rate"]
-            save_checkpoint(policy_file, algo="dsrnn", actor=algo.net, cfg=env, train_transitions=s["transitions"],
-                            extra={"ppo": asdict(cfg), "rollouts": s["rollouts"], "val_success": s["best"]})
+            save_checkpoint(
+                policy_file,
+                algo="dsrnn",
+                actor=algo.net,
+                cfg=env,
+                train_transitions=s["transitions"],
+                extra={"ppo": asdict(cfg), "rollouts": s["rollouts"], "val_success": s["best"]},
+            )
         return row
 
     recent, losses, steps_per_rollout = [], [], cfg.n_envs * cfg.n_steps
     timers = {"collect_s": 0.0, "update_s": 0.0}
-    bar = tqdm(total=cfg.env_steps, initial=min(s["transitions"], cfg.env_steps), desc=f"train dsrnn {env.scenario}",
-               unit="step", unit_scale=True, disable=not progress, smoothing=0.05)
+    bar = tqdm(
+        total=cfg.env_steps,
+        initial=min(s["transitions"], cfg.env_steps),
+        desc=f"train dsrnn {env.scenario}",
+        unit="step",
+        unit_scale=True,
+        disable=not progress,
+        smoothing=0.05,
+    )
     autosave = Autosave(save_resume, cfg.save_every_s)
     try:
         with CtrlC() as ctrl_c:  # taken between rollouts: the saved state is always whole updates
@@ -326,13 +407,20 @@ def _train(cfg: PPOConfig, env: CrowdConfig, out: Path, resume: bool, progress: 
                 s["transitions"] += steps_per_rollout
                 bar.update(steps_per_rollout)
                 if s["rollouts"] % LOG_EVERY == 0:
-                    s["log"].append({"phase": "train", "rollouts": s["rollouts"], "transitions": s["transitions"],
-                                     "episodes": len(recent),
-                                     "train_success": recent.count(SUCCESS) / max(1, len(recent)),
-                                     "train_collision": recent.count(COLLISION) / max(1, len(recent)),
-                                     **{k: float(np.mean([x[k] for x in losses])) for k in losses[0]},
-                                     "collect_steps_per_s": round(len(losses) * steps_per_rollout / timers["collect_s"]),
-                                     "update_s": round(timers["update_s"], 2), "wall_s": clock()})
+                    s["log"].append(
+                        {
+                            "phase": "train",
+                            "rollouts": s["rollouts"],
+                            "transitions": s["transitions"],
+                            "episodes": len(recent),
+                            "train_success": recent.count(SUCCESS) / max(1, len(recent)),
+                            "train_collision": recent.count(COLLISION) / max(1, len(recent)),
+                            **{k: float(np.mean([x[k] for x in losses])) for k in losses[0]},
+                            "collect_steps_per_s": round(len(losses) * steps_per_rollout / timers["collect_s"]),
+                            "update_s": round(timers["update_s"], 2),
+                            "wall_s": clock(),
+                        }
+                    )
                     recent, losses, timers = [], [], dict.fromkeys(timers, 0.0)
                 validating = s["transitions"] >= s["next_eval"] or s["transitions"] >= cfg.env_steps
                 if validating:

@@ -1,4 +1,5 @@
 """Configuration of the 2D crowd world (CrowdNav defaults, paper scenarios)."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -37,8 +38,17 @@ class CrowdConfig:
             object.__setattr__(self, "human_num", SCENARIOS[self.scenario])
         if not isinstance(self.human_num, int) or self.human_num < 1:
             raise UserError(f"human_num: must be an integer >= 1, got {self.human_num!r}")
-        for name in ("dt", "time_limit", "radius", "v_pref", "circle_radius", "square_width",
-                     "neighbor_dist", "time_horizon", "time_horizon_obst"):
+        for name in (
+            "dt",
+            "time_limit",
+            "radius",
+            "v_pref",
+            "circle_radius",
+            "square_width",
+            "neighbor_dist",
+            "time_horizon",
+            "time_horizon_obst",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise UserError(f"{name}: must be a finite number > 0, got {value!r}")
@@ -58,14 +68,14 @@ class CrowdConfig:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "CrowdConfig":
+    def from_dict(cls, d: dict) -> CrowdConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - known
         if unknown:
             raise UserError(f"config: unknown fields {sorted(unknown)}")
         return cls(**d)
 
-    def replace(self, **changes) -> "CrowdConfig":
+    def replace(self, **changes) -> CrowdConfig:
         return dataclasses.replace(self, **changes)
 
 

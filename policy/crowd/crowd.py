@@ -4,6 +4,7 @@ The PyBullet harness drives its pedestrian bodies from this same class with the 
 case i there is case i here. The state is kept as plain lists of (x, y) tuples: at 6-9 agents
 numpy's per-call overhead costs more than the arithmetic, and pyrvo takes sequences anyway.
 """
+
 from __future__ import annotations
 
 import math
@@ -25,8 +26,7 @@ class Crowd:
         n = cfg.human_num
         self.radius = [cfg.radius] * n
         self.v_pref = [cfg.v_pref] * n
-        self.orca = HumanORCA(cfg, self.radius, self.v_pref,
-                              robot_radius=cfg.radius if cfg.robot_visible else None)
+        self.orca = HumanORCA(cfg, self.radius, self.v_pref, robot_radius=cfg.radius if cfg.robot_visible else None)
         self.pos, self.vel, self.goal, self.kind = [], [], [], []
 
     # --- scenario rules (CrowdNav's generate_circle/square_crossing_human) -------------------
@@ -42,10 +42,16 @@ class Crowd:
                 self._add(CIRCLE, p, (-p[0], -p[1]))
             else:
                 sign = -1.0 if rng.random() > 0.5 else 1.0
-                p = self._sample(lambda: (rng.random() * w * 0.5 * sign, (rng.random() - 0.5) * w),
-                                 positions=True, goals=False)
-                g = self._sample(lambda: (rng.random() * w * 0.5 * -sign, (rng.random() - 0.5) * w),
-                                 positions=False, goals=True)
+                p = self._sample(
+                    lambda: (rng.random() * w * 0.5 * sign, (rng.random() - 0.5) * w),  # noqa: B023 (called here)
+                    positions=True,
+                    goals=False,
+                )
+                g = self._sample(
+                    lambda: (rng.random() * w * 0.5 * -sign, (rng.random() - 0.5) * w),  # noqa: B023 (called here)
+                    positions=False,
+                    goals=True,
+                )
                 self._add(SQUARE, p, g)
         self.vel = [(0.0, 0.0)] * cfg.human_num
         self.orca.reset(self.pos, self.vel)
@@ -66,8 +72,7 @@ class Crowd:
     def _sample(self, draw, positions: bool, goals: bool):
         """Draw until the point is clear of the robot and every human so far (positions and/or goals)."""
         min_sq = (2 * self.cfg.radius + self.cfg.discomfort_dist) ** 2
-        others = ([self.robot_pos] + self.pos if positions else []) + \
-                 ([self.robot_goal] + self.goal if goals else [])
+        others = ([self.robot_pos] + self.pos if positions else []) + ([self.robot_goal] + self.goal if goals else [])
         for _ in range(_MAX_TRIES):
             x, y = draw()
             if all((ox - x) ** 2 + (oy - y) ** 2 >= min_sq for ox, oy in others):
@@ -124,8 +129,10 @@ class PrivateSimCrowd(Crowd):
         cfg = self.cfg
         self.robot_pos = robot_pos
         extra = [(robot_pos, robot_vel, cfg.radius)] if cfg.robot_visible else []
-        moved = [private_orca_step(cfg, i, self.pos, self.vel, self.goal, self.radius, self.v_pref, extra=extra)
-                 for i in range(cfg.human_num)]
+        moved = [
+            private_orca_step(cfg, i, self.pos, self.vel, self.goal, self.radius, self.v_pref, extra=extra)
+            for i in range(cfg.human_num)
+        ]
         self.pos, self.vel = [m[0] for m in moved], [m[1] for m in moved]
         self._renew_goals()
         return self.vel

@@ -1,4 +1,5 @@
 """Gymnasium wrapper of the 2D crowd world: (3, H, 13) observations, holonomic (vx, vy) actions."""
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -34,8 +35,7 @@ class CrowdNavEnv(gym.Env):
         if "case" in options:
             episode_seed = case_seed(options.get("phase", "test"), int(options["case"]))
         elif "phase" in options:
-            raise ValueError(f"options: phase {options['phase']!r} needs a case, "
-                             f"e.g. {{'phase': 'val', 'case': 3}}")
+            raise ValueError(f"options: phase {options['phase']!r} needs a case, e.g. {{'phase': 'val', 'case': 3}}")
         else:
             episode_seed = case_seed("train", int(self.np_random.integers(0, SEED_CAPACITY["train"])))
         state = self.world.reset(episode_seed)
@@ -48,6 +48,5 @@ class CrowdNavEnv(gym.Env):
         obs = self._frames.push(joint_state(state))
         terminated = res.event in (SUCCESS, COLLISION)
         truncated = res.event == TIMEOUT
-        info = {"state": state, "event": res.event, "d_min": res.d_min,
-                "reward_crowdnav": res.reward_crowdnav}
+        info = {"state": state, "event": res.event, "d_min": res.d_min, "reward_crowdnav": res.reward_crowdnav}
         return obs, res.reward, terminated, truncated, info

@@ -6,9 +6,9 @@ one shared simulator gives every human exactly its private answer (tests/crowd/t
 proves it). The ORCA robot still needs its own simulator: its safety space inflates the humans
 too, and the humans must not see an invisible robot.
 """
+
 from __future__ import annotations
 
-import numpy as np
 import pyrvo
 
 from policy.crowd.config import CrowdConfig
@@ -32,9 +32,16 @@ class _Simulator:
         self.sim.set_time_step(cfg.dt)
         for r, vmax, think in zip(radii, max_speeds, thinking):
             # Agents whose own answer we never read get no neighbours: RVO2 then skips their LP.
-            self.sim.add_agent([0.0, 0.0], cfg.neighbor_dist if think else 0.0,
-                               cfg.max_neighbors if think else 0, cfg.time_horizon,
-                               cfg.time_horizon_obst, float(r), float(vmax), [0.0, 0.0])
+            self.sim.add_agent(
+                [0.0, 0.0],
+                cfg.neighbor_dist if think else 0.0,
+                cfg.max_neighbors if think else 0,
+                cfg.time_horizon,
+                cfg.time_horizon_obst,
+                float(r),
+                float(vmax),
+                [0.0, 0.0],
+            )
 
 
 class HumanORCA:
@@ -86,8 +93,7 @@ class RobotORCA:
         if not (isinstance(safety_space, (int, float)) and 0 <= safety_space < float("inf")):
             raise UserError(f"safety_space: must be a number >= 0, got {safety_space!r}")
         self.cfg, self.safety_space, self.n = cfg, float(safety_space), len(human_radii)
-        radii = [cfg.radius + 0.01 + self.safety_space] + [float(r) + 0.01 + self.safety_space
-                                                            for r in human_radii]
+        radii = [cfg.radius + 0.01 + self.safety_space] + [float(r) + 0.01 + self.safety_space for r in human_radii]
         speeds = [cfg.v_pref] + [1.0] * self.n
         self._sim = _Simulator(cfg, radii, speeds, [True] + [False] * self.n).sim
 
@@ -103,8 +109,7 @@ class RobotORCA:
         return sim.get_agent_velocity(0).to_tuple()
 
 
-def private_orca_step(cfg: CrowdConfig, i: int, pos, vel, goal, radius, v_pref, safety_space: float = 0.0,
-                      extra=()):
+def private_orca_step(cfg: CrowdConfig, i: int, pos, vel, goal, radius, v_pref, safety_space: float = 0.0, extra=()):
     """CrowdNav's orca.py for agent i: a fresh private simulator with agent i first and every other
     agent at its current velocity with preferred velocity 0. `extra` holds (pos, vel, radius) of
     further agents (a visible robot). Returns agent i's new (position, velocity) after one step.

@@ -1,4 +1,5 @@
 """Swept collision test, the paper's reward (eq. 5), CrowdNav's reward, and discounted returns."""
+
 from __future__ import annotations
 
 import math
@@ -37,8 +38,14 @@ def step_event(collided: bool, dg: float, robot_radius: float, steps: int, max_s
     return RUNNING
 
 
-def paper_reward(d_min: float, dg_prev: float, dg: float, robot_radius: float,
-                 discomfort_dist: float = 0.2, discomfort_scale: float = 1.0) -> float:
+def paper_reward(
+    d_min: float,
+    dg_prev: float,
+    dg: float,
+    robot_radius: float,
+    discomfort_dist: float = 0.2,
+    discomfort_scale: float = 1.0,
+) -> float:
     """Eq. 5 of the paper, in its order: collision, danger zone, goal, progress towards the goal.
 
     discomfort_scale = 0.5 * dt gives CrowdNav's discomfort factor (off by default).

@@ -3,6 +3,7 @@
 Both worlds (the 2D crowd world and the PyBullet harness) produce a `CrowdState`; the policy
 only ever sees what these pure functions make of it.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -20,6 +21,7 @@ class CrowdState(NamedTuple):
     robot:  (9,)   [px, py, vx, vy, radius, gx, gy, v_pref, theta]  full state
     humans: (H, 5) [px, py, vx, vy, radius]                          observable states
     """
+
     robot: np.ndarray
     humans: np.ndarray
 

@@ -1,4 +1,5 @@
 """The 2D crowd world: a holonomic robot among the ORCA crowd, with the paper's reward and events."""
+
 from __future__ import annotations
 
 import math
@@ -8,16 +9,15 @@ import numpy as np
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.crowd import Crowd
-from policy.crowd.reward import (RUNNING, crowdnav_reward, paper_reward, step_event,
-                                 swept_surface_distance)
+from policy.crowd.reward import RUNNING, crowdnav_reward, paper_reward, step_event, swept_surface_distance
 from policy.crowd.state import CrowdState
 
 
 @dataclass
 class StepResult:
-    reward: float           # the paper's eq. 5
-    event: str              # success | collision | timeout | running
-    d_min: float            # closest robot-human surface distance over the step
+    reward: float  # the paper's eq. 5
+    event: str  # success | collision | timeout | running
+    d_min: float  # closest robot-human surface distance over the step
     reward_crowdnav: float  # CrowdNav's env reward for the same step (for evaluation)
 
     @property
@@ -25,8 +25,15 @@ class StepResult:
         return self.event != RUNNING
 
 
-def score_step(cfg: CrowdConfig, d_min: float, dg_prev: float, dg: float, steps: int,
-               contact: bool | None = None, discomfort_scale: float = 1.0) -> StepResult:
+def score_step(
+    cfg: CrowdConfig,
+    d_min: float,
+    dg_prev: float,
+    dg: float,
+    steps: int,
+    contact: bool | None = None,
+    discomfort_scale: float = 1.0,
+) -> StepResult:
     """The event and rewards of one step, the same rule in every world.
 
     `contact` is None where collision *is* the discs overlapping (2D). A world with bodies (PyBullet)
@@ -108,5 +115,6 @@ class CrowdWorld:
         self.robot_pos = (rx + ax * dt, ry + ay * dt)
         self.robot_vel = (ax, ay)
         self.steps += 1
-        return score_step(cfg, d_min, dg_prev, self.goal_distance(), self.steps,
-                          discomfort_scale=self._discomfort_scale)
+        return score_step(
+            cfg, d_min, dg_prev, self.goal_distance(), self.steps, discomfort_scale=self._discomfort_scale
+        )

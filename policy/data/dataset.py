@@ -29,16 +29,12 @@ import numpy as np
 from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT
 from policy.crowd.state import FRAMES, JOINT_DIM
 from policy.crowd.config import CrowdConfig
-from policy.errors import UserError
+from policy.errors import DatasetError, UserError
 
 SCHEMA_VERSION = 1
 EVENT_CODES = {RUNNING: 0, SUCCESS: 1, COLLISION: 2, TIMEOUT: 3}
 EVENT_NAMES = {v: k for k, v in EVENT_CODES.items()}
 REQUIRED_ATTRS = ("schema_version", "env_config", "scenario", "noise_std", "seed")
-
-
-class DatasetError(UserError):
-    """A dataset file that cannot be used; the message names the file and the problem."""
 
 
 def _keys(h: int):

@@ -2,19 +2,22 @@
 
 Checkpoints store `spec(net)` = {"class": ..., "kwargs": ...}; `build(spec)` rebuilds.
 """
+
 from __future__ import annotations
 
 from torch import nn
 
+from policy.nets.dsrnn import DSRNN
 from policy.nets.heads import ENCODERS, GaussianPolicy, QNet, TwinQ, VNet, build_encoder
 from policy.nets.mlp import MLPEncoder, mlp
-from policy.nets.dsrnn import DSRNN
 from policy.nets.perf import keep_freed_memory
 from policy.nets.st2 import AxialBlock, ST2Encoder, attend
 from policy.nets.value import VALUE_NETS, CADRLValue, LSTMValue, SARLValue
 
-NETS: dict[str, type[nn.Module]] = {c.__name__: c for c in (GaussianPolicy, QNet, VNet, TwinQ, ST2Encoder, MLPEncoder,
-                                                           CADRLValue, LSTMValue, SARLValue, DSRNN)}
+NETS: dict[str, type[nn.Module]] = {
+    c.__name__: c
+    for c in (GaussianPolicy, QNet, VNet, TwinQ, ST2Encoder, MLPEncoder, CADRLValue, LSTMValue, SARLValue, DSRNN)
+}
 
 
 def spec(net: nn.Module) -> dict:
@@ -27,6 +30,25 @@ def build(net_spec: dict) -> nn.Module:
     return NETS[net_spec["class"]](**net_spec["kwargs"])
 
 
-__all__ = ["AxialBlock", "CADRLValue", "DSRNN", "ENCODERS", "GaussianPolicy", "LSTMValue", "MLPEncoder", "NETS", "QNet",
-           "SARLValue", "ST2Encoder", "TwinQ", "VALUE_NETS", "VNet", "attend", "build", "build_encoder",
-           "keep_freed_memory", "mlp", "spec"]
+__all__ = [
+    "AxialBlock",
+    "CADRLValue",
+    "DSRNN",
+    "ENCODERS",
+    "GaussianPolicy",
+    "LSTMValue",
+    "MLPEncoder",
+    "NETS",
+    "QNet",
+    "SARLValue",
+    "ST2Encoder",
+    "TwinQ",
+    "VALUE_NETS",
+    "VNet",
+    "attend",
+    "build",
+    "build_encoder",
+    "keep_freed_memory",
+    "mlp",
+    "spec",
+]

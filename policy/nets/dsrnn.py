@@ -11,6 +11,7 @@ head. The features come from the same goal-frame joint rows as every other polic
 Hidden states are one (B, (1 + H) * edge_rnn + node_rnn) tensor per row, so that a runner or a
 rollout buffer keeps, drops and zeroes them without knowing their parts.
 """
+
 from __future__ import annotations
 
 import math
@@ -18,9 +19,9 @@ import math
 import torch
 from torch import nn
 
-ROBOT_NODE = [0, 1, 3]   # joint-row columns: d_g, v_pref, r (the goal is (d_g, 0) in this frame)
-TEMPORAL = [4, 5]        # the robot's velocity
-SPATIAL = [6, 7]         # the human's position relative to the robot
+ROBOT_NODE = [0, 1, 3]  # joint-row columns: d_g, v_pref, r (the goal is (d_g, 0) in this frame)
+TEMPORAL = [4, 5]  # the robot's velocity
+SPATIAL = [6, 7]  # the human's position relative to the robot
 
 
 def masked_gru(gru: nn.GRU, x: torch.Tensor, h: torch.Tensor, masks: torch.Tensor):
@@ -43,11 +44,24 @@ class DSRNN(nn.Module):
     """The DS-RNN actor-critic. The edge RNNs and the output are half the authors' width (256) so
     that 1 M steps train in about 15 minutes on one CPU core; see docs/deviations.md."""
 
-    def __init__(self, human_num: int, edge_rnn: int = 128, node_rnn: int = 128, embedding: int = 64,
-                 attention: int = 64, output: int = 128):
+    def __init__(
+        self,
+        human_num: int,
+        edge_rnn: int = 128,
+        node_rnn: int = 128,
+        embedding: int = 64,
+        attention: int = 64,
+        output: int = 128,
+    ):
         super().__init__()
-        self.config = dict(human_num=human_num, edge_rnn=edge_rnn, node_rnn=node_rnn, embedding=embedding,
-                           attention=attention, output=output)
+        self.config = dict(
+            human_num=human_num,
+            edge_rnn=edge_rnn,
+            node_rnn=node_rnn,
+            embedding=embedding,
+            attention=attention,
+            output=output,
+        )
         self.human_num, self.edge_rnn, self.node_rnn = human_num, edge_rnn, node_rnn
         self.temporal_embed = nn.Linear(len(TEMPORAL), embedding)
         self.spatial_embed = nn.Linear(len(SPATIAL), embedding)
@@ -88,11 +102,11 @@ class DSRNN(nn.Module):
         """
         T, B, H, _ = joint.shape
         e, n = self.edge_rnn, self.node_rnn
-        h_edges = hidden[:, :(1 + H) * e].reshape(B, 1 + H, e)
+        h_edges = hidden[:, : (1 + H) * e].reshape(B, 1 + H, e)
         h_temporal, h_spatial, h_node = h_edges[:, 0], h_edges[:, 1:].reshape(B * H, e), hidden[:, -n:]
 
-        temporal = torch.relu(self.temporal_embed(joint[:, :, 0, TEMPORAL]))              # (T, B, E)
-        out_t, h_temporal = masked_gru(self.temporal_rnn, temporal, h_temporal, masks)     # (T, B, e)
+        temporal = torch.relu(self.temporal_embed(joint[:, :, 0, TEMPORAL]))  # (T, B, E)
+        out_t, h_temporal = masked_gru(self.temporal_rnn, temporal, h_temporal, masks)  # (T, B, e)
         spatial = torch.relu(self.spatial_embed(joint[..., SPATIAL])).reshape(T, B * H, -1)
         out_s, h_spatial = masked_gru(self.spatial_rnn, spatial, h_spatial, masks.repeat_interleave(H, 1))
         out_s = out_s.reshape(T, B, H, e)
@@ -100,7 +114,7 @@ class DSRNN(nn.Module):
         # The robot's temporal edge asks which humans matter: scaled dot-product attention.
         query, keys = self.attn_query(out_t), self.attn_key(out_s)
         weights = torch.softmax((keys * query[:, :, None]).sum(-1) / math.sqrt(query.shape[-1]), dim=-1)
-        attended = (weights[..., None] * out_s).sum(2)                                    # (T, B, e)
+        attended = (weights[..., None] * out_s).sum(2)  # (T, B, e)
 
         edges = torch.relu(self.edges_embed(torch.cat([out_t, attended], -1)))
         robot = torch.relu(self.robot_embed(joint[:, :, 0, ROBOT_NODE]))

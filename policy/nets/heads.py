@@ -3,6 +3,7 @@
 Constructor kwargs are JSON-serialisable, and every net keeps them in `.config`, so a
 checkpoint can store {"class": name, "kwargs": config} and rebuild with policy.nets.build.
 """
+
 from __future__ import annotations
 
 import math

@@ -1,4 +1,5 @@
 """MLP helpers and the IQL baseline's encoder (flattened current frame + robot state)."""
+
 from __future__ import annotations
 
 import torch
@@ -24,7 +25,9 @@ class MLPEncoder(nn.Module):
     to the heads' MLPs. Non-empty hidden adds ReLU layers here.
     """
 
-    def __init__(self, n_humans: int, n_features: int = 13, robot_dim: int = 6, hidden: list[int] | tuple[int, ...] = ()):
+    def __init__(
+        self, n_humans: int, n_features: int = 13, robot_dim: int = 6, hidden: list[int] | tuple[int, ...] = ()
+    ):
         super().__init__()
         hidden = list(hidden)
         self.config = dict(n_humans=n_humans, n_features=n_features, robot_dim=robot_dim, hidden=hidden)

@@ -15,6 +15,7 @@ native (N, d) layout.
 The maths is standard scaled dot-product attention (tests/nets/test_st2.py checks
 it against F.scaled_dot_product_attention on the same Q/K/V).
 """
+
 from __future__ import annotations
 
 import math
@@ -117,11 +118,26 @@ class ST2Encoder(nn.Module):
     paper's FNN maps to a higher-dimensional space and 4d costs ~17% more.
     """
 
-    def __init__(self, n_features: int = 13, robot_dim: int = 6, d: int = 32, heads: int = 4,
-                 d_ff: int = 64, frames: int = 3, temporal_pos: bool = False):
+    def __init__(
+        self,
+        n_features: int = 13,
+        robot_dim: int = 6,
+        d: int = 32,
+        heads: int = 4,
+        d_ff: int = 64,
+        frames: int = 3,
+        temporal_pos: bool = False,
+    ):
         super().__init__()
-        self.config = dict(n_features=n_features, robot_dim=robot_dim, d=d, heads=heads, d_ff=d_ff,
-                           frames=frames, temporal_pos=temporal_pos)
+        self.config = dict(
+            n_features=n_features,
+            robot_dim=robot_dim,
+            d=d,
+            heads=heads,
+            d_ff=d_ff,
+            frames=frames,
+            temporal_pos=temporal_pos,
+        )
         self.robot_dim, self.out_dim = robot_dim, d + robot_dim
         self.embed = nn.Linear(n_features, d)  # f_p
         # Not in the paper: without it the encoder is invariant to the order of the frames.

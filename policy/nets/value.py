@@ -4,6 +4,7 @@ Each takes (B, H, 13) rotated joint rows (`policy.crowd.state.joint_state`: robo
 column 11 the robot-human distance) and returns (B,) values. Inputs are not normalised, as in
 CrowdNav.
 """
+
 from __future__ import annotations
 
 import torch
@@ -51,9 +52,13 @@ class SARLValue(nn.Module):
     [robot part, crowd feature]. CrowdNav's sizes: mlp1 150, 100; mlp2 100, 50; attention 100, 100, 1;
     mlp3 150, 100, 100, 1."""
 
-    def __init__(self, mlp1: list[int] | tuple[int, ...] = (150, 100), mlp2: list[int] | tuple[int, ...] = (100, 50),
-                 attention: list[int] | tuple[int, ...] = (100, 100, 1),
-                 mlp3: list[int] | tuple[int, ...] = (150, 100, 100, 1)):
+    def __init__(
+        self,
+        mlp1: list[int] | tuple[int, ...] = (150, 100),
+        mlp2: list[int] | tuple[int, ...] = (100, 50),
+        attention: list[int] | tuple[int, ...] = (100, 100, 1),
+        mlp3: list[int] | tuple[int, ...] = (150, 100, 100, 1),
+    ):
         super().__init__()
         self.config = dict(mlp1=list(mlp1), mlp2=list(mlp2), attention=list(attention), mlp3=list(mlp3))
         self.mlp1 = mlp([JOINT_DIM, *mlp1], out_act=nn.ReLU)

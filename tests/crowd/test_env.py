@@ -1,4 +1,5 @@
 """CrowdNavEnv's seeding: `seed` picks training episodes only; cases are reached by options."""
+
 import numpy as np
 import pytest
 

@@ -1,12 +1,13 @@
 """The shared simulator gives every agent exactly its CrowdNav private-simulator answer."""
+
 import numpy as np
 import pytest
 
+from policy.agents import OrcaPolicy
 from policy.crowd.config import CrowdConfig
 from policy.crowd.crowd import PrivateSimCrowd
 from policy.crowd.orca import HumanORCA, RobotORCA, preferred_velocity, private_orca_step
 from policy.crowd.world import CrowdWorld
-from policy.agents import OrcaPolicy
 from policy.rollout import run_episode
 
 

@@ -23,9 +23,9 @@ def test_goal_at_45_degrees_hand_computed():
     st = CrowdState(robot(px=0.0, py=0.0, vx=1.0, vy=0.0, gx=3.0, gy=3.0), humans)
     row = joint_state(st)[0]
     assert row[0] == pytest.approx(np.hypot(3, 3))
-    np.testing.assert_allclose(row[4:6], [s, -s], atol=1e-12)      # robot velocity
-    np.testing.assert_allclose(row[6:8], [s, -s], atol=1e-12)      # human offset (1, 0)
-    np.testing.assert_allclose(row[8:10], [s, s], atol=1e-12)      # human velocity (0, 1)
+    np.testing.assert_allclose(row[4:6], [s, -s], atol=1e-12)  # robot velocity
+    np.testing.assert_allclose(row[6:8], [s, -s], atol=1e-12)  # human offset (1, 0)
+    np.testing.assert_allclose(row[8:10], [s, s], atol=1e-12)  # human velocity (0, 1)
     assert row[10] == 0.25 and row[11] == pytest.approx(1.0) and row[12] == pytest.approx(0.55)
 
 
@@ -36,7 +36,10 @@ def test_translation_and_rotation_invariance():
     # Rotate and shift the whole world: robot-centric features must not change.
     a = 0.7
     R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    def tf(p): return p @ R.T + np.array([5.0, -2.0])
+
+    def tf(p):
+        return p @ R.T + np.array([5.0, -2.0])
+
     h2 = humans.copy()
     h2[:, :2], h2[:, 2:4] = tf(humans[:, :2]), humans[:, 2:4] @ R.T
     rp, gp, rv = tf(np.array([0.1, -1.0])), tf(np.array([1.0, 3.0])), np.array([0.2, 0.5]) @ R.T

@@ -83,7 +83,7 @@ def test_events_and_truncation():
     env = CrowdNavEnv(CrowdConfig(time_limit=2.0))
     env.reset(seed=3)
     world = env.world
-    for t in range(8):
+    for _ in range(8):
         world.robot_pos = (0.0, -30.0)  # far from everyone: the clock runs out
         obs, r, term, trunc, info = env.step((0.0, 0.0))
     assert trunc and not term and info["event"] == "timeout"
@@ -95,8 +95,17 @@ def test_robot_visibility_changes_the_crowd():
     assert not np.array_equal(np.asarray(a.humans_xy[:10]), np.asarray(b.humans_xy[:10]))
 
 
-@pytest.mark.parametrize("field, value", [("scenario", "crowded"), ("radius", 0.0), ("radius", -1.0),
-                                          ("dt", 0.0), ("human_num", 0), ("time_limit", float("nan"))])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("scenario", "crowded"),
+        ("radius", 0.0),
+        ("radius", -1.0),
+        ("dt", 0.0),
+        ("human_num", 0),
+        ("time_limit", float("nan")),
+    ],
+)
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         CrowdConfig(**{field: value})

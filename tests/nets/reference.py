@@ -3,6 +3,7 @@
 Written the textbook way (batch first, tokens (B, groups, seq, d), heads split from the
 channel axis), as the ground truth for the fast batch-last implementation.
 """
+
 from __future__ import annotations
 
 import torch

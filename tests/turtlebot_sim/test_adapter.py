@@ -19,8 +19,11 @@ CFG = AdapterConfig()
 
 def within_limits(v, omega, cfg=CFG, tol=1e-9):
     left, right = unicycle_to_wheels(v, omega, cfg.wheel_radius, cfg.separation)
-    return (abs(v) <= cfg.max_v + tol and abs(omega) <= cfg.max_omega + tol
-            and max(abs(left), abs(right)) <= cfg.max_wheel + tol)
+    return (
+        abs(v) <= cfg.max_v + tol
+        and abs(omega) <= cfg.max_omega + tol
+        and max(abs(left), abs(right)) <= cfg.max_wheel + tol
+    )
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.7, -2.0, math.pi])
@@ -57,9 +60,18 @@ def test_no_reverse_turns_in_place():
     assert v == pytest.approx(-0.2)
 
 
-@pytest.mark.parametrize("v,omega", [
-    (1.0, 0.5), (0.1, 5.0), (-0.5, 3.0), (0.25, 1.8), (0.0, -4.0), (0.4, 0.0), (0.2, 1.5),
-])
+@pytest.mark.parametrize(
+    "v,omega",
+    [
+        (1.0, 0.5),
+        (0.1, 5.0),
+        (-0.5, 3.0),
+        (0.25, 1.8),
+        (0.0, -4.0),
+        (0.4, 0.0),
+        (0.2, 1.5),
+    ],
+)
 def test_saturation_preserves_curvature_and_limits(v, omega):
     lv, lo = limit_unicycle(v, omega)
     assert within_limits(lv, lo)
@@ -122,11 +134,14 @@ def angle_diff(a, b):
     return (a - b + math.pi) % (2 * math.pi) - math.pi
 
 
-@pytest.mark.parametrize("cmd,yaw0", [
-    ((0.15, 0.10), 0.0),      # within limits throughout
-    ((-0.10, 0.15), -0.5),    # needs ~150 deg of turning
-    ((0.0, -0.2), 2.5),       # initially reversing
-])
+@pytest.mark.parametrize(
+    "cmd,yaw0",
+    [
+        ((0.15, 0.10), 0.0),  # within limits throughout
+        ((-0.10, 0.15), -0.5),  # needs ~150 deg of turning
+        ((0.0, -0.2), 2.5),  # initially reversing
+    ],
+)
 def test_closed_loop_converges_to_command(cmd, yaw0):
     cmd = np.asarray(cmd)
     yaw, vel = rollout(CFG, cmd, yaw0)
@@ -150,10 +165,17 @@ def test_closed_loop_no_reverse():
     assert np.linalg.norm(vel - cmd) < 1e-3
 
 
-@pytest.mark.parametrize("field,value", [
-    ("offset", 0.0), ("max_v", -0.1), ("max_omega", float("nan")), ("max_wheel", 0),
-    ("wheel_radius", -1.0), ("separation", float("inf")),
-])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("offset", 0.0),
+        ("max_v", -0.1),
+        ("max_omega", float("nan")),
+        ("max_wheel", 0),
+        ("wheel_radius", -1.0),
+        ("separation", float("inf")),
+    ],
+)
 def test_bad_config_names_field(field, value):
     with pytest.raises(ValueError, match=field):
         AdapterConfig(**{field: value})

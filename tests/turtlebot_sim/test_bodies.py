@@ -11,10 +11,23 @@ import yourdfpy
 from turtlebot_sim import bodies
 
 DT = 1.0 / 240.0
-WAFFLE_LINKS = {"base_footprint", "base_link", "wheel_left_link", "wheel_right_link",
-                "caster_back_left_link", "caster_back_right_link", "base_scan"}
-WAFFLE_JOINTS = {"base_joint": "fixed", "wheel_left_joint": "continuous", "wheel_right_joint": "continuous",
-                 "caster_back_left_joint": "fixed", "caster_back_right_joint": "fixed", "scan_joint": "fixed"}
+WAFFLE_LINKS = {
+    "base_footprint",
+    "base_link",
+    "wheel_left_link",
+    "wheel_right_link",
+    "caster_back_left_link",
+    "caster_back_right_link",
+    "base_scan",
+}
+WAFFLE_JOINTS = {
+    "base_joint": "fixed",
+    "wheel_left_joint": "continuous",
+    "wheel_right_joint": "continuous",
+    "caster_back_left_joint": "fixed",
+    "caster_back_right_joint": "fixed",
+    "scan_joint": "fixed",
+}
 
 
 @pytest.fixture(scope="module")
@@ -41,6 +54,7 @@ def step(cid, n, robot=None, wheels=(0.0, 0.0)):
 
 
 # --- URDF content -------------------------------------------------------------------------------
+
 
 def test_links_and_joints(urdf):
     assert set(urdf.link_map) == WAFFLE_LINKS
@@ -98,6 +112,7 @@ def test_pedestrian_urdf():
 
 # --- PyBullet driving ----------------------------------------------------------------------------
 
+
 def _along_and_lateral(start, end, yaw):
     heading = np.array([math.cos(yaw), math.sin(yaw)])
     d = np.array(end[:2]) - np.array(start[:2])
@@ -121,8 +136,9 @@ def test_drives_straight_at_commanded_speed(client, xy, yaw):
     assert abs(lateral) < 1e-3
     assert abs(end[2] - start[2]) < 1e-3
     vx, vy, omega = robot.velocity()
-    assert (vx, vy) == pytest.approx((bodies.MAX_LINEAR * math.cos(end[2]),
-                                      bodies.MAX_LINEAR * math.sin(end[2])), abs=2e-3)
+    assert (vx, vy) == pytest.approx(
+        (bodies.MAX_LINEAR * math.cos(end[2]), bodies.MAX_LINEAR * math.sin(end[2])), abs=2e-3
+    )
     assert abs(omega) < 5e-3
 
 
@@ -160,11 +176,11 @@ def test_wheel_speed_is_clamped_per_wheel(client):
     step(client, 60, robot, (100.0, 100.0))
     x0 = robot.pose()[0]
     step(client, 240, robot, (100.0, 100.0))
-    assert (robot.pose()[0] - x0) / (240 * DT) == pytest.approx(
-        bodies.MAX_WHEEL_SPEED * bodies.WHEEL_RADIUS, rel=0.01)
+    assert (robot.pose()[0] - x0) / (240 * DT) == pytest.approx(bodies.MAX_WHEEL_SPEED * bodies.WHEEL_RADIUS, rel=0.01)
 
 
 # --- Kinematic pedestrians -----------------------------------------------------------------------
+
 
 def test_mass0_body_moves_kinematically_under_reset_velocity(client):
     # Undocumented PyBullet behaviour the crowd relies on: exact integration, no gravity.
@@ -209,6 +225,7 @@ def test_pedestrian_driven_into_robot_reports_contact(client):
 
 
 # --- URDF errors ---------------------------------------------------------------------------------
+
 
 def test_missing_urdf_raises_one_line_error(client, tmp_path):
     missing = tmp_path / "nope.urdf"

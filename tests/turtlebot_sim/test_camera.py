@@ -1,5 +1,6 @@
 """Camera rendering: fast checks on a DIRECT client."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -88,7 +89,15 @@ def test_unknown_camera_name():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("width", 0), ("height", -1), ("fov", 4.0), ("near", 0.0), ("topdown_height", 2.0), ("topdown_half_extent", 0.0), ("chase_distance", 0.0)],
+    [
+        ("width", 0),
+        ("height", -1),
+        ("fov", 4.0),
+        ("near", 0.0),
+        ("topdown_height", 2.0),
+        ("topdown_half_extent", 0.0),
+        ("chase_distance", 0.0),
+    ],
 )
 def test_config_validation_names_field(field, value):
     with pytest.raises(ValueError, match=field):
@@ -96,7 +105,7 @@ def test_config_validation_names_field(field, value):
 
 
 def test_config_is_frozen():
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         CameraConfig().width = 10
 
 

@@ -14,8 +14,22 @@ SHORT = ["--scenario", "simple", "--time-limit", "2", "--episodes", "1"]
 
 def test_deploy_writes_video_and_metrics(tmp_path, capsys):
     video, out = tmp_path / "ep.mp4", tmp_path / "m.json"
-    rc = main(["deploy", *SHORT, "--video", str(video), "--json", str(out), "--width", "32", "--height", "24",
-               "--frames-per-step", "2"])
+    rc = main(
+        [
+            "deploy",
+            *SHORT,
+            "--video",
+            str(video),
+            "--json",
+            str(out),
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "--frames-per-step",
+            "2",
+        ]
+    )
     assert rc == 0
     m = json.loads(out.read_text())
     steps = round(m["cases"][0]["time_s"] / m["config"]["dt"])
@@ -44,14 +58,20 @@ def _one_line_error(capsys, argv, match):
     assert rc == 2 and len(err.splitlines()) == 1 and match in err, err
 
 
-@pytest.mark.parametrize("argv,match", [
-    (["--video", "/nonexistent-dir/x.mp4"], "does not exist"),
-    (["--video", "out.avi"], ".mp4"),
-    (["--miss-prob", "2"], "--miss-prob"),  # the flag, not DetectorConfig's field (choices: tests/test_bad_inputs.py)
-    (["--urdf", "/nonexistent.urdf"], "URDF not found"),
-    (["--policy", "nope.pt"], "--policy"),
-    (["--episodes", "0"], "--episodes"),
-])
+@pytest.mark.parametrize(
+    "argv,match",
+    [
+        (["--video", "/nonexistent-dir/x.mp4"], "does not exist"),
+        (["--video", "out.avi"], ".mp4"),
+        (
+            ["--miss-prob", "2"],
+            "--miss-prob",
+        ),  # the flag, not DetectorConfig's field (choices: tests/test_bad_inputs.py)
+        (["--urdf", "/nonexistent.urdf"], "URDF not found"),
+        (["--policy", "nope.pt"], "--policy"),
+        (["--episodes", "0"], "--episodes"),
+    ],
+)
 def test_deploy_bad_input_is_one_line(capsys, tmp_path, argv, match):
     _one_line_error(capsys, ["deploy", "--scenario", "simple", "--episodes", "1", *argv], match)
 
@@ -77,7 +97,10 @@ def test_deploy_error_is_one_line_in_a_fresh_process():
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "policy", "deploy", "--camera", "side", "--episodes", "1"],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "policy", "deploy", "--camera", "side", "--episodes", "1"],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.strip().splitlines() == [r.stderr.strip()] and "side" in r.stderr

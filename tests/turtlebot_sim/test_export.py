@@ -1,4 +1,5 @@
 """ONNX export: the graph's geometry equals the numpy path, and an exported policy acts as its checkpoint."""
+
 import math
 
 import numpy as np
@@ -28,8 +29,10 @@ def random_states(rng, n=7, frames=3, h=6):
     robot[..., 4], robot[..., 7] = 0.3, 1.0
     robot[..., 5:7] = rng.uniform(-4, 4, (n, 1, 2))
     robot[..., 8] = rng.uniform(-math.pi, math.pi, (n, frames))
-    humans = np.concatenate([rng.uniform(-5, 5, (n, frames, h, 2)), rng.uniform(-1, 1, (n, frames, h, 2)),
-                             np.full((n, frames, h, 1), 0.3)], -1)
+    humans = np.concatenate(
+        [rng.uniform(-5, 5, (n, frames, h, 2)), rng.uniform(-1, 1, (n, frames, h, 2)), np.full((n, frames, h, 1), 0.3)],
+        -1,
+    )
     return robot, humans
 
 
@@ -39,8 +42,9 @@ def test_the_graph_geometry_is_the_numpy_features():
     got = joint_rows(torch.from_numpy(robot), torch.from_numpy(humans)).numpy()
     np.testing.assert_allclose(got, joint, atol=1e-12)
     obs, hist = joint.astype(np.float32), robot.astype(np.float32)
-    np.testing.assert_allclose(ego_rows(torch.from_numpy(obs), torch.from_numpy(hist)).numpy(),
-                               ego_frames(obs, hist), atol=1e-6)
+    np.testing.assert_allclose(
+        ego_rows(torch.from_numpy(obs), torch.from_numpy(hist)).numpy(), ego_frames(obs, hist), atol=1e-6
+    )
 
 
 def test_at_the_goal_the_direction_is_the_numpy_one():
@@ -77,8 +81,9 @@ def test_an_exported_policy_plays_the_same_cases_as_its_checkpoint(exported, nam
     cfg = CrowdConfig(scenario="simple")
     torch_run = evaluate(make_policy(name, cfg), cfg, 12, progress=False)
     onnx_run = evaluate(make_policy(str(exported[name]), cfg), cfg, 12, progress=False)
-    assert [(c["event"], c["time_s"]) for c in onnx_run["cases"]] == \
-        [(c["event"], c["time_s"]) for c in torch_run["cases"]]
+    assert [(c["event"], c["time_s"]) for c in onnx_run["cases"]] == [
+        (c["event"], c["time_s"]) for c in torch_run["cases"]
+    ]
 
 
 @pytest.mark.parametrize("name", ["st2orl", "dsrnn"])
@@ -117,10 +122,26 @@ def test_an_onnx_policy_is_checked_against_the_world(exported, tmp_path):
 
 def test_evaluate_runs_an_exported_file_and_takes_its_scenario(tmp_path, capsys):
     out = tmp_path / "iql_complex.onnx"
-    assert main(["export", "--policy", "iql", "--scenario", "complex", "--out", str(out), "--unicycle",
-                 "--speed-scale", "0.1948"]) == 0
+    assert (
+        main(
+            [
+                "export",
+                "--policy",
+                "iql",
+                "--scenario",
+                "complex",
+                "--out",
+                str(out),
+                "--unicycle",
+                "--speed-scale",
+                "0.1948",
+            ]
+        )
+        == 0
+    )
     assert "outputs action, unicycle" in capsys.readouterr().out
     assert main(["evaluate", "--policy", str(out), "--episodes", "3", "--json", str(tmp_path / "m.json")]) == 0
     import json
+
     m = json.loads((tmp_path / "m.json").read_text())
     assert m["scenario"] == "complex" and m["policy"] == "iql" and len(m["cases"]) == 3

@@ -19,8 +19,13 @@ from turtlebot_sim.world import BulletWorld, DeployConfig, adapter_blocks
 CFG = CrowdConfig(scenario="simple", time_limit=3.0)
 SEED = case_seed("test", 0)
 # The hand cases' numbers assume this control, whatever the harness's defaults become.
-FULL = DeployConfig(physics_hz=240, solver_iterations=50, speed_fraction=1.0, robot_velocity="measured",
-                    adapter=AdapterConfig(offset=0.1))
+FULL = DeployConfig(
+    physics_hz=240,
+    solver_iterations=50,
+    speed_fraction=1.0,
+    robot_velocity="measured",
+    adapter=AdapterConfig(offset=0.1),
+)
 
 
 def test_advance_line_and_arc():
@@ -134,7 +139,8 @@ def test_rung3_sideways_command_respects_each_wheel():
     # The wheel targets come from the same adapter law as PyBullet's.
     left, right = adapter.command(AdapterConfig(), 0.0, 0.0, w.yaw)
     assert ramp_wheels(left, right, prev, 8 / 240, MAX_WHEEL_SPEED, WHEEL_RADIUS) == pytest.approx(
-        [p - math.copysign(min(dw, abs(p)), p) for p in prev])
+        [p - math.copysign(min(dw, abs(p)), p) for p in prev]
+    )
 
 
 def test_ramp_wheels_is_set_wheel_speeds():

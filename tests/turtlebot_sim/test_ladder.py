@@ -18,8 +18,15 @@ def test_ladder_rung1_is_evaluate_and_flips_are_listed(tmp_path, capsys):
     res, m = json.loads(ladder.read_text()), json.loads(ev.read_text())
     assert list(res["results"]) == [r.label for r in LADDER]
     first = res["results"][LADDER[0].label]
-    for key in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s", "reward_crowdnav_g0.99",
-                "min_separation_m", "cases"):
+    for key in (
+        "success_rate",
+        "collision_rate",
+        "timeout_rate",
+        "nav_time_s",
+        "reward_crowdnav_g0.99",
+        "min_separation_m",
+        "cases",
+    ):
         assert first[key] == m[key], key
     assert res["phase"] == "val" and first["cases"][0]["seed"] == 0
     assert res["table"] == rows_table(res["results"], "rung") and res["table"] in out
@@ -34,8 +41,10 @@ def test_flips_name_the_cases():
     def rows(*events):
         return {"cases": [{"case": i, "event": e} for i, e in enumerate(events)]}
 
-    res = {"a": rows("success", "success", "collision", "timeout"),
-           "b": rows("collision", "success", "success", "collision")}
+    res = {
+        "a": rows("success", "success", "collision", "timeout"),
+        "b": rows("collision", "success", "success", "collision"),
+    }
     assert flips(res) == {"b": {"lost": [0], "gained": [2], "other": [3]}}
     assert flip_lines(res) == ["b vs a: 1 lost [0]; 1 gained [2]; 1 other [3]"]
     assert flip_lines({"a": rows("success"), "b": rows("success")}) == ["b vs a: no case flips"]
@@ -47,16 +56,19 @@ def _one_line_error(capsys, argv, match):
     assert rc == 2 and len(err.splitlines()) == 1 and match in err, err
 
 
-@pytest.mark.parametrize("argv,match", [
-    (["--workers", "0"], "--workers"),
-    (["--ladder", "--miss-prob", "0.1"], "--miss-prob: --ladder fixes"),
-    (["--ladder", "--max-range", "3.5"], "--max-range: --ladder fixes"),
-    (["--phase", "val", "--episodes", "1001"], "--episodes: must be in 1..1000"),
-    (["--physics-hz", "0"], "--physics-hz"),
-    (["--adapter-offset", "0"], "--adapter-offset"),
-    (["--adapter-offset", "nan"], "--adapter-offset"),
-    (["--turn-first", "4"], "--turn-first"),
-])
+@pytest.mark.parametrize(
+    "argv,match",
+    [
+        (["--workers", "0"], "--workers"),
+        (["--ladder", "--miss-prob", "0.1"], "--miss-prob: --ladder fixes"),
+        (["--ladder", "--max-range", "3.5"], "--max-range: --ladder fixes"),
+        (["--phase", "val", "--episodes", "1001"], "--episodes: must be in 1..1000"),
+        (["--physics-hz", "0"], "--physics-hz"),
+        (["--adapter-offset", "0"], "--adapter-offset"),
+        (["--adapter-offset", "nan"], "--adapter-offset"),
+        (["--turn-first", "4"], "--turn-first"),
+    ],
+)
 def test_sim2sim_bad_input_is_one_line(capsys, argv, match):
     _one_line_error(capsys, ["sim2sim", "--scenario", "simple", "--episodes", "1", *argv], match)
 

@@ -1,5 +1,6 @@
 """Stopping a deploy: SIGINT and SIGTERM act within 2 s with 1 or 2 workers, leave no process and no
 temp file behind, and never publish a half video."""
+
 import os
 import signal
 import subprocess
@@ -37,9 +38,30 @@ def _alive(pid: int) -> bool:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_deploy_stops_within_2_s_and_leaves_nothing(sig, workers, tmp_path):
     video = tmp_path / "v.mp4"
-    p = subprocess.Popen([sys.executable, "-m", "policy", "deploy", "--policy", "orca", "--episodes", "40",
-                          "--workers", str(workers), "--video", str(video), "--width", "160", "--height", "120"],
-                         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "policy",
+            "deploy",
+            "--policy",
+            "orca",
+            "--episodes",
+            "40",
+            "--workers",
+            str(workers),
+            "--video",
+            str(video),
+            "--width",
+            "160",
+            "--height",
+            "120",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 60
     while not any(tmp_path.glob(".v.*.tmp.mp4")) and time.monotonic() < deadline:  # recording case 0
         time.sleep(0.02)

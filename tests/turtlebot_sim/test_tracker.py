@@ -55,8 +55,7 @@ def rmse(outs, live, start=WARMUP):
 
 
 def slot_to_pedestrian(out, state):
-    rows, cols = linear_sum_assignment(
-        np.linalg.norm(out[:, None, :2] - state[None, :, :2], axis=2))
+    rows, cols = linear_sum_assignment(np.linalg.norm(out[:, None, :2] - state[None, :, :2], axis=2))
     return dict(zip(rows, cols))
 
 
@@ -147,8 +146,8 @@ def test_leaving_range_is_deleted_then_placeholder():
     trk = Tracker(3, RADIUS, cfg)
     rng = np.random.default_rng(0)
     robot, goal = np.array([0.5, 0.5]), np.array([0.5, 5.5])
-    walker = np.array([1.5, 0.5])   # walks away along +x at 1 m/s
-    still = np.array([0.5, 2.0])    # stays in range
+    walker = np.array([1.5, 0.5])  # walks away along +x at 1 m/s
+    still = np.array([0.5, 2.0])  # stays in range
     last_seen = slot = None
     for k in range(40):
         pos = np.array([walker + [k * DT, 0.0], still])
@@ -164,7 +163,7 @@ def test_leaving_range_is_deleted_then_placeholder():
             if misses <= cfg.max_coast:  # coasting: same track, predicted state
                 assert trk.live[slot] and trk.track_ids[slot] == walker_id
                 assert np.linalg.norm(out[slot, :2] - pos[0]) < 0.2
-            else:                        # deleted: placeholder 10 m behind the robot
+            else:  # deleted: placeholder 10 m behind the robot
                 assert not trk.live[slot] and trk.track_ids[slot] == -1
                 np.testing.assert_allclose(out[slot], [0.5, -9.5, 0.0, 0.0, RADIUS])
     assert last_seen is not None and 40 - last_seen > cfg.max_coast + 2
@@ -191,10 +190,14 @@ def test_output_is_fresh_array_and_reset():
 
 
 def test_tracking_errors():
-    est = np.array([[0.0, 0.0, 1.0, 0.0, RADIUS],
-                    [5.0, 5.0, 0.0, 0.0, RADIUS],
-                    [9.0, 9.0, 0.0, 0.0, RADIUS],    # not live
-                    [-3.0, 0.0, 0.0, 0.0, RADIUS]])  # live, no pedestrian left
+    est = np.array(
+        [
+            [0.0, 0.0, 1.0, 0.0, RADIUS],
+            [5.0, 5.0, 0.0, 0.0, RADIUS],
+            [9.0, 9.0, 0.0, 0.0, RADIUS],  # not live
+            [-3.0, 0.0, 0.0, 0.0, RADIUS],
+        ]
+    )  # live, no pedestrian left
     tru = np.array([[5.0, 5.3, 0.0, 0.4], [0.1, 0.0, 1.0, 0.0]])
     pos, vel = tracking_errors(est, tru, np.array([True, True, False, True]))
     np.testing.assert_allclose(pos[:2], [0.1, 0.3])
@@ -212,7 +215,7 @@ def test_detect_noise_range_misses_and_shuffle():
 
     many = np.column_stack([np.arange(200) * 0.01, np.zeros(200)])
     z = detect(many, ROBOT, DetectorConfig(sigma=0.0), rng)
-    assert not np.array_equal(z, many)                      # shuffled
+    assert not np.array_equal(z, many)  # shuffled
     np.testing.assert_array_equal(np.sort(z[:, 0]), many[:, 0])
 
     counts = [len(detect(many, ROBOT, DetectorConfig(miss_prob=0.3), rng)) for _ in range(20)]
@@ -223,28 +226,34 @@ def test_detect_noise_range_misses_and_shuffle():
     assert np.std(noisy) == pytest.approx(0.05, rel=0.05)
 
 
-@pytest.mark.parametrize("cls,field,value", [
-    (DetectorConfig, "sigma", -0.1),
-    (DetectorConfig, "miss_prob", 1.5),
-    (DetectorConfig, "max_range", 0.0),
-    (TrackerConfig, "dt", 0.0),
-    (TrackerConfig, "process_noise", -1.0),
-    (TrackerConfig, "meas_sigma", float("nan")),
-    (TrackerConfig, "gate", 0.0),
-    (TrackerConfig, "max_coast", -1),
-    (TrackerConfig, "confirm", 0),
-    (TrackerConfig, "confirm", 2.5),
-    (TrackerConfig, "placeholder_distance", 0.0),
-])
+@pytest.mark.parametrize(
+    "cls,field,value",
+    [
+        (DetectorConfig, "sigma", -0.1),
+        (DetectorConfig, "miss_prob", 1.5),
+        (DetectorConfig, "max_range", 0.0),
+        (TrackerConfig, "dt", 0.0),
+        (TrackerConfig, "process_noise", -1.0),
+        (TrackerConfig, "meas_sigma", float("nan")),
+        (TrackerConfig, "gate", 0.0),
+        (TrackerConfig, "max_coast", -1),
+        (TrackerConfig, "confirm", 0),
+        (TrackerConfig, "confirm", 2.5),
+        (TrackerConfig, "placeholder_distance", 0.0),
+    ],
+)
 def test_bad_config_names_field(cls, field, value):
     with pytest.raises(ValueError, match=field):
         cls(**{field: value})
 
 
-@pytest.mark.parametrize("kwargs,field", [
-    ({"num_slots": 0, "radius": RADIUS}, "num_slots"),
-    ({"num_slots": 3, "radius": -0.3}, "radius"),
-])
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [
+        ({"num_slots": 0, "radius": RADIUS}, "num_slots"),
+        ({"num_slots": 3, "radius": -0.3}, "radius"),
+    ],
+)
 def test_bad_tracker_args(kwargs, field):
     with pytest.raises(ValueError, match=field):
         Tracker(**kwargs)

@@ -24,11 +24,13 @@ TARGET = (0.05, 0.15)  # m, m/s: issue 12's tracker target at sigma 0.05 m
 
 # (start, velocity, step of the change, velocity after): lanes 3 m apart, so association is easy and
 # the errors are the filter's. Changes like ORCA's: a 90-degree turn, a turn back, a stop-and-go.
-WALKERS = [((-6.0, -6.0), (1.0, 0.0), 25, (0.0, -1.0)),
-           ((6.0, -3.0), (-1.0, 0.0), 30, (0.0, -0.8)),
-           ((-5.0, 0.0), (0.8, 0.0), 20, (0.3, 0.0)),
-           ((-6.0, 3.0), (0.5, 0.0), 35, (1.0, 0.0)),
-           ((6.0, 6.0), (-1.0, 0.0), 42, (-0.7, 0.7))]
+WALKERS = [
+    ((-6.0, -6.0), (1.0, 0.0), 25, (0.0, -1.0)),
+    ((6.0, -3.0), (-1.0, 0.0), 30, (0.0, -0.8)),
+    ((-5.0, 0.0), (0.8, 0.0), 20, (0.3, 0.0)),
+    ((-6.0, 3.0), (0.5, 0.0), 35, (1.0, 0.0)),
+    ((6.0, 6.0), (-1.0, 0.0), 42, (-0.7, 0.7)),
+]
 
 
 def scripted(steps=60, walkers=WALKERS):
@@ -70,7 +72,7 @@ def pooled_rmse(cfg, truth, seeds, start=WARMUP):
 def test_scripted_crowd_really_turns_and_keeps_lanes():
     tr = scripted()
     jumps = np.linalg.norm(np.diff(tr[:, :, 2:], axis=0), axis=2)
-    assert (jumps > 0.4).sum(axis=0).tolist() == [1] * len(WALKERS)      # one abrupt change each
+    assert (jumps > 0.4).sum(axis=0).tolist() == [1] * len(WALKERS)  # one abrupt change each
     assert np.allclose(np.diff(tr[:, :, :2], axis=0), tr[1:, :, 2:] * DT)  # moved with its velocity
     d = np.linalg.norm(tr[:, :, None, :2] - tr[:, None, :, :2], axis=3)
     d[:, np.arange(len(WALKERS)), np.arange(len(WALKERS))] = np.inf
@@ -186,18 +188,21 @@ def test_filters_start_at_rest_on_the_detection(model, dim):
     assert all(P.shape == (dim, dim) for _, P in f.modes)
 
 
-@pytest.mark.parametrize("field,value", [
-    ("model", "kf"),
-    ("model", None),
-    ("imm_jump_sigma", (0.5, 0.1)),
-    ("imm_jump_sigma", (0.0, 0.5)),
-    ("imm_jump_sigma", (0.03,)),
-    ("imm_jump_sigma", [0.03, 0.5]),
-    ("imm_jump_sigma", (0.03, float("inf"))),
-    ("imm_manoeuvre_prob", 0.0),
-    ("imm_manoeuvre_prob", 1.0),
-    ("imm_manoeuvre_prob", True),
-])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("model", "kf"),
+        ("model", None),
+        ("imm_jump_sigma", (0.5, 0.1)),
+        ("imm_jump_sigma", (0.0, 0.5)),
+        ("imm_jump_sigma", (0.03,)),
+        ("imm_jump_sigma", [0.03, 0.5]),
+        ("imm_jump_sigma", (0.03, float("inf"))),
+        ("imm_manoeuvre_prob", 0.0),
+        ("imm_manoeuvre_prob", 1.0),
+        ("imm_manoeuvre_prob", True),
+    ],
+)
 def test_bad_model_config_one_line_error(field, value):
     with pytest.raises(ValueError, match=field) as err:
         TrackerConfig(**{field: value})

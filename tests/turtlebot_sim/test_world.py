@@ -10,11 +10,10 @@ from policy.agents import Policy, make_policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.crowd import Crowd
 from policy.crowd.reward import COLLISION, swept_surface_distance
-from turtlebot_sim import bodies
 from policy.rollout import batch_states
+from turtlebot_sim import bodies
 from turtlebot_sim.episode import run_episode
-from turtlebot_sim.world import (ROBOT_REACH, BulletWorld, DeployConfig, _swept_distance,
-                                 control_timing)
+from turtlebot_sim.world import ROBOT_REACH, BulletWorld, DeployConfig, _swept_distance, control_timing
 
 SHORT = CrowdConfig(scenario="simple", time_limit=2.0)  # 8 model steps
 
@@ -25,6 +24,7 @@ def orca():
 
 
 # --- timing (pure) ------------------------------------------------------------------------------
+
 
 def test_similarity_timing_is_whole_physics_steps():
     n, k = control_timing(0.25, 1.0, 0.26, "similarity", 240)
@@ -52,10 +52,20 @@ def test_real_mode_needs_whole_steps():
         BulletWorld(CrowdConfig(dt=0.2501), DeployConfig(speed_mode="real"))
 
 
-@pytest.mark.parametrize("field,value", [("perception", "lidar"), ("speed_mode", "fast"), ("physics_hz", 0),
-                                         ("adapter_steps", 0), ("control_steps", 2.5), ("frames_per_step", 0),
-                                         ("pedestrian_height", -1.0), ("camera", "topdown"),
-                                         ("tracker_warmup", -1)])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("perception", "lidar"),
+        ("speed_mode", "fast"),
+        ("physics_hz", 0),
+        ("adapter_steps", 0),
+        ("control_steps", 2.5),
+        ("frames_per_step", 0),
+        ("pedestrian_height", -1.0),
+        ("camera", "topdown"),
+        ("tracker_warmup", -1),
+    ],
+)
 def test_deploy_config_validation_names_field(field, value):
     with pytest.raises(ValueError, match=f"DeployConfig.{field}"):
         DeployConfig(**{field: value})
@@ -78,8 +88,9 @@ def test_robot_reach_covers_the_waffle():
             g, origin = col.geometry, to_link @ (col.origin if col.origin is not None else np.eye(4))
             if g.box is not None:
                 half = np.array(g.box.size) / 2
-                pts = np.array([[sx, sy, sz, 1] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * \
-                    np.append(half, 1)
+                pts = np.array([[sx, sy, sz, 1] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * np.append(
+                    half, 1
+                )
                 pts[:, 3] = 1
                 xy = (origin @ pts.T)[:2].T
                 far = max(far, np.hypot(*xy.T).max())
@@ -91,13 +102,15 @@ def test_robot_reach_covers_the_waffle():
 
 # --- analytic distances (pure) ------------------------------------------------------------------
 
+
 def test_swept_distance_single_segment_is_the_2d_formula():
     start, disp, radii = [(1.0, 2.0), (-1.5, 0.5)], [(0.1, -0.3), (0.2, 0.0)], [0.6, 0.6]
     samples = [(0.0, 0.0, 0.0), (1.0, 0.05, 0.2)]
     rel_pos = [(sx, sy) for sx, sy in start]
     rel_disp = [(dx - 0.05, dy - 0.2) for dx, dy in disp]
     assert _swept_distance(start, disp, samples, radii) == pytest.approx(
-        min(swept_surface_distance(rel_pos, rel_disp, 1.0, radii)))
+        min(swept_surface_distance(rel_pos, rel_disp, 1.0, radii))
+    )
     # Splitting a straight robot path into pieces changes nothing.
     split = [(0.0, 0.0, 0.0), (0.5, 0.025, 0.1), (1.0, 0.05, 0.2)]
     assert _swept_distance(start, disp, split, radii) == pytest.approx(_swept_distance(start, disp, samples, radii))
@@ -105,6 +118,7 @@ def test_swept_distance_single_segment_is_the_2d_formula():
 
 def test_score_step_follows_contact():
     from policy.crowd.world import score_step
+
     cfg = CrowdConfig()
     hit = score_step(cfg, 0.05, 3.0, 2.9, 1, contact=True)  # contact is a collision whatever the discs say
     assert (hit.event, hit.reward, hit.reward_crowdnav) == ("collision", -0.25, -0.25)
@@ -116,6 +130,7 @@ def test_score_step_follows_contact():
 
 
 # --- the world ----------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("mode", ["similarity", "real"])
 def test_pedestrians_replay_the_2d_crowd(orca, mode):

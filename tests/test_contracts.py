@@ -1,0 +1,37 @@
+"""The habits that keep the tree in order, held by the test command: ruff (lint and format) and the
+import-linter contracts of pyproject.toml (which part may import which)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+def run(*argv) -> subprocess.CompletedProcess:
+    return subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def tool(name: str) -> str:
+    path = BIN / name
+    if not path.exists():
+        pytest.skip(f"{name} is not installed (pip install -e '.[dev]')")
+    return str(path)
+
+
+def test_ruff_finds_nothing():
+    r = run(tool("ruff"), "check", "--no-cache", ".")
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_the_tree_is_ruff_formatted():
+    r = run(tool("ruff"), "format", "--check", "--no-cache", ".")
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_the_import_contracts_hold():
+    r = run(tool("lint-imports"), "--no-cache")
+    assert r.returncode == 0 and "0 broken" in r.stdout, r.stdout[-3000:] + r.stderr
