@@ -14,6 +14,7 @@ import yourdfpy
 from lxml import etree
 
 from policy.errors import UserError
+from turtlebot_sim.quiet import c_output
 
 # The robot spec lives in waffle; MAX_ANGULAR, MAX_LINEAR and WHEEL_SEPARATION are re-exported.
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION  # noqa: F401
@@ -47,26 +48,28 @@ def check_urdf(path: str | Path) -> Path:
     path = Path(path)
     if not path.is_file():
         raise UrdfError(
-            f"URDF not found: {path}; pass an existing file as urdf_path or restore the default in {URDF_DIR}"
+            f"URDF not found: {path}; give --urdf an existing file, or leave it out for the shipped Waffle ({URDF_DIR})"
         )
     # lxml first: yourdfpy turns XML syntax errors into vague messages.
     try:
         root = etree.parse(str(path), etree.XMLParser(resolve_entities=False)).getroot()
     except (OSError, etree.XMLSyntaxError) as exc:
         raise UrdfError(
-            f"URDF {path} is not valid XML ({_one_line(exc)}); fix the file or pass a valid urdf_path"
+            f"URDF {path} is not valid XML ({_one_line(exc)}); fix the file or leave out --urdf for the shipped Waffle"
         ) from None
     if root.tag != "robot":
-        raise UrdfError(f"URDF {path} has root <{root.tag}>, not <robot>; fix the file or pass a valid urdf_path")
+        raise UrdfError(
+            f"URDF {path} has root <{root.tag}>, not <robot>; fix the file or leave out --urdf for the shipped Waffle"
+        )
     try:
         robot = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
     except Exception as exc:  # yourdfpy raises whatever its parser hit (KeyError, ValueError, ...)
         raise UrdfError(
             f"URDF {path} is not a valid robot ({type(exc).__name__}: {_one_line(exc)}); "
-            f"fix the file or pass a valid urdf_path"
+            f"fix the file or leave out --urdf for the shipped Waffle"
         ) from None
     if not robot.robot.links:
-        raise UrdfError(f"URDF {path} defines no links; fix the file or pass a valid urdf_path")
+        raise UrdfError(f"URDF {path} defines no links; fix the file or leave out --urdf for the shipped Waffle")
     return path
 
 
@@ -132,16 +135,18 @@ def load_waffle(client_id: int, xy=(0.0, 0.0), yaw: float = 0.0, urdf_path=None)
     # instead of ones recomputed from the collision boxes.
     flags = p.URDF_USE_IMPLICIT_CYLINDER | p.URDF_USE_INERTIA_FROM_FILE
     try:
-        body = p.loadURDF(
-            str(path),
-            basePosition=(xy[0], xy[1], 0.0),
-            baseOrientation=_quat_from_yaw(yaw),
-            flags=flags,
-            physicsClientId=client_id,
-        )
-    except p.error as exc:
+        with c_output() as said:  # PyBullet's parser prints its complaints from C
+            body = p.loadURDF(
+                str(path),
+                basePosition=(xy[0], xy[1], 0.0),
+                baseOrientation=_quat_from_yaw(yaw),
+                flags=flags,
+                physicsClientId=client_id,
+            )
+    except p.error:
         raise UrdfError(
-            f"PyBullet cannot load URDF {path} ({_one_line(exc)}); check the client id and the file's geometry"
+            f"URDF {path}: PyBullet cannot load it ({_first_complaint(said[0])}); fix the file or "
+            "leave out --urdf for the shipped Waffle"
         ) from None
     joints = _joint_indices(client_id, body)
     links = _link_indices(client_id, body)
@@ -162,6 +167,14 @@ def load_waffle(client_id: int, xy=(0.0, 0.0), yaw: float = 0.0, urdf_path=None)
     robot = Waffle(client_id, body, joints[WHEEL_JOINTS[0]], joints[WHEEL_JOINTS[1]])
     robot.set_wheel_speeds(0.0, 0.0)
     return robot
+
+
+def _first_complaint(text: str) -> str:
+    """The most telling line of PyBullet's URDF parser output (a missing mesh, a bad element)."""
+    lines = [x.strip() for x in text.replace("b3Warning", "\nb3Warning").replace("b3Error", "\nb3Error").splitlines()]
+    lines = [x for x in lines if x and not x.startswith(("b3Warning[", "b3Error["))]
+    told = [x for x in lines if "cannot find" in x or "failed" in x or "Could not" in x]
+    return (told or lines or ["no reason given"])[0][:160]
 
 
 def _joint_indices(client_id: int, body: int) -> dict[str, int]:

@@ -27,26 +27,7 @@ from turtlebot_sim.options import (
     ROBOT_VELOCITIES,
     SPEED_MODES,
 )
-
-
-def _import_pybullet_quietly():
-    """pybullet prints its build time on import; keep the output for results and one-line errors."""
-    import os
-    import sys
-
-    sys.stdout.flush()
-    sys.stderr.flush()
-    null = os.open(os.devnull, os.O_WRONLY)
-    saved = [os.dup(1), os.dup(2)]
-    os.dup2(null, 1)
-    os.dup2(null, 2)
-    try:
-        import pybullet  # noqa: F401
-    finally:
-        for fd, copy in zip((1, 2), saved):
-            os.dup2(copy, fd)
-            os.close(copy)
-        os.close(null)
+from turtlebot_sim.quiet import import_pybullet_quietly
 
 
 def _add_deploy_args(p):
@@ -197,7 +178,7 @@ def _deploy_line(d: dict) -> str:
 
 
 def cmd_deploy(args):
-    _import_pybullet_quietly()
+    import_pybullet_quietly()
     from policy.io import replacing, write_json
     from policy.metrics import table_header, table_row
     from policy.video import check_writable
@@ -256,7 +237,7 @@ def _check_ladder_args(args) -> None:
 
 
 def cmd_sim2sim(args):
-    _import_pybullet_quietly()
+    import_pybullet_quietly()
     from policy.io import replacing, write_json
     from turtlebot_sim.ladder import LADDER, Rung, flip_lines, flips, run_rows
 

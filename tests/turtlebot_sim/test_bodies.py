@@ -242,3 +242,16 @@ def test_garbage_urdf_raises_one_line_error(client, tmp_path, text):
         bodies.load_waffle(client, urdf_path=bad)
     assert str(bad) in str(err.value) and "\n" not in str(err.value)
     assert p.getNumBodies(physicsClientId=client) == 1  # PyBullet never saw it
+
+
+def test_a_urdf_pybullet_cannot_load_is_one_line_and_prints_nothing(client, tmp_path, capfd):
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(
+        '<robot name="x"><link name="a"><visual><geometry><mesh filename="nope.stl"/></geometry>'
+        "</visual></link></robot>"
+    )
+    with pytest.raises(bodies.UrdfError, match=r"cannot find 'nope.stl'.*leave out --urdf") as e:
+        bodies.load_waffle(client, urdf_path=bad)
+    assert "\n" not in str(e.value) and "b3" not in str(e.value)
+    out, err = capfd.readouterr()
+    assert "b3Warning" not in out + err and "b3Error" not in out + err  # PyBullet's C-level lines are caught
