@@ -9,7 +9,9 @@ import numpy as np
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import COLLISION, SUCCESS, TIMEOUT, discounted_return
 
-GAMMAS = (0.9, 0.99)
+REWARD_GAMMA = 0.99  # the paper's Reward column: CrowdNav's return at this (per-second) discount
+GAMMAS = (0.9, REWARD_GAMMA)
+REWARD = f"reward_crowdnav_g{REWARD_GAMMA}"  # the metrics key of that column
 
 
 @dataclass
@@ -69,8 +71,8 @@ def summarize(
             [discounted_return(e.rewards_crowdnav, g, cfg.dt, cfg.v_pref) for e in episodes]
         )
     # The paper's Reward column matches CrowdNav's return at gamma 0.99; eq. 5 rewards at the same gamma.
-    out["reward_paper"] = _mean([discounted_return(e.rewards, 0.99, cfg.dt, cfg.v_pref) for e in episodes])
-    out["efficiency"] = out["reward_crowdnav_g0.99"] / train_transitions * 1e5 if train_transitions else None
+    out["reward_paper"] = _mean([discounted_return(e.rewards, REWARD_GAMMA, cfg.dt, cfg.v_pref) for e in episodes])
+    out["efficiency"] = out[REWARD] / train_transitions * 1e5 if train_transitions else None
     d_all = np.concatenate([e.d_min for e in episodes if e.steps]) if n else np.zeros(0)
     out["min_separation_m"] = _mean([min(e.d_min) for e in episodes if e.steps])
     out["discomfort_frequency"] = float(np.mean(d_all < cfg.discomfort_dist)) if d_all.size else None
@@ -95,5 +97,5 @@ def table_row(m: dict) -> str:
     return (
         f"{m['policy']:<10} {m['scenario']:<8} {m['episodes']:>4} {m['success_rate']:>8.1%} "
         f"{m['collision_rate']:>9.1%} {m['timeout_rate']:>8.1%} {t:>6} "
-        f"{m['reward_crowdnav_g0.99']:>7.3f} {eff:>10}"
+        f"{m[REWARD]:>7.3f} {eff:>10}"
     )

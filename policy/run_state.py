@@ -12,6 +12,7 @@ import torch
 
 from policy.errors import UserError
 from policy.io import atomic_write, torch_save
+from policy.metrics import REWARD
 
 
 def load_resume(path: Path, version: int, key: str, map_location: str = "cpu") -> dict:
@@ -60,5 +61,5 @@ def validation_row(m: dict) -> dict:
         "val_success": m["success_rate"],
         "val_collision": m["collision_rate"],
         "val_time_s": m["nav_time_s"],
-        "val_reward": m["reward_crowdnav_g0.99"],
+        "val_reward": m[REWARD],
     }

@@ -5,7 +5,7 @@ import numpy as np
 
 from policy.crowd.config import CrowdConfig
 from policy.data.dataset import EVENT_NAMES, OfflineDataset
-from policy.metrics import Episode, summarize
+from policy.metrics import REWARD, Episode, summarize
 from policy.crowd.reward import crowdnav_reward
 from policy.errors import UserError
 
@@ -51,7 +51,7 @@ def table1_rows(m: dict) -> list[str]:
     head = f"{'':<9} {'Success':>8} {'Collision':>9} {'Time':>7} {'Reward':>7} {'Capacity':>10}"
     time_s = "-" if m["nav_time_s"] is None else f"{m['nav_time_s']:.1f}s"  # no success: no time
     ours = (f"{'measured':<9} {m['success_rate']:>8.1%} {m['collision_rate']:>9.1%} "
-            f"{time_s:>7} {m['reward_crowdnav_g0.99']:>7.3f} {m['capacity']:>10,}")
+            f"{time_s:>7} {m[REWARD]:>7.3f} {m['capacity']:>10,}")
     n = m["complete_episodes"]
     rows = [f"dataset {m['scenario']}: {n:,} complete episode{'' if n == 1 else 's'}", head, ours]
     if paper:
