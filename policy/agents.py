@@ -1,11 +1,6 @@
-"""Robot policies behind one batched interface, so every world and every command runs any of them.
-
-A policy acts for N episodes at once. `act(state, obs)` gets the world-frame `CrowdState` of the
-running episodes with a leading batch dimension (robot (N, 9), humans (N, H, 5)) and, if it
-`uses_obs`, their (N, 3, H, 13) feature stack; it returns (N, 2) world-frame (vx, vy). `reset(n)`
-starts n episodes; `keep(mask)` drops the rows whose episodes ended (a recurrent policy drops
-their hidden state). Reaction methods (ORCA) and value lookaheads read the state, offline-learned
-actors the stack.
+"""Robot policies behind one batched interface (`policy.base.Policy`), so every world and every command
+runs any of them: ORCA, the noisy behaviour policy, and `make_policy`, which picks a shipped or saved
+one. Reaction methods (ORCA) and value lookaheads read the state, offline-learned actors the stack.
 """
 
 from __future__ import annotations
@@ -14,31 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
+from policy.base import Policy
 from policy.crowd.config import CrowdConfig
 from policy.crowd.orca import RobotORCA
 from policy.crowd.state import CrowdState
 from policy.errors import UserError
-
-
-class Policy:
-    """Base class: a stateless policy needs only `name`, `uses_obs` and `act`."""
-
-    name = "policy"
-    uses_obs = True  # False lets the runner skip building the feature stack
-    train_transitions = None  # for the paper's Efficiency metric; None for ORCA
-    lockstep = 500  # episodes evaluated together: one network forward serves them all
-
-    def reset(self, n: int) -> None:
-        pass
-
-    def attach(self, worlds) -> None:
-        """The runner passes the worlds of the rows (a query_env lookahead reads their crowds)."""
-
-    def keep(self, mask: np.ndarray) -> None:
-        pass
-
-    def act(self, state: CrowdState, obs: np.ndarray | None) -> np.ndarray:
-        raise NotImplementedError
 
 
 class OrcaPolicy(Policy):

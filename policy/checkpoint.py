@@ -28,6 +28,8 @@ from policy.crowd.state import FRAMES, JOINT_DIM
 from policy.errors import UserError
 from policy.features import ObsSpec
 from policy.io import torch_save
+from policy.learned import LearnedPolicy, RecurrentPolicy
+from policy.lookahead import ValuePolicy
 
 SCHEMA_VERSION = 1
 REQUIRED = ("algo", "obs_spec", "norm", "env_config", "train_transitions")
@@ -152,9 +154,6 @@ ACTING = ("GaussianPolicy", "DSRNN", *(c.__name__ for c in nets.VALUE_NETS.value
 def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "cv"):
     """The checkpoint's policy: an actor (offline methods), a value lookahead (CADRL, LSTM-RL, SARL)
     or a recurrent actor (DS-RNN)."""
-    from policy.learned import LearnedPolicy, RecurrentPolicy
-    from policy.lookahead import ValuePolicy
-
     ckpt = read_checkpoint(path)
     check_matches(ckpt, cfg, path)
     net = ckpt["network"]

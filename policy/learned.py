@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from policy.agents import Policy
+from policy.base import Policy
 from policy.crowd.state import FRAMES, CrowdState, from_goal_frame, joint_state
 from policy.features import ObsSpec, robot_part, select
 

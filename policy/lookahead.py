@@ -19,7 +19,7 @@ import math
 import numpy as np
 import torch
 
-from policy.agents import Policy
+from policy.base import Policy
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import COLLISION_PENALTY, SUCCESS_REWARD
 from policy.crowd.state import CrowdState, from_goal_frame, joint_state

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from policy.agents import Policy
+from policy.base import Policy
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, CrowdState
 from policy.errors import UserError

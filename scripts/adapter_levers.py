@@ -21,8 +21,8 @@ from policy.agents import make_policy  # noqa: E402
 from policy.crowd.config import CrowdConfig  # noqa: E402
 from policy.rollout import evaluate  # noqa: E402
 from turtlebot_sim.adapter import AdapterConfig  # noqa: E402
-from turtlebot_sim.episode import evaluate_deploy  # noqa: E402
 from turtlebot_sim.ladder import LADDER, evaluate_unicycle, flips  # noqa: E402
+from turtlebot_sim.workers import evaluate_deploy  # noqa: E402
 from turtlebot_sim.world import DeployConfig  # noqa: E402
 
 ADAPTER_FIELDS = {f.name: f.type for f in dataclasses.fields(AdapterConfig)}

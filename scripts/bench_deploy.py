@@ -31,7 +31,8 @@ from policy.crowd.config import CrowdConfig  # noqa: E402
 from policy.video import VideoRecorder  # noqa: E402
 from turtlebot_sim import bodies  # noqa: E402
 from turtlebot_sim.camera import CameraConfig  # noqa: E402
-from turtlebot_sim.episode import evaluate_deploy, run_episode  # noqa: E402
+from turtlebot_sim.episode import run_episode  # noqa: E402
+from turtlebot_sim.workers import evaluate_deploy  # noqa: E402
 from turtlebot_sim.world import TIMERS, BulletWorld, DeployConfig  # noqa: E402
 
 EPISODE_S = 30.0  # simulated seconds

@@ -30,8 +30,8 @@ from policy.agents import make_policy  # noqa: E402
 from policy.crowd.config import CrowdConfig  # noqa: E402
 from turtlebot_sim import bodies  # noqa: E402
 from turtlebot_sim.adapter import wheels_to_unicycle  # noqa: E402
-from turtlebot_sim.episode import evaluate_deploy  # noqa: E402
 from turtlebot_sim.kinematic import advance, ramp_wheels  # noqa: E402
+from turtlebot_sim.workers import evaluate_deploy  # noqa: E402
 
 # Open-loop wheel commands (left, right rad/s) and how long each is held: straight at full speed,
 # an arc at the wheel limit, a turn in place, a stop.

@@ -35,3 +35,16 @@ def test_the_tree_is_ruff_formatted():
 def test_the_import_contracts_hold():
     r = run(tool("lint-imports"), "--no-cache")
     assert r.returncode == 0 and "0 broken" in r.stdout, r.stdout[-3000:] + r.stderr
+
+
+def test_no_import_circle():
+    """A circle (a imports b, b reaches a) is what hides behind a function-level import; none is left."""
+    grimp = pytest.importorskip("grimp", reason="grimp comes with import-linter (pip install -e '.[dev]')")
+    graph = grimp.build_graph("policy", "turtlebot_sim")
+    circles = [
+        (a, b)
+        for a in sorted(graph.modules)
+        for b in sorted(graph.find_modules_directly_imported_by(a))
+        if graph.chain_exists(importer=b, imported=a)
+    ]
+    assert not circles, f"import circles: {circles[:5]}"

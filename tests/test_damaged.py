@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from policy.agents import SHIPPED_DIR, Policy
+from policy.agents import SHIPPED_DIR
+from policy.base import Policy
 from policy.cli import main
 from policy.crowd.config import CrowdConfig
 from policy.errors import UserError

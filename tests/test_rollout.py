@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from policy.agents import NoisyPolicy, OrcaPolicy, Policy
+from policy.agents import NoisyPolicy, OrcaPolicy
+from policy.base import Policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.state import CrowdState, FrameStack, from_goal_frame, joint_state, stack_frames, to_goal_frame
 from policy.crowd.world import CrowdWorld

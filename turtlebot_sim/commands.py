@@ -182,7 +182,7 @@ def cmd_deploy(args):
     from policy.io import replacing, write_json
     from policy.metrics import table_header, table_row
     from policy.video import check_writable
-    from turtlebot_sim.episode import evaluate_deploy
+    from turtlebot_sim.workers import evaluate_deploy
 
     if args.video:
         check_writable(args.video)

@@ -15,14 +15,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from policy.agents import Policy
+from policy.base import Policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT, discounted_return
-from policy.metrics import Episode, summarize
+from policy.metrics import REWARD_GAMMA, Episode, summarize
 from policy.rollout import run_episodes
 from policy.video import VideoRecorder
 from turtlebot_sim.camera import overlay, project
-from turtlebot_sim.workers import Job, run_jobs
 from turtlebot_sim.world import TIMERS, BulletWorld, DeployConfig
 
 
@@ -245,45 +244,7 @@ def deploy_summary(
         eps, cfg, policy.name, policy.train_transitions, {**(extra_config or {}), "deploy": deploy.to_dict()}
     )
     for row, ep, st in zip(out["cases"], eps, stats):
-        row["reward"] = discounted_return(ep.rewards_crowdnav, 0.99, cfg.dt, cfg.v_pref)
+        row["reward"] = discounted_return(ep.rewards_crowdnav, REWARD_GAMMA, cfg.dt, cfg.v_pref)
         row["disc_overlap"] = st.model_overlap
     out["deploy"] = deploy_metrics(stats, cfg, deploy)
-    return out
-
-
-def deploy_jobs(
-    deploy: DeployConfig, episodes: int, phase: str = "test", video: str | None = None, h264: bool = False
-) -> list[Job]:
-    """Cases 0..episodes-1 of `phase`; the video (if any) records the first one only: one case is
-    what a reader watches, and rendering every episode would dominate the run time."""
-    case_seed(phase, episodes - 1)  # the range is checked before any work
-    return [Job(deploy, phase, i, video if i == 0 else None, h264) for i in range(episodes)]
-
-
-def evaluate_deploy(
-    policy: Policy,
-    cfg: CrowdConfig,
-    deploy: DeployConfig,
-    episodes: int,
-    video: str | None = None,
-    h264: bool = False,
-    progress: bool = True,
-    extra_config: dict | None = None,
-    phase: str = "test",
-    workers: int = 1,
-) -> dict:
-    """Cases 0..episodes-1 of `phase` in PyBullet on `workers` processes (the same episodes for any
-    number); `summarize()`'s metrics plus a "deploy" block."""
-    jobs = deploy_jobs(deploy, episodes, phase, video, h264)
-    results, _ = run_jobs(
-        jobs, policy, cfg, workers, desc=f"{policy.name} {cfg.scenario} pybullet+{deploy.perception}", progress=progress
-    )
-    out = deploy_summary(results, policy, cfg, deploy, extra_config)
-    if video is not None:
-        out["deploy"]["video"] = {
-            "path": str(video),
-            "frames": results[0][2],
-            "fps": deploy.frames_per_step / cfg.dt,
-            "case": 0,
-        }
     return out

@@ -28,10 +28,10 @@ from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.reward import SUCCESS, discounted_return
 from policy.metrics import summarize
 from policy.rollout import evaluate, run_episodes
-from turtlebot_sim.episode import deploy_jobs, deploy_summary
+from turtlebot_sim.episode import deploy_summary
 from turtlebot_sim.kinematic import UnicycleWorld
 from turtlebot_sim.tracker import DetectorConfig
-from turtlebot_sim.workers import run_jobs
+from turtlebot_sim.workers import deploy_jobs, run_jobs
 from turtlebot_sim.world import DeployConfig
 
 LDS_RANGE = 3.5  # m, the LDS-01's reach (model metres = real metres under similarity)

@@ -19,10 +19,12 @@ from dataclasses import dataclass
 
 from tqdm import tqdm
 
-from policy.crowd.config import CrowdConfig
+from policy.base import Policy
+from policy.crowd.config import CrowdConfig, case_seed
 from policy.interrupt import CtrlC
 from policy.pool import Pool
 from policy.video import VideoRecorder, discard_temp_videos
+from turtlebot_sim.episode import deploy_summary, run_episode
 from turtlebot_sim.world import BulletWorld, DeployConfig
 
 
@@ -45,8 +47,6 @@ class CaseRunner:
 
     def run(self, job: Job, check=None):
         """(Episode, DeployStats, video frame count or None); `check()` after every step may stop it."""
-        from turtlebot_sim.episode import run_episode
-
         world = self.worlds.get(job.deploy)
         if world is None:
             world = self.worlds[job.deploy] = BulletWorld(self.cfg, job.deploy)
@@ -124,3 +124,41 @@ def run_jobs(
                 if job.video:
                     discard_temp_videos(job.video, started)
     return out, side
+
+
+def deploy_jobs(
+    deploy: DeployConfig, episodes: int, phase: str = "test", video: str | None = None, h264: bool = False
+) -> list[Job]:
+    """Cases 0..episodes-1 of `phase`; the video (if any) records the first one only: one case is
+    what a reader watches, and rendering every episode would dominate the run time."""
+    case_seed(phase, episodes - 1)  # the range is checked before any work
+    return [Job(deploy, phase, i, video if i == 0 else None, h264) for i in range(episodes)]
+
+
+def evaluate_deploy(
+    policy: Policy,
+    cfg: CrowdConfig,
+    deploy: DeployConfig,
+    episodes: int,
+    video: str | None = None,
+    h264: bool = False,
+    progress: bool = True,
+    extra_config: dict | None = None,
+    phase: str = "test",
+    workers: int = 1,
+) -> dict:
+    """Cases 0..episodes-1 of `phase` in PyBullet on `workers` processes (the same episodes for any
+    number); `summarize()`'s metrics plus a "deploy" block."""
+    jobs = deploy_jobs(deploy, episodes, phase, video, h264)
+    results, _ = run_jobs(
+        jobs, policy, cfg, workers, desc=f"{policy.name} {cfg.scenario} pybullet+{deploy.perception}", progress=progress
+    )
+    out = deploy_summary(results, policy, cfg, deploy, extra_config)
+    if video is not None:
+        out["deploy"]["video"] = {
+            "path": str(video),
+            "frames": results[0][2],
+            "fps": deploy.frames_per_step / cfg.dt,
+            "case": 0,
+        }
+    return out

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from policy.agents import Policy
+from policy.base import Policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.world import CrowdWorld
 from policy.rollout import run_episode

@@ -5,9 +5,8 @@ import pytest
 
 from policy.agents import make_policy
 from policy.crowd.config import CrowdConfig
-from turtlebot_sim.episode import deploy_jobs, evaluate_deploy
 from turtlebot_sim.tracker import DetectorConfig
-from turtlebot_sim.workers import run_jobs
+from turtlebot_sim.workers import deploy_jobs, evaluate_deploy, run_jobs
 from turtlebot_sim.world import DeployConfig
 
 CFG = CrowdConfig(scenario="simple", time_limit=2.5)  # 10 model steps at most

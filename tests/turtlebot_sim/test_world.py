@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from policy.agents import Policy, make_policy
+from policy.agents import make_policy
+from policy.base import Policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.crowd import Crowd
 from policy.crowd.reward import COLLISION, swept_surface_distance
