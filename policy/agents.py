@@ -14,6 +14,7 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.orca import RobotORCA
 from policy.crowd.state import CrowdState
 from policy.errors import UserError
+from policy.methods import LEARNED
 
 
 class OrcaPolicy(Policy):
@@ -65,7 +66,6 @@ class NoisyPolicy(Policy):
 
 
 SHIPPED_DIR = Path(__file__).with_name("checkpoints")
-LEARNED = ("st2orl", "iql", "bc", "cadrl", "lstm_rl", "sarl", "dsrnn")  # shipped: checkpoints/NAME_SCENARIO.pt
 
 
 def policy_scenario(spec: str) -> str | None:

@@ -30,6 +30,7 @@ from policy.features import ObsSpec
 from policy.io import torch_save
 from policy.learned import LearnedPolicy, RecurrentPolicy
 from policy.lookahead import ValuePolicy
+from policy.methods import ACTOR, METHODS, RECURRENT, VALUE
 
 SCHEMA_VERSION = 1
 REQUIRED = ("algo", "obs_spec", "norm", "env_config", "train_transitions")
@@ -148,33 +149,30 @@ def check_matches(ckpt: dict, cfg: CrowdConfig, path) -> None:
             )
 
 
-ACTING = ("GaussianPolicy", "DSRNN", *(c.__name__ for c in nets.VALUE_NETS.values()))
-
-
 def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "cv"):
     """The checkpoint's policy: an actor (offline methods), a value lookahead (CADRL, LSTM-RL, SARL)
     or a recurrent actor (DS-RNN)."""
     ckpt = read_checkpoint(path)
     check_matches(ckpt, cfg, path)
-    net = ckpt["network"]
-    if net.get("class") not in ACTING:
-        raise UserError(f"{path}: holds a {net.get('class')!r}, not an acting network ({', '.join(ACTING)})")
-    kind = net["class"]
+    net, method = ckpt["network"], METHODS.get(ckpt["algo"])
+    if method is None or net.get("class") != method.network:
+        want = f"{method.network} for {method.name}" if method else f"one of the methods {', '.join(METHODS)}"
+        raise UserError(f"{path}: holds a {net.get('class')!r} for {ckpt['algo']!r}, not an acting network ({want})")
     try:
         actor = nets.build(net)
         actor.load_state_dict(net["state_dict"])
-        if kind == "GaussianPolicy":
+        if method.acting == ACTOR:
             spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
             mean, scale = ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy()
             if mean.shape != (JOINT_DIM,) or scale.shape != (JOINT_DIM,):
                 raise ValueError(f"normalisation of shape {mean.shape}, expected ({JOINT_DIM},)")
-        elif kind != "DSRNN":
+        elif method.acting == VALUE:
             gamma = float(ckpt["value_rl"]["gamma"])
     except (TypeError, RuntimeError, KeyError, ValueError) as e:
         raise UserError(f"{path}: damaged checkpoint ({str(e).splitlines()[0][:120]}); retrain it") from None
-    if kind == "DSRNN":
+    if method.acting == RECURRENT:
         return RecurrentPolicy(actor, name=ckpt["algo"], train_transitions=ckpt["train_transitions"])
-    if kind != "GaussianPolicy":
+    if method.acting == VALUE:
         return ValuePolicy(
             actor, cfg, lookahead, name=ckpt["algo"], train_transitions=ckpt["train_transitions"], gamma=gamma
         )

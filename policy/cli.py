@@ -13,8 +13,9 @@ import sys
 from policy.cli_args import add_threads_arg, add_world_args, check_count, count, make_run_policy, scenario_config
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.errors import UserError
+from policy.methods import LEARNED, METHODS, trained
 
-OFFLINE, ONLINE, PPO_ALGOS = ("st2orl", "iql", "bc"), ("cadrl", "lstm_rl", "sarl"), ("dsrnn",)
+OFFLINE, ONLINE, PPO_ALGOS = trained("offline"), trained("value"), trained("ppo")
 # Config classes name their fields; a user typed the flag. Messages that start with a field say the flag.
 FIELD_FLAGS = {
     "time_limit": "--time-limit",
@@ -363,11 +364,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--algo",
-        choices=(*OFFLINE, *ONLINE, *PPO_ALGOS),
+        choices=LEARNED,
         default="st2orl",
-        help="offline: st2orl (IQL + ST2 encoders), iql (IQL + MLP on the current frame), bc (ST2 "
-        "behaviour cloning); online: cadrl, lstm_rl, sarl (CrowdNav's value-network RL), "
-        "dsrnn (structural RNN, PPO)",
+        help="; ".join(
+            f"{how}: " + ", ".join(f"{m.name} ({m.label})" for m in METHODS.values() if m.training == how)
+            for how in ("offline", "value", "ppo")
+        ),
     )
     p.add_argument("--out", required=True, help="run folder: log.jsonl, policy.pt (best on validation), resume.pt")
     p.add_argument("--seed", type=int, default=0, help="network initialisation and sampling")

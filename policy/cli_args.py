@@ -6,6 +6,7 @@ import argparse
 
 from policy.crowd.config import SCENARIOS, CrowdConfig
 from policy.errors import UserError
+from policy.methods import LEARNED
 
 
 def count(text: str) -> int:
@@ -21,8 +22,6 @@ def count(text: str) -> int:
 
 def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
     """`query_env`: the world can answer a value lookahead's query for the crowd's next step (2D only)."""
-    from policy.agents import LEARNED
-
     p.add_argument(
         "--policy",
         default=["orca"] if several else "orca",

@@ -20,6 +20,7 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, CrowdState
 from policy.errors import UserError
 from policy.lookahead import ValuePolicy
+from policy.methods import ACTOR, RECURRENT
 
 METADATA = "st2orl"  # the metadata key that turtlebot_sim.export writes
 MATCHING_FIELDS = ("scenario", "human_num", "dt", "radius", "v_pref")
@@ -134,9 +135,9 @@ def onnx_scenario(path: Path) -> str | None:
 def load_onnx_policy(path: Path, cfg: CrowdConfig, lookahead: str = "cv", threads: int | None = None) -> Policy:
     session, info = open_session(path, threads or torch.get_num_threads())
     check_world(info, cfg, path)
-    if info["network"] == "GaussianPolicy":
+    if info["acting"] == ACTOR:
         return OnnxActor(session, info)
-    if info["network"] == "DSRNN":
+    if info["acting"] == RECURRENT:
         return OnnxRecurrent(session, info)
     return ValuePolicy(
         OnnxValueNet(session),

@@ -19,11 +19,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from policy.agents import LEARNED, make_policy
+from policy.agents import make_policy
 from policy.base import Policy
 from policy.checkpoint import read_checkpoint
 from policy.crowd.config import SCENARIOS, CrowdConfig
 from policy.io import write_json
+from policy.methods import LEARNED
 from policy.rollout import evaluate
 from turtlebot_sim.export import export_onnx
 

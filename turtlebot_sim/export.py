@@ -32,6 +32,7 @@ from torch import nn
 from policy.crowd.state import FRAMES, JOINT_DIM, ROBOT_DIM
 from policy.errors import UserError
 from policy.features import ObsSpec
+from policy.methods import ACTOR, METHODS, RECURRENT
 from policy.onnx_policy import METADATA
 from turtlebot_sim.options import DEFAULT_OFFSET
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION
@@ -176,10 +177,10 @@ def graph_for(ckpt: dict, speed_scale: float | None = None, offset: float = DEFA
 
     net = nets.build(ckpt["network"])
     net.load_state_dict(ckpt["network"]["state_dict"])
-    kind, h = ckpt["network"]["class"], int(ckpt["obs_spec"]["human_num"])
+    acting, h = METHODS[ckpt["algo"]].acting, int(ckpt["obs_spec"]["human_num"])
     v_pref = float(ckpt["env_config"]["v_pref"])
     unicycle_out = [] if speed_scale is None else ["unicycle"]
-    if kind == "GaussianPolicy":
+    if acting == ACTOR:
         spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
         graph = ActorGraph(
             net, spec, ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy(), v_pref, speed_scale, offset
@@ -190,7 +191,7 @@ def graph_for(ckpt: dict, speed_scale: float | None = None, offset: float = DEFA
             ["robot", "humans"],
             ["action", *unicycle_out],
         )
-    if kind == "DSRNN":
+    if acting == RECURRENT:
         graph = RecurrentGraph(net, v_pref, speed_scale, offset)
         return (
             graph,
@@ -210,6 +211,7 @@ def describe(ckpt: dict, inputs: list[str], outputs: list[str], speed_scale: flo
     """What a robot-side caller needs to know, stored in the ONNX file's metadata."""
     out = {
         "algo": ckpt["algo"],
+        "acting": METHODS[ckpt["algo"]].acting,
         "network": ckpt["network"]["class"],
         "inputs": inputs,
         "outputs": outputs,
