@@ -26,9 +26,9 @@ METHODS = {
         Method("st2orl", "offline", ACTOR, "GaussianPolicy", "IQL + ST2 encoders"),
         Method("iql", "offline", ACTOR, "GaussianPolicy", "IQL + MLP on the current frame"),
         Method("bc", "offline", ACTOR, "GaussianPolicy", "ST2 behaviour cloning"),
-        Method("cadrl", "value", VALUE, "CADRLValue", "CrowdNav's value-network RL"),
-        Method("lstm_rl", "value", VALUE, "LSTMValue", "CrowdNav's value-network RL"),
-        Method("sarl", "value", VALUE, "SARLValue", "CrowdNav's value-network RL"),
+        Method("cadrl", "value", VALUE, "CADRLValue", "CrowdNav's value RL, nearest human"),
+        Method("lstm_rl", "value", VALUE, "LSTMValue", "an LSTM over the humans"),
+        Method("sarl", "value", VALUE, "SARLValue", "socially attentive"),
         Method("dsrnn", "ppo", RECURRENT, "DSRNN", "structural RNN, PPO"),
     )
 }
