@@ -10,7 +10,15 @@ import os
 import signal
 import sys
 
-from policy.cli_args import add_threads_arg, add_world_args, check_count, count, make_run_policy, scenario_config
+from policy.cli_args import (
+    add_case_args,
+    add_threads_arg,
+    add_world_args,
+    check_count,
+    count,
+    make_run_policy,
+    scenario_config,
+)
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.errors import UserError
 from policy.methods import LEARNED, METHODS, trained
@@ -314,19 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="run a policy on the fixed test cases of the 2D world")
     add_world_args(p)
-    p.add_argument(
-        "--episodes",
-        type=count,
-        default=500,
-        help="cases 0..N-1: test up to 1000 (seeds 1000..1999), val up to 1000 (seeds 0..999)",
-    )
-    p.add_argument(
-        "--phase",
-        choices=("test", "val"),
-        default="test",
-        help="test cases (seeds 1000+) or validation cases (seeds 0-999, for model selection)",
-    )
-    p.add_argument("--json", help="write the metrics here")
+    add_case_args(p, "model selection")
     add_threads_arg(p)
     p.set_defaults(func=cmd_evaluate)
 

@@ -76,6 +76,23 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
     return policy, extra
 
 
+def add_case_args(p, validation_for: str) -> None:
+    """--episodes, --phase and --json of the commands that run numbered cases."""
+    p.add_argument(
+        "--episodes",
+        type=count,
+        default=500,
+        help="cases 0..N-1: test up to 1000 (seeds 1000..1999), val up to 1000 (seeds 0..999)",
+    )
+    p.add_argument(
+        "--phase",
+        choices=("test", "val"),
+        default="test",
+        help=f"test cases (seeds 1000+) or validation cases (seeds 0-999, for {validation_for})",
+    )
+    p.add_argument("--json", help="write the metrics here")
+
+
 def add_threads_arg(p) -> None:
     """Every command that runs torch takes --threads, under the rule of policy.threads."""
     p.add_argument(

@@ -11,7 +11,15 @@ from __future__ import annotations
 import sys
 import time
 
-from policy.cli_args import add_threads_arg, add_world_args, check_count, count, make_run_policy, scenario_config
+from policy.cli_args import (
+    add_case_args,
+    add_threads_arg,
+    add_world_args,
+    check_count,
+    count,
+    make_run_policy,
+    scenario_config,
+)
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY
 from policy.errors import UserError
 from policy.threads import usable_cores
@@ -33,19 +41,7 @@ from turtlebot_sim.quiet import import_pybullet_quietly
 def _add_deploy_args(p):
     add_world_args(p, query_env=False)
     add_threads_arg(p)  # each worker process runs one thread
-    p.add_argument(
-        "--episodes",
-        type=count,
-        default=500,
-        help="cases 0..N-1: test up to 1000 (seeds 1000..1999), val up to 1000 (seeds 0..999)",
-    )
-    p.add_argument(
-        "--phase",
-        choices=("test", "val"),
-        default="test",
-        help="test cases (seeds 1000+) or validation cases (seeds 0-999, for tuning the harness)",
-    )
-    p.add_argument("--json", help="write the metrics here")
+    add_case_args(p, "tuning the harness")
     p.add_argument(
         "--workers",
         type=count,
