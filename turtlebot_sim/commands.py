@@ -297,10 +297,8 @@ def cmd_export(args):
     check_output(args.out, (".onnx",))
     if (args.speed_scale is not None or args.offset != DEFAULT_OFFSET) and not args.unicycle:
         raise UserError("--speed-scale, --offset: shape the unicycle output; add --unicycle")
-    try:
-        from turtlebot_sim.export import export_onnx  # onnx: an optional extra
-    except ImportError:
-        raise UserError("export needs onnx and onnxscript; pip install 'st2orl[onnx]'") from None
+    from turtlebot_sim.export import export_onnx  # torch: only this command pays for it
+
     path = checkpoint_path(args.policy, args.scenario or "simple")
     note = replacing(args.out)
     speed = (1.0 if args.speed_scale is None else args.speed_scale) if args.unicycle else None

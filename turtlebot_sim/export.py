@@ -32,6 +32,7 @@ from torch import nn
 from policy.crowd.state import FRAMES, JOINT_DIM, ROBOT_DIM
 from policy.errors import UserError
 from policy.features import ObsSpec
+from policy.io import atomic_write
 from policy.methods import ACTOR, METHODS, RECURRENT
 from policy.onnx_policy import METADATA
 from turtlebot_sim.options import DEFAULT_OFFSET
@@ -229,9 +230,11 @@ def describe(ckpt: dict, inputs: list[str], outputs: list[str], speed_scale: flo
 
 def export_onnx(ckpt: dict, out: Path, speed_scale: float | None = None, offset: float = DEFAULT_OFFSET) -> dict:
     """Write the checkpoint's acting graph to `out` (atomically) and return its description."""
-    import onnx  # optional extra: pip install st2orl[onnx]
-
-    from policy.io import atomic_write
+    try:  # the onnx extra: pip install 'st2orl[onnx]' (torch's exporter needs onnxscript too)
+        import onnx
+        import onnxscript  # noqa: F401
+    except ImportError as e:
+        raise UserError(f"export needs the onnx extra ({e.name} is missing); pip install 'st2orl[onnx]'") from None
 
     for flag, value in (("--speed-scale", speed_scale), ("--offset", offset)):
         if value is not None and not (math.isfinite(value) and value > 0):

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+pytest.importorskip("onnx", reason="the onnx extra is not installed (pip install 'st2orl[onnx]')")
 pytest.importorskip("onnxruntime", reason="the onnx extra is not installed (pip install 'st2orl[onnx]')")
 pytest.importorskip("onnxscript", reason="the onnx extra is not installed (pip install 'st2orl[onnx]')")
 
