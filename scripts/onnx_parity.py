@@ -4,7 +4,9 @@
 
 For each policy and scenario: export it (`turtlebot_sim.export`), then
 - the checkpoint plays the cases while the export shadows it on the same states: the largest
-  |action difference| over every step;
+  |action difference| over every step, and the steps whose actions differ by more than 1e-5 (a value
+  method's argmax over 81 actions can flip on a near-tie); for the value methods also the largest
+  |V difference| over every state the lookahead scored;
 - the export plays the cases alone: its per-case events and times against the checkpoint's.
 Value methods use the deployable constant-velocity lookahead in both. One torch thread.
 """
@@ -29,11 +31,29 @@ from policy.rollout import evaluate
 from turtlebot_sim.export import export_onnx
 
 
+class SameV:
+    """The export's V, with the checkpoint's V computed on the same rows: the largest difference."""
+
+    def __init__(self, onnx_net, torch_net):
+        self.onnx_net, self.torch_net, self.worst = onnx_net, torch_net, 0.0
+
+    def eval(self):
+        return self
+
+    def __call__(self, x):
+        v = self.onnx_net(x)
+        with torch.inference_mode():
+            self.worst = max(self.worst, float((v - self.torch_net(x)).abs().max()))
+        return v
+
+
 class Shadow(Policy):
     """Acts as `main`; asks `shadow` the same question and keeps the largest difference."""
 
     def __init__(self, main: Policy, shadow: Policy):
-        self.main, self.shadow, self.worst = main, shadow, 0.0
+        self.main, self.shadow, self.worst, self.steps, self.differ = main, shadow, 0.0, 0, 0
+        if hasattr(shadow, "mode"):  # a value lookahead: compare V itself too
+            shadow.net = SameV(shadow.net, main.net)
         self.name, self.uses_obs, self.lockstep = main.name, main.uses_obs, main.lockstep
         self.train_transitions = main.train_transitions
 
@@ -48,7 +68,12 @@ class Shadow(Policy):
 
     def act(self, state, obs):
         a = self.main.act(state, obs)
-        self.worst = max(self.worst, float(np.abs(self.shadow.act(state, None) - a).max()))
+        gap = np.abs(self.shadow.act(state, None) - a).max(axis=1)
+        self.worst, self.steps, self.differ = (
+            max(self.worst, float(gap.max())),
+            self.steps + len(gap),
+            self.differ + int((gap > 1e-5).sum()),
+        )
         return a
 
 
@@ -82,6 +107,9 @@ def main() -> None:
                         "cases": args.episodes,
                         "identical_cases": same,
                         "max_action_diff": shadow.worst,
+                        "steps": shadow.steps,
+                        "steps_action_differs": shadow.differ,
+                        "max_value_diff": getattr(getattr(shadow.shadow, "net", None), "worst", None),
                         "success_torch": ref["success_rate"],
                         "success_onnx": got["success_rate"],
                         "onnx_eval_s": t2 - t1,
@@ -89,12 +117,15 @@ def main() -> None:
                     }
                 )
                 r = rows[-1]
+                dv = "" if r["max_value_diff"] is None else f"  max |dV| {r['max_value_diff']:.1e}"
                 print(
-                    f"{name:8s} {scenario:8s} identical {same}/{args.episodes}  max |da| {r['max_action_diff']:.1e}  "
+                    f"{name:8s} {scenario:8s} identical {same}/{args.episodes}  max |da| {r['max_action_diff']:.1e} "
+                    f"({r['steps_action_differs']} of {r['steps']} steps > 1e-5){dv}  "
                     f"success {r['success_torch']:.3f} / {r['success_onnx']:.3f}",
                     flush=True,
                 )
-    write_json(args.json, {"command": "python scripts/onnx_parity.py " + f"--episodes {args.episodes}", "rows": rows})
+    command = f"python scripts/onnx_parity.py --episodes {args.episodes} --policies {' '.join(args.policies)}"
+    write_json(args.json, {"command": command, "rows": rows})
     print(f"-> {args.json}")
 
 
