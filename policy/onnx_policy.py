@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from policy.base import Policy
+from policy.checkpoint import check_matches
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, CrowdState
 from policy.errors import UserError
@@ -23,7 +24,6 @@ from policy.lookahead import ValuePolicy
 from policy.methods import ACTOR, RECURRENT
 
 METADATA = "st2orl"  # the metadata key that turtlebot_sim.export writes
-MATCHING_FIELDS = ("scenario", "human_num", "dt", "radius", "v_pref")
 
 
 def open_session(path: Path, threads: int = 1):
@@ -47,15 +47,6 @@ def open_session(path: Path, threads: int = 1):
     if meta is None:
         raise UserError(f"{path}: not exported by `st2orl export` (no {METADATA!r} metadata)")
     return session, json.loads(meta)
-
-
-def check_world(info: dict, cfg: CrowdConfig, path: Path) -> None:
-    for name in MATCHING_FIELDS:
-        if info["env_config"].get(name) != getattr(cfg, name):
-            raise UserError(
-                f"--policy {path}: exported for {name} {info['env_config'].get(name)!r}, but this run "
-                f"has {getattr(cfg, name)!r}; pick the matching --scenario"
-            )
 
 
 class OnnxActor(Policy):
@@ -92,7 +83,7 @@ class OnnxRecurrent(Policy):
 
     def __init__(self, session, info: dict):
         self.session, self.name, self.train_transitions = session, info["algo"], info["train_transitions"]
-        self.size = int(session.get_inputs()[2].shape[1])
+        self.size = int(next(i.shape[1] for i in session.get_inputs() if i.name == "hidden"))
         self.hidden = None
 
     def reset(self, n: int) -> None:
@@ -134,7 +125,7 @@ def onnx_scenario(path: Path) -> str | None:
 
 def load_onnx_policy(path: Path, cfg: CrowdConfig, lookahead: str = "cv", threads: int | None = None) -> Policy:
     session, info = open_session(path, threads or torch.get_num_threads())
-    check_world(info, cfg, path)
+    check_matches(info, cfg, path)  # the export's env_config, as a checkpoint's
     if info["acting"] == ACTOR:
         return OnnxActor(session, info)
     if info["acting"] == RECURRENT:

@@ -11,8 +11,9 @@ states and calls the graph; it needs neither torch nor this package.
 - value methods (cadrl, lstm_rl, sarl): joint (M, H, 13) -> value (M,); the one-step lookahead over
   the 81 actions stays the caller's (`policy.lookahead`), as CrowdNav's robots do it.
 
-The geometry runs in float64 with the same cast points as the numpy path, so an exported policy
-acts as the torch one does to about 1e-6 (tests/test_export.py, `st2orl evaluate --policy X.onnx`).
+The geometry runs in float64 with the same cast points as the numpy path, so an exported actor acts
+as its checkpoint does to about 1e-6, DS-RNN to 2e-5 (README, "Exported policies";
+tests/turtlebot_sim/test_export.py; `st2orl evaluate --policy X.onnx`).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from policy import nets
 from policy.crowd.state import FRAMES, JOINT_DIM, ROBOT_DIM
 from policy.errors import UserError
 from policy.features import ObsSpec
@@ -173,12 +175,16 @@ class RecurrentGraph(nn.Module):
 
 
 def graph_for(ckpt: dict, speed_scale: float | None = None, offset: float = DEFAULT_OFFSET):
-    """(graph, example inputs, input names, output names, dynamic axes) for a read checkpoint."""
-    from policy import nets
-
+    """(graph, example inputs, input names, output names) for a read checkpoint; the batch is free."""
+    method = METHODS.get(ckpt["algo"])
+    if method is None or ckpt["network"].get("class") != method.network:
+        raise UserError(
+            f"--policy: a checkpoint of {ckpt['algo']!r} with a {ckpt['network'].get('class')!r}, "
+            f"not one of {', '.join(METHODS)}; export a checkpoint that `st2orl train` wrote"
+        )
     net = nets.build(ckpt["network"])
     net.load_state_dict(ckpt["network"]["state_dict"])
-    acting, h = METHODS[ckpt["algo"]].acting, int(ckpt["obs_spec"]["human_num"])
+    acting, h = method.acting, int(ckpt["obs_spec"]["human_num"])
     v_pref = float(ckpt["env_config"]["v_pref"])
     unicycle_out = [] if speed_scale is None else ["unicycle"]
     if acting == ACTOR:

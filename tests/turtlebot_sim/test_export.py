@@ -111,7 +111,7 @@ def test_the_export_refuses_what_it_cannot_make(tmp_path, capsys):
 
 
 def test_an_onnx_policy_is_checked_against_the_world(exported, tmp_path):
-    with pytest.raises(UserError, match="exported for scenario 'simple'.*matching --scenario"):
+    with pytest.raises(UserError, match="trained with scenario 'simple'.*matching --scenario"):
         make_policy(str(exported["st2orl"]), CrowdConfig(scenario="complex"))
     with pytest.raises(UserError, match="no such ONNX file"):
         make_policy(str(tmp_path / "missing.onnx"), CrowdConfig())
