@@ -77,7 +77,7 @@ def policy_scenario(spec: str) -> str | None:
         from policy.onnx_policy import onnx_scenario  # onnxruntime: an optional extra
 
         return onnx_scenario(Path(spec))
-    from policy.checkpoint import read_checkpoint
+    from policy.checkpoint import read_checkpoint  # torch: ORCA's users (collect) never load it
 
     return read_checkpoint(spec)["env_config"]["scenario"]
 
@@ -94,7 +94,7 @@ def make_policy(
         from policy.onnx_policy import load_onnx_policy  # onnxruntime: an optional extra
 
         return load_onnx_policy(Path(spec), cfg, lookahead)
-    from policy.checkpoint import load_policy
+    from policy.checkpoint import load_policy  # torch: ORCA's users (collect) never load it
 
     return load_policy(checkpoint_path(spec, cfg.scenario), cfg, device, lookahead)
 
