@@ -151,7 +151,7 @@ def cmd_train(args):
         return _train_online(args)
     from policy.features import ObsSpec
     from policy.threads import DEFAULT_THREADS
-    from policy.train import TrainConfig, train
+    from policy.training.offline import TrainConfig, train
 
     if args.dataset is None:
         raise UserError(f"--algo {args.algo} learns offline: give --dataset FILE.h5 (from `st2orl collect`)")
@@ -250,7 +250,8 @@ def _train_online(args):
         raise UserError(f"{wrong[0]}: a setting of the {kind}, not of --algo {args.algo}")
     env = CrowdConfig(scenario=args.scenario or "simple")
     if args.algo in PPO_ALGOS:
-        from policy.algos.ppo import PPOConfig, train_ppo
+        from policy.algos.ppo import PPOConfig
+        from policy.training.ppo import train_ppo
 
         given = {
             k: v
@@ -267,7 +268,8 @@ def _train_online(args):
             )
         path = train_ppo(ppo, env, args.out, resume=args.resume, force=args.force)
     else:
-        from policy.algos.value_rl import ValueRLConfig, train_value
+        from policy.algos.value_rl import ValueRLConfig
+        from policy.training.value_rl import train_value
 
         given = {
             k: v
@@ -463,8 +465,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     # A shell starts background jobs with SIGINT ignored, and Python then never raises
-    # KeyboardInterrupt: Ctrl-C (or kill -INT) must stop every command the same way.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    # KeyboardInterrupt: Ctrl-C (or kill -INT) must stop every command the same way. SIGTERM too,
+    # so that a command stopped before its loop takes the signal still cleans up (exit 130).
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.default_int_handler)
     args = build_parser().parse_args(argv)
     try:
         if "threads" in args:  # the commands that run torch

@@ -9,7 +9,7 @@ What only one world has (deployment timers, video frames, tracker errors) hangs 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import numpy as np
@@ -51,11 +51,13 @@ def run_episodes(
     cases: Sequence[int] | None = None,
     record: bool = False,
     observers: Sequence[Observer] = (),
+    stop: Callable[[], bool] | None = None,
 ) -> list[Episode]:
     """One episode per world, all in lock-step: world i plays episode seeds[i].
 
     `record` keeps every state (start included) and every executed action (the robot's velocity
     after the step). Each Episode's `policy_s` is its share of the batched act and feature time.
+    `stop()`, asked before every step, ends the run with KeyboardInterrupt when it is true.
     """
     n = len(worlds)
     cases = list(range(n)) if cases is None else list(cases)
@@ -73,6 +75,8 @@ def run_episodes(
             o.on_reset(i, w, ep)
     active = list(range(n))
     while active:
+        if stop is not None and stop():
+            raise KeyboardInterrupt("stopped")
         t0 = time.perf_counter()
         state = batch_states([states[i] for i in active])
         actions = np.asarray(policy.act(state, obs), dtype=float)
@@ -145,9 +149,10 @@ def evaluate(
     batch: int | None = None,
     progress: bool = True,
     extra_config: dict | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> dict:
     """Cases 0..episodes-1 of `phase` in the 2D world, `batch` (default: the policy's `lockstep`)
-    worlds in lock-step; the metrics dict."""
+    worlds in lock-step; the metrics dict. `stop` as in `run_episodes`."""
     seeds = [case_seed(phase, i) for i in range(episodes)]  # checks the range before any work
     worlds = [CrowdWorld(cfg) for _ in range(min(batch or policy.lockstep, episodes))]
     eps = []
@@ -156,6 +161,6 @@ def evaluate(
     ) as bar:
         for first in range(0, episodes, len(worlds)):
             chunk = range(first, min(first + len(worlds), episodes))
-            eps += run_episodes(worlds[: len(chunk)], policy, seeds[first : chunk.stop], chunk)
+            eps += run_episodes(worlds[: len(chunk)], policy, seeds[first : chunk.stop], chunk, stop=stop)
             bar.update(len(chunk))
     return summarize(eps, cfg, policy.name, policy.train_transitions, extra_config)

@@ -10,8 +10,9 @@ from dataclasses import fields
 
 import torch
 
-from policy.algos.ppo import PPOConfig, train_ppo
+from policy.algos.ppo import PPOConfig
 from policy.crowd.config import CrowdConfig
+from policy.training.ppo import train_ppo
 
 
 def main():

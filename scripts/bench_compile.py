@@ -18,7 +18,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from policy.algos.iql import expectile_loss  # noqa: E402
 from policy.nets import keep_freed_memory  # noqa: E402
-from policy.train import TrainConfig, make_learner  # noqa: E402
+from policy.training.offline import TrainConfig, make_learner  # noqa: E402
 from scripts.bench_train import batch  # noqa: E402
 
 

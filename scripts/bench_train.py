@@ -6,7 +6,7 @@ Shared: ST2-ORL updates/s at the thread rule's default and at a thread per core,
 CPU-bound process (the rule's target: >= 0.8x the idle rate with the other core busy).
 
 Offline: for each of st2orl, iql and bc on both scenarios, updates/s of the real learner
-(`policy.train.make_learner`) at batch 128 on random batches of the dataset's shapes, and, in the
+(`policy.training.offline.make_learner`) at batch 128 on random batches of the dataset's shapes, and, in the
 same run, the same IQL update with every ST2 encoder replaced by a naive eager ST2 on
 nn.MultiheadAttention (scripts/bench_nets.py's NaiveST2), with the ratio; then the batch-1 acting latency.
 
@@ -37,7 +37,7 @@ from policy.nets import (
     keep_freed_memory,  # noqa: E402
     st2,  # noqa: E402
 )
-from policy.train import TrainConfig, make_learner  # noqa: E402
+from policy.training.offline import TrainConfig, make_learner  # noqa: E402
 from scripts.bench_nets import NaiveST2, broadcast_attend  # noqa: E402
 
 

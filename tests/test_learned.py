@@ -12,7 +12,7 @@ from policy.checkpoint import read_checkpoint
 from policy.cli import main
 from policy.crowd.config import CrowdConfig
 from policy.data.collect import collect
-from policy.train import TrainConfig, train
+from policy.training.offline import TrainConfig, train
 
 MLP = {"encoder": {"kind": "mlp", "n_humans": 9, "robot_dim": 0}}
 

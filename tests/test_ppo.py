@@ -8,11 +8,12 @@ import pytest
 import torch
 
 from policy.agents import make_policy
-from policy.algos.ppo import PPO, PPOConfig, dsrnn_reward, gae, gaussian_logp, ppo_losses, train_ppo
+from policy.algos.ppo import PPO, PPOConfig, dsrnn_reward, gae, gaussian_logp, ppo_losses
 from policy.crowd.config import CrowdConfig
 from policy.errors import UserError
 from policy.nets.dsrnn import DSRNN, masked_gru
 from policy.rollout import evaluate
+from policy.training.ppo import train_ppo
 
 TINY = dict(
     n_envs=4,

@@ -5,13 +5,14 @@ import pytest
 import torch
 
 from policy.agents import make_policy
-from policy.algos import value_rl
-from policy.algos.value_rl import ReplayMemory, ValueRLConfig, returns, train_value
+from policy.algos.value_rl import ReplayMemory, ValueRLConfig, returns
 from policy.crowd.config import CrowdConfig
 from policy.crowd.world import CrowdWorld
 from policy.errors import UserError
 from policy.nets import VALUE_NETS
 from policy.rollout import evaluate
+from policy.training import value_rl as training_value_rl
+from policy.training.value_rl import train_value
 
 TINY = dict(il_episodes=16, rl_episodes=20, train_batches=2, eval_every=10, eval_cases=4, il_epochs=2, capacity=2_000)
 
@@ -84,7 +85,7 @@ def test_every_environment_transition_is_counted(tmp_path, monkeypatch):
         return out
 
     monkeypatch.setattr(CrowdWorld, "step", counting_step)
-    monkeypatch.setattr(value_rl, "evaluate", uncounted_evaluate)
+    monkeypatch.setattr(training_value_rl, "evaluate", uncounted_evaluate)
     cfg = ValueRLConfig(algo="cadrl", **TINY)
     path = train_value(cfg, CrowdConfig(), tmp_path / "run", progress=False)
     state = torch.load(tmp_path / "run" / "resume.pt", weights_only=True)["state"]

@@ -18,29 +18,20 @@ actions, and the hidden states, optimiser and generator come back as they were.
 from __future__ import annotations
 
 import math
-import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from policy.checkpoint import save_checkpoint
 from policy.crowd.config import SEED_CAPACITY, CrowdConfig, train_seed
 from policy.crowd.reward import COLLISION, SUCCESS
 from policy.crowd.state import from_goal_frame, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.errors import UserError
-from policy.interrupt import CtrlC
-from policy.io import run_folder
 from policy.learned import RecurrentPolicy
 from policy.nets.dsrnn import DSRNN
-from policy.rollout import batch_states, evaluate
-from policy.run_state import Autosave, load_matching, save_run, validation_row
+from policy.rollout import batch_states
 
-RESUME_VERSION = 1
-LOG_EVERY = 20  # rollouts between log rows
 REWARDS = ("paper", "dsrnn")
 
 
@@ -316,118 +307,3 @@ class PPO:
         self.rng.bit_generator.state = d["rng"]
         self.envs.load_state_dict(d["envs"])
         self.hidden, self.masks = d["hidden"], d["masks"]
-
-
-def train_ppo(
-    cfg: PPOConfig, env: CrowdConfig, out, resume: bool = False, force: bool = False, progress: bool = True
-) -> Path:
-    """PPO in `out`: log.jsonl, policy.pt (best validation success), resume.pt."""
-    with run_folder(out, resume, force):
-        return _train(cfg, env, Path(out), resume, progress)
-
-
-def _train(cfg: PPOConfig, env: CrowdConfig, out: Path, resume: bool, progress: bool) -> Path:
-    resume_file, policy_file = out / "resume.pt", out / "policy.pt"
-    # What a resumed run must share; --env-steps may grow, so a rising curve can be extended.
-    run = {
-        "ppo": {k: v for k, v in asdict(cfg).items() if k not in ("env_steps", "save_every_s")},
-        "env_config": env.to_dict(),
-    }
-    algo = PPO(cfg, env)
-    s = {"rollouts": 0, "transitions": 0, "best": -1.0, "next_eval": cfg.eval_every, "log": []}
-    if resume:
-        saved = load_matching(
-            resume_file, RESUME_VERSION, "ppo", run, "--scenario/--seed/--gamma (--env-steps may grow)"
-        )
-        if saved["state"]["transitions"] > cfg.env_steps:
-            raise UserError(
-                f"--resume: {resume_file} is at {saved['state']['transitions']} env steps, "
-                f"past --env-steps {cfg.env_steps}"
-            )
-        algo.load_state_dict(saved["ppo"])
-        s = saved["state"]
-    t0 = time.monotonic() - s.get("wall_s", 0.0)
-
-    def clock() -> float:
-        return round(time.monotonic() - t0, 1)
-
-    def save_resume():
-        s["wall_s"] = clock()
-        save_run(out, s["log"], {"resume_version": RESUME_VERSION, "run": run, "ppo": algo.state_dict(), "state": s})
-
-    def validate() -> dict:
-        m = evaluate(algo.policy(), env, cfg.eval_cases, phase="val", progress=False)
-        row = {
-            "phase": "val",
-            "rollouts": s["rollouts"],
-            "transitions": s["transitions"],
-            **validation_row(m),
-            "std": [round(x, 4) for x in algo.net.log_std.exp().tolist()],
-            "wall_s": clock(),
-        }
-        s["log"].append(row)
-        if m["success_rate"] > s["best"]:
-            s["best"] = m["success_rate"]
-            save_checkpoint(
-                policy_file,
-                algo="dsrnn",
-                actor=algo.net,
-                cfg=env,
-                train_transitions=s["transitions"],
-                extra={"ppo": asdict(cfg), "rollouts": s["rollouts"], "val_success": s["best"]},
-            )
-        return row
-
-    recent, losses, steps_per_rollout = [], [], cfg.n_envs * cfg.n_steps
-    timers = {"collect_s": 0.0, "update_s": 0.0}
-    bar = tqdm(
-        total=cfg.env_steps,
-        initial=min(s["transitions"], cfg.env_steps),
-        desc=f"train dsrnn {env.scenario}",
-        unit="step",
-        unit_scale=True,
-        disable=not progress,
-        smoothing=0.05,
-    )
-    autosave = Autosave(save_resume, cfg.save_every_s)
-    try:
-        with CtrlC() as ctrl_c:  # taken between rollouts: the saved state is always whole updates
-            while s["transitions"] < cfg.env_steps:
-                if ctrl_c.hit:
-                    save_resume()
-                    raise KeyboardInterrupt(f"saved at {s['transitions']} env steps; continue with --resume")
-                t1 = time.perf_counter()
-                buf = algo.rollout()
-                t2 = time.perf_counter()
-                losses.append(algo.update(buf))
-                timers["collect_s"] += t2 - t1
-                timers["update_s"] += time.perf_counter() - t2
-                recent += buf["events"]
-                s["rollouts"] += 1
-                s["transitions"] += steps_per_rollout
-                bar.update(steps_per_rollout)
-                if s["rollouts"] % LOG_EVERY == 0:
-                    s["log"].append(
-                        {
-                            "phase": "train",
-                            "rollouts": s["rollouts"],
-                            "transitions": s["transitions"],
-                            "episodes": len(recent),
-                            "train_success": recent.count(SUCCESS) / max(1, len(recent)),
-                            "train_collision": recent.count(COLLISION) / max(1, len(recent)),
-                            **{k: float(np.mean([x[k] for x in losses])) for k in losses[0]},
-                            "collect_steps_per_s": round(len(losses) * steps_per_rollout / timers["collect_s"]),
-                            "update_s": round(timers["update_s"], 2),
-                            "wall_s": clock(),
-                        }
-                    )
-                    recent, losses, timers = [], [], dict.fromkeys(timers, 0.0)
-                validating = s["transitions"] >= s["next_eval"] or s["transitions"] >= cfg.env_steps
-                if validating:
-                    s["next_eval"] += cfg.eval_every
-                    bar.set_postfix_str(f"val success {validate()['val_success']:.0%}")
-                autosave(now=validating)
-    finally:
-        bar.close()
-    save_resume()
-    return policy_file

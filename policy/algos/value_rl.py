@@ -17,29 +17,17 @@ is counted for Efficiency. Validation cases only select the shipped network.
 from __future__ import annotations
 
 import copy
-import time
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from policy.agents import OrcaPolicy
-from policy.checkpoint import save_checkpoint
-from policy.crowd.config import SEED_CAPACITY, CrowdConfig, train_seed
+from policy.crowd.config import SEED_CAPACITY, CrowdConfig
 from policy.crowd.reward import COLLISION, SUCCESS
 from policy.crowd.state import CrowdState, joint_state
-from policy.crowd.world import CrowdWorld
 from policy.errors import UserError
-from policy.interrupt import CtrlC
-from policy.io import run_folder
 from policy.lookahead import LOOKAHEADS, ValuePolicy, discount
 from policy.nets import VALUE_NETS
-from policy.rollout import evaluate, run_episodes
-from policy.run_state import Autosave, load_matching, save_run, validation_row
-
-RESUME_VERSION = 1
 
 
 @dataclass
@@ -186,184 +174,3 @@ class ValueRL:
         self.target.load_state_dict(d["target"])
         self.opt.load_state_dict(d["opt"])
         self.memory.load_state_dict(d["memory"])
-
-
-def train_value(
-    cfg: ValueRLConfig, env: CrowdConfig, out, resume: bool = False, force: bool = False, progress: bool = True
-) -> Path:
-    """Imitation then RL in `out`: log.jsonl, policy.pt (best validation success), resume.pt."""
-    with run_folder(out, resume, force):
-        return _train(cfg, env, Path(out), resume, progress)
-
-
-def _train(cfg: ValueRLConfig, env: CrowdConfig, out: Path, resume: bool, progress: bool) -> Path:
-    resume_file, policy_file = out / "resume.pt", out / "policy.pt"
-    # What a resumed run must share; --episodes may grow, so a rising curve can be extended.
-    run = {
-        "value_rl": {k: v for k, v in asdict(cfg).items() if k not in ("rl_episodes", "save_every_s")},
-        "env_config": env.to_dict(),
-    }
-    algo = ValueRL(cfg, env)
-    rng = np.random.default_rng(cfg.seed)
-    s = {"il_done": False, "episode": 0, "transitions": 0, "best": -1.0, "log": []}
-    if resume:
-        saved = load_matching(
-            resume_file, RESUME_VERSION, "value_rl", run, "--algo/--scenario/--lookahead/--seed (--episodes may grow)"
-        )
-        if saved["state"]["episode"] > cfg.rl_episodes:
-            raise UserError(
-                f"--resume: {resume_file} is at RL episode {saved['state']['episode']}, "
-                f"past --episodes {cfg.rl_episodes}"
-            )
-        if saved["state"]["il_done"]:
-            algo.set_lr(cfg.rl_lr)
-        algo.load_state_dict(saved["value_rl"])
-        rng.bit_generator.state = saved["rng"]
-        s = saved["state"]
-    t0 = time.monotonic() - s.get("wall_s", 0.0)
-
-    def clock() -> float:
-        return round(time.monotonic() - t0, 1)
-
-    def save_resume():
-        s["wall_s"] = clock()
-        save_run(
-            out,
-            s["log"],
-            {
-                "resume_version": RESUME_VERSION,
-                "run": run,
-                "value_rl": algo.state_dict(),
-                "rng": rng.bit_generator.state,
-                "state": s,
-            },
-        )
-
-    def validate(phase: str):
-        m = evaluate(algo.policy(cfg.lookahead), env, cfg.eval_cases, phase="val", progress=progress)  # ~20 s: a bar
-        row = {
-            "phase": phase,
-            "episode": s["episode"],
-            "transitions": s["transitions"],
-            **validation_row(m),
-            "memory": algo.memory.size,
-            "wall_s": clock(),
-        }
-        s["log"].append(row)
-        if m["success_rate"] > s["best"]:
-            s["best"] = m["success_rate"]
-            save_checkpoint(
-                policy_file,
-                algo=cfg.algo,
-                actor=algo.net,
-                cfg=env,
-                train_transitions=s["transitions"],
-                extra={"value_rl": asdict(cfg), "episode": s["episode"], "val_success": s["best"]},
-            )
-        return row
-
-    def seeds(first: int, n: int) -> list[int]:
-        """Training episodes first..first+n-1: demonstrations first, then RL; never a val or test case."""
-        return [train_seed(cfg.seed, first + i) for i in range(n)]
-
-    with CtrlC() as ctrl_c:  # taken between chunks: the saved state is always whole episodes and updates
-        if not s["il_done"]:
-            _imitate(algo, cfg, env, s, seeds, rng, progress, ctrl_c)
-            algo.target.load_state_dict(algo.net.state_dict())
-            algo.set_lr(cfg.rl_lr)
-            s["il_done"] = True
-            validate("il")
-            save_resume()
-        _reinforce(algo, cfg, env, s, seeds, rng, progress, validate, save_resume, ctrl_c, clock)
-    save_resume()
-    return policy_file
-
-
-def _imitate(
-    algo: ValueRL, cfg: ValueRLConfig, env: CrowdConfig, s: dict, seeds, rng, progress: bool, ctrl_c: CtrlC
-) -> None:
-    stopped = "stopped during imitation, before the first checkpoint: run the same command again"
-    demo = OrcaPolicy(env, cfg.il_safety_space)
-    worlds = [CrowdWorld(env) for _ in range(demo.lockstep)]
-    for first in tqdm(
-        range(0, cfg.il_episodes, len(worlds)), desc=f"{cfg.algo} demos", disable=not progress, leave=False
-    ):
-        ctrl_c.check(stopped)
-        n = min(len(worlds), cfg.il_episodes - first)
-        eps = run_episodes(worlds[:n], demo, seeds(first, n), record=True)
-        s["transitions"] += sum(ep.steps for ep in eps)
-        algo.store(eps, imitation=True)
-    size, bs = algo.memory.size, cfg.batch_size
-    for _ in tqdm(range(cfg.il_epochs), desc=f"{cfg.algo} imitation", disable=not progress, leave=False):
-        ctrl_c.check(stopped)
-        perm = torch.from_numpy(rng.permutation(size))
-        losses = [algo.update(perm[i : i + bs]) for i in range(0, size, bs)]
-    s["log"].append(
-        {
-            "phase": "il_fit",
-            "epochs": cfg.il_epochs,
-            "memory": size,
-            "loss": float(np.mean(losses)),
-            "transitions": s["transitions"],
-        }
-    )
-
-
-def _reinforce(algo: ValueRL, cfg, env, s: dict, seeds, rng, progress, validate, save_resume, ctrl_c, clock) -> None:
-    worlds = [CrowdWorld(env) for _ in range(cfg.lockstep)]
-    recent, losses = [], []  # since the last log row
-    bar = tqdm(
-        total=cfg.rl_episodes,
-        initial=s["episode"],
-        desc=f"train {cfg.algo} {env.scenario}",
-        unit="ep",
-        disable=not progress,
-        smoothing=0.05,
-    )
-    autosave = Autosave(save_resume, cfg.save_every_s)
-    try:
-        while s["episode"] < cfg.rl_episodes:
-            if ctrl_c.hit:
-                save_resume()
-                raise KeyboardInterrupt(f"saved at RL episode {s['episode']}; continue with --resume")
-            ep0 = s["episode"]
-            # A chunk never crosses a target copy or a validation point.
-            n = min(
-                cfg.lockstep,
-                cfg.rl_episodes - ep0,
-                cfg.target_update - ep0 % cfg.target_update,
-                cfg.eval_every - ep0 % cfg.eval_every,
-            )
-            policy = algo.policy(cfg.lookahead, cfg.epsilon(ep0), rng)
-            eps = run_episodes(worlds[:n], policy, seeds(cfg.il_episodes + ep0, n), record=True)
-            s["transitions"] += sum(ep.steps for ep in eps)
-            algo.store(eps, imitation=False)
-            losses += [
-                algo.update(torch.from_numpy(rng.integers(0, algo.memory.size, cfg.batch_size)))
-                for _ in range(cfg.train_batches * n)
-            ]
-            recent += [e.event for e in eps]
-            s["episode"] += n
-            bar.update(n)
-            if s["episode"] % cfg.target_update == 0:
-                algo.target.load_state_dict(algo.net.state_dict())
-            if s["episode"] % 100 < n:
-                s["log"].append(
-                    {
-                        "phase": "rl",
-                        "episode": s["episode"],
-                        "transitions": s["transitions"],
-                        "epsilon": round(cfg.epsilon(ep0), 4),
-                        "loss": float(np.mean(losses)),
-                        "train_success": recent.count(SUCCESS) / len(recent),
-                        "train_collision": recent.count(COLLISION) / len(recent),
-                        "wall_s": clock(),
-                    }
-                )
-                recent, losses = [], []
-            validating = s["episode"] % cfg.eval_every == 0 or s["episode"] == cfg.rl_episodes
-            if validating:
-                bar.set_postfix_str(f"val success {validate('rl')['val_success']:.0%}")
-            autosave(now=validating)
-    finally:
-        bar.close()

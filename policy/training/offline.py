@@ -10,31 +10,29 @@ an uninterrupted run.
 from __future__ import annotations
 
 import copy
-import json
 import sys
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from policy.algos.iql import lerp_params
+from policy.algos.bc import BC, BCConfig
+from policy.algos.iql import IQL, IQLConfig, lerp_params
 from policy.checkpoint import file_digest, save_checkpoint
 from policy.crowd.config import SEED_CAPACITY, CrowdConfig
 from policy.crowd.state import to_goal_frame
 from policy.data.dataset import OfflineDataset, load_dataset
 from policy.errors import UserError
 from policy.features import ObsSpec, dataset_robot_history, norm_stats, robot_part, select
-from policy.interrupt import CtrlC
-from policy.io import run_folder
+from policy.learned import LearnedPolicy
 from policy.nets import keep_freed_memory
-from policy.run_state import Autosave, load_resume, save_run, validation_row
+from policy.rollout import evaluate
 from policy.threads import DEFAULT_THREADS, check_threads, usable_cores, use_threads
+from policy.training.run import Run
 
 ALGOS = ("st2orl", "iql", "bc")
-RESUME_VERSION = 2  # 2: one Adam over pi, V and Q (was three), the torch thread count in the run
+RESUME_VERSION = 3  # 3: the Run's state (counters, log, a cut-short validation); 2: one Adam, the threads
 
 
 @dataclass
@@ -62,21 +60,9 @@ class TrainConfig:
         check_threads(self.threads)
         if not 0 <= self.actor_ema < 1:
             raise UserError(f"--actor-ema: a decay in [0, 1), got {self.actor_ema}")
-        from policy.algos.bc import BCConfig
-        from policy.algos.iql import IQLConfig
-
         (BCConfig if self.algo == "bc" else IQLConfig)(**self.learner)  # its checks, before any file is made
         if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
             raise UserError(f"--eval-cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
-
-
-def _flag(field: str) -> str:
-    """The flag that sets a TrainConfig field (obs and learner hold several: --frames, --beta, ...)."""
-    return {
-        "obs": "--frames/--robot-velocity/--raw-history",
-        "learner": "--beta/--tau/--gamma/--exp-clip/--actor-lr-decay",
-        "save_every_s": "save_every_s",
-    }.get(field, "--" + field.replace("_", "-"))
 
 
 def make_learner(cfg: TrainConfig, human_num: int):
@@ -87,11 +73,7 @@ def make_learner(cfg: TrainConfig, human_num: int):
     else:
         encoder = {"kind": "st2", "frames": spec.frames}
     if cfg.algo == "bc":
-        from policy.algos.bc import BC, BCConfig
-
         return BC(BCConfig(**{"encoder": encoder, **cfg.learner}))
-    from policy.algos.iql import IQL, IQLConfig
-
     return IQL(IQLConfig(**{"encoder": encoder, **cfg.learner}))
 
 
@@ -123,12 +105,9 @@ class Batches:
         }
 
 
-def validate(actor, batches: Batches, spec: ObsSpec, env: CrowdConfig, cases: int, device: str) -> dict:
-    from policy.learned import LearnedPolicy
-    from policy.rollout import evaluate
-
+def validate(actor, batches: Batches, spec: ObsSpec, env: CrowdConfig, cases: int, device: str, stop=None) -> dict:
     policy = LearnedPolicy(actor, spec, batches.mean, batches.scale, device=device)
-    m = evaluate(policy, env, cases, phase="val", progress=False)
+    m = evaluate(policy, env, cases, phase="val", progress=False, stop=stop)
     actor.train()
     return m
 
@@ -159,56 +138,41 @@ def train(
     if resume and not (Path(out) / "resume.pt").is_file():
         raise UserError(f"--resume: no checkpoint in {out} (resume.pt missing); start without --resume")
     ds = load_dataset(dataset)  # before anything is created: a bad dataset leaves nothing behind
-    with run_folder(out, resume, force):
-        return _train(cfg, ds, dataset, Path(out), resume, device, progress)
+    digest = file_digest(dataset)
+    # What a resumed run must share; --updates may grow, so a flattening curve can be extended.
+    identity = {"train": {k: v for k, v in asdict(cfg).items() if k != "updates"}, "dataset_sha256": digest}
+    run = Run(
+        out,
+        resume=resume,
+        force=force,
+        version=RESUME_VERSION,
+        key="learner",
+        identity=identity,
+        counters={"update": 0},
+        budget=("update", cfg.updates, "--updates"),
+        save_every_s=cfg.save_every_s,
+        map_location=device,
+    )
+    with run:
+        return _train(cfg, ds, dataset, digest, run, device, progress)
 
 
 def _train(
-    cfg: TrainConfig, ds: OfflineDataset, dataset: str, out: Path, resume: bool, device: str, progress: bool
+    cfg: TrainConfig, ds: OfflineDataset, dataset: str, digest: str, run: Run, device: str, progress: bool
 ) -> Path:
-    resume_file, log_file, policy_file = out / "resume.pt", out / "log.jsonl", out / "policy.pt"
+    policy_file = run.out / "policy.pt"
     env = CrowdConfig.from_dict(ds.env_config)
     keep_freed_memory()  # ST2 steps allocate MiB-sized buffers: 15-20% faster when glibc keeps them
-    digest = file_digest(dataset)
-    # What a resumed run must share; --updates may grow, so a flattening curve can be extended.
-    run = {"train": {k: v for k, v in asdict(cfg).items() if k != "updates"}, "dataset_sha256": digest}
     torch.manual_seed(cfg.seed)
     learner = make_learner(cfg, env.human_num).to(device)  # before any optimiser state is loaded
     ema = ActorEMA(learner.actor, cfg.actor_ema) if cfg.actor_ema else None
     rng = np.random.default_rng(cfg.seed)
-    update, best, log = 0, -1.0, []
-    if resume:
-        saved = load_resume(resume_file, RESUME_VERSION, "learner", device)
-        theirs = saved.get("run", {})
-        theirs = {**theirs, "train": {k: v for k, v in theirs.get("train", {}).items() if k != "updates"}}
-        if theirs != run:
-            if theirs.get("dataset_sha256") != digest:
-                what = f"dataset (SHA-256 {str(theirs.get('dataset_sha256'))[:12]}..., this one {digest[:12]}...)"
-            else:
-                mine, old = run["train"], theirs["train"]
-                what = (
-                    "training config ("
-                    + ", ".join(
-                        f"{_flag(k)}: {old.get(k)!r} there, {mine.get(k)!r} now"
-                        for k in sorted(mine.keys() | old.keys())
-                        if mine.get(k) != old.get(k)
-                    )
-                    + ")"
-                )
-            raise UserError(
-                f"--resume: {resume_file} was made with another {what}; pass the same flags and "
-                "dataset (--updates may grow), or --force to start over"
-            )
-        learner.load_state_dict(saved["learner"])
+    if run.saved:
+        learner.load_state_dict(run.saved["learner"])
         if ema:
-            ema.actor.load_state_dict(saved["ema"])
-        rng.bit_generator.state = saved["rng"]
-        torch.set_rng_state(saved["torch_rng"])
-        update, best = saved["update"], saved["best"]
-        if update > cfg.updates:
-            raise UserError(f"--resume: {resume_file} is at update {update}, past --updates {cfg.updates}")
-        if log_file.exists():  # drop lines logged after the checkpoint: they will be logged again
-            log = [r for r in map(json.loads, log_file.read_text().splitlines()) if r["update"] <= update]
+            ema.actor.load_state_dict(run.saved["ema"])
+        rng.bit_generator.state = run.saved["rng"]
+        torch.set_rng_state(run.saved["torch_rng"])
     threads = use_threads(cfg.threads)
     if progress:
         print(
@@ -222,70 +186,46 @@ def _train(
         "attrs": {k: (v.item() if hasattr(v, "item") else v) for k, v in ds.attrs.items()},
     }
     del ds
+    acting = ema.actor if ema else learner.actor
+    s = run.state
 
-    def save_resume():
-        save_run(
-            out,
-            log,
-            {
-                "resume_version": RESUME_VERSION,
-                "run": run,
-                "env_config": env.to_dict(),
-                "transitions": batches.n,
-                "learner": learner.state_dict(),
-                "rng": rng.bit_generator.state,
-                "torch_rng": torch.get_rng_state(),
-                "update": update,
-                "best": best,
-                **({"ema": ema.actor.state_dict()} if ema else {}),
-            },
+    def parts() -> dict:
+        return {
+            "env_config": env.to_dict(),
+            "transitions": batches.n,
+            "learner": learner.state_dict(),
+            "rng": rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            **({"ema": ema.actor.state_dict()} if ema else {}),
+        }
+
+    def keep() -> None:
+        save_checkpoint(
+            policy_file,
+            algo=cfg.algo,
+            actor=acting,
+            spec=spec,
+            mean=batches.mean,
+            scale=batches.scale,
+            cfg=env,
+            train_transitions=batches.n,
+            dataset=dataset_info,
+            extra={"train": asdict(cfg), "update": s["update"], "val_success": s["best"]},
         )
 
-    bar = tqdm(
-        total=cfg.updates,
-        initial=update,
-        desc=f"train {cfg.algo} {env.scenario}",
-        unit="upd",
-        disable=not progress,
-        smoothing=0.05,
-    )
-    t0, autosave = time.monotonic(), Autosave(save_resume, cfg.save_every_s)
+    run.start(parts, lambda stop: validate(acting, batches, spec, env, cfg.eval_cases, device, stop), keep)
     batch_size = learner.cfg.batch_size
-    acting = ema.actor if ema else learner.actor
-    try:
-        with CtrlC() as ctrl_c:  # taken between updates: the saved state is always a whole update
-            while update < cfg.updates:
-                if ctrl_c.hit:
-                    save_resume()
-                    raise KeyboardInterrupt(f"saved at update {update}; continue with --resume")
-                losses = learner.update(batches.sample(batch_size, rng))
-                if ema:
-                    ema.update()
-                update += 1
-                bar.update(1)
-                validating = update % cfg.eval_every == 0 or update == cfg.updates
-                if validating:
-                    m = validate(acting, batches, spec, env, cfg.eval_cases, device)
-                    log.append(
-                        {"update": update, **losses, **validation_row(m), "wall_s": round(time.monotonic() - t0, 1)}
-                    )
-                    bar.set_postfix_str(f"val success {m['success_rate']:.0%}")
-                    if m["success_rate"] > best:
-                        best = m["success_rate"]
-                        save_checkpoint(
-                            policy_file,
-                            algo=cfg.algo,
-                            actor=acting,
-                            spec=spec,
-                            mean=batches.mean,
-                            scale=batches.scale,
-                            cfg=env,
-                            train_transitions=batches.n,
-                            dataset=dataset_info,
-                            extra={"train": asdict(cfg), "update": update, "val_success": best},
-                        )
-                autosave(now=validating)
-    finally:
-        bar.close()
-    save_resume()
+    with run.progress(cfg.updates, s["update"], f"train {cfg.algo} {env.scenario}", "upd", progress) as bar:
+        while s["update"] < cfg.updates:  # a signal is taken between updates: the saved state is whole updates
+            run.check_stop(f"update {s['update']}")
+            losses = learner.update(batches.sample(batch_size, rng))
+            if ema:
+                ema.update()
+            s["update"] += 1
+            bar.update(1)
+            if s["update"] % cfg.eval_every == 0 or s["update"] == cfg.updates:
+                row = run.validate({"update": s["update"], **losses})
+                bar.set_postfix_str(f"val success {row['val_success']:.0%}")
+            else:
+                run.autosave()
     return policy_file

@@ -1,0 +1,106 @@
+"""`st2orl train --algo dsrnn`: DS-RNN trained with PPO in the 2D world (`policy.algos.ppo` holds the
+rollouts and the updates), in one `Run`."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from policy.algos.ppo import PPO, PPOConfig
+from policy.checkpoint import save_checkpoint
+from policy.crowd.config import CrowdConfig
+from policy.crowd.reward import COLLISION, SUCCESS
+from policy.rollout import evaluate
+from policy.training.run import Run
+
+RESUME_VERSION = 1  # its state may lack "pending" (a cut-short validation): the Run reads that as none
+LOG_EVERY = 20  # rollouts between log rows
+
+
+def train_ppo(
+    cfg: PPOConfig, env: CrowdConfig, out, resume: bool = False, force: bool = False, progress: bool = True
+) -> Path:
+    """PPO in `out`: log.jsonl, policy.pt (best validation success), resume.pt."""
+    # What a resumed run must share; --env-steps may grow, so a rising curve can be extended.
+    identity = {
+        "ppo": {k: v for k, v in asdict(cfg).items() if k not in ("env_steps", "save_every_s")},
+        "env_config": env.to_dict(),
+    }
+    run = Run(
+        out,
+        resume=resume,
+        force=force,
+        version=RESUME_VERSION,
+        key="ppo",
+        identity=identity,
+        counters={"rollouts": 0, "transitions": 0, "next_eval": cfg.eval_every},
+        budget=("transitions", cfg.env_steps, "--env-steps"),
+        save_every_s=cfg.save_every_s,
+    )
+    with run:
+        return _train(cfg, env, run, progress)
+
+
+def _train(cfg: PPOConfig, env: CrowdConfig, run: Run, progress: bool) -> Path:
+    policy_file, s = run.out / "policy.pt", run.state
+    algo = PPO(cfg, env)
+    if run.saved:
+        algo.load_state_dict(run.saved["ppo"])
+
+    def keep() -> None:
+        save_checkpoint(
+            policy_file,
+            algo="dsrnn",
+            actor=algo.net,
+            cfg=env,
+            train_transitions=s["transitions"],
+            extra={"ppo": asdict(cfg), "rollouts": s["rollouts"], "val_success": s["best"]},
+        )
+
+    run.start(
+        parts=lambda: {"ppo": algo.state_dict()},
+        measure=lambda stop: evaluate(algo.policy(), env, cfg.eval_cases, phase="val", progress=False, stop=stop),
+        keep=keep,
+        tail=lambda: {"std": [round(x, 4) for x in algo.net.log_std.exp().tolist()]},
+    )
+    recent, losses, steps_per_rollout = [], [], cfg.n_envs * cfg.n_steps
+    timers = {"collect_s": 0.0, "update_s": 0.0}
+    total, initial = cfg.env_steps, min(s["transitions"], cfg.env_steps)
+    with run.progress(total, initial, f"train dsrnn {env.scenario}", "step", progress, unit_scale=True) as bar:
+        while s["transitions"] < cfg.env_steps:  # a signal is taken between rollouts: whole updates
+            run.check_stop(f"{s['transitions']} env steps")
+            t1 = time.perf_counter()
+            buf = algo.rollout()
+            t2 = time.perf_counter()
+            losses.append(algo.update(buf))
+            timers["collect_s"] += t2 - t1
+            timers["update_s"] += time.perf_counter() - t2
+            recent += buf["events"]
+            s["rollouts"] += 1
+            s["transitions"] += steps_per_rollout
+            bar.update(steps_per_rollout)
+            if s["rollouts"] % LOG_EVERY == 0:
+                run.log(
+                    {
+                        "phase": "train",
+                        "rollouts": s["rollouts"],
+                        "transitions": s["transitions"],
+                        "episodes": len(recent),
+                        "train_success": recent.count(SUCCESS) / max(1, len(recent)),
+                        "train_collision": recent.count(COLLISION) / max(1, len(recent)),
+                        **{k: float(np.mean([x[k] for x in losses])) for k in losses[0]},
+                        "collect_steps_per_s": round(len(losses) * steps_per_rollout / timers["collect_s"]),
+                        "update_s": round(timers["update_s"], 2),
+                    }
+                )
+                recent, losses, timers = [], [], dict.fromkeys(timers, 0.0)
+            if s["transitions"] >= s["next_eval"] or s["transitions"] >= cfg.env_steps:
+                s["next_eval"] += cfg.eval_every
+                row = run.validate({"phase": "val", "rollouts": s["rollouts"], "transitions": s["transitions"]})
+                bar.set_postfix_str(f"val success {row['val_success']:.0%}")
+            else:
+                run.autosave()
+    return policy_file
