@@ -1,5 +1,3 @@
-import sys
+from policy.cli import entry
 
-from policy.cli import main
-
-sys.exit(main())
+entry()

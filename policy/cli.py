@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 
 from policy.cli_args import (
@@ -21,6 +20,7 @@ from policy.cli_args import (
 )
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.errors import UserError
+from policy.interrupt import take_signals_as_ctrl_c
 from policy.methods import LEARNED, METHODS, trained
 
 OFFLINE, ONLINE, PPO_ALGOS = trained("offline"), trained("value"), trained("ppo")
@@ -463,14 +463,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _name(args) -> str:
+    return f"st2orl {args.command}" if args else "st2orl"  # None: stopped while parsing
+
+
 def main(argv=None) -> int:
-    # A shell starts background jobs with SIGINT ignored, and Python then never raises
-    # KeyboardInterrupt: Ctrl-C (or kill -INT) must stop every command the same way. SIGTERM too,
-    # so that a command stopped before its loop takes the signal still cleans up (exit 130).
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, signal.default_int_handler)
-    args = build_parser().parse_args(argv)
+    take_signals_as_ctrl_c()
+    args = None
     try:
+        args = build_parser().parse_args(argv)
         if "threads" in args:  # the commands that run torch
             from policy.threads import use_threads
 
@@ -479,13 +480,24 @@ def main(argv=None) -> int:
     except UserError as e:
         if os.environ.get("ST2ORL_DEBUG"):
             raise
-        print(f"st2orl {args.command}: error: {user_message(e)}", file=sys.stderr)
+        print(f"{_name(args)}: error: {user_message(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:
-        print(f"st2orl {args.command}: interrupted" + (f"; {e}" if str(e) else ""), file=sys.stderr)
+        print(f"{_name(args)}: interrupted" + (f"; {e}" if str(e) else ""), file=sys.stderr)
         return 130
     return 0
 
 
+def entry() -> None:
+    """The `st2orl` program: `main`, and after a stop an exit without the interpreter's finalization
+    (a second or more with torch and PyBullet loaded); every clean-up ran on the way out of main."""
+    code = main()
+    if code == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -1,10 +1,15 @@
 """Ctrl-C (and SIGTERM, the signal `kill` and job schedulers send) taken at a point of the loop's choosing.
 
-Python raises KeyboardInterrupt wherever the main thread happens to be; inside a finalizer (h5py
-and torch run many) it is printed as "Exception ignored" and lost, and the run goes on. Long
-loops therefore hold `CtrlC`, whose handler only records the signal, and call `check()` where
-stopping leaves whole work behind. SIGTERM is taken the same way, so that a stopped training saves
-as it does on Ctrl-C. Worker processes forked inside it restore both signals' defaults.
+Python raises KeyboardInterrupt wherever the main thread happens to be; inside a finalizer or an
+at-fork callback (h5py, torch and logging run many) it is printed as "Exception ignored" and lost,
+and the run goes on. Long loops therefore hold `CtrlC`, whose handler only records the signal, and
+call `check()` where stopping leaves whole work behind. SIGTERM is taken the same way, so that a
+stopped training saves as it does on Ctrl-C. Worker processes forked inside it restore both
+signals' defaults.
+
+The command line itself (`take_signals_as_ctrl_c`) raises KeyboardInterrupt at once, outside
+imports, and also records the signal, so that a KeyboardInterrupt lost in a finalizer still stops
+the command at its next check: `CtrlC.hit` and the runner read `signalled()`.
 """
 
 from __future__ import annotations
@@ -12,18 +17,28 @@ from __future__ import annotations
 import signal
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_signalled = [False]
+
+
+def signalled() -> bool:
+    """SIGINT or SIGTERM has reached the command line's handler."""
+    return _signalled[0]
 
 
 class CtrlC:
     def __init__(self):
-        self.hit = False
+        self._hit = False
+
+    @property
+    def hit(self) -> bool:
+        return self._hit or _signalled[0]
 
     def __enter__(self) -> CtrlC:
         self._previous = [signal.signal(s, self._on_signal) for s in SIGNALS]
         return self
 
     def _on_signal(self, *_):
-        self.hit = True
+        self._hit = True
 
     def __exit__(self, *exc) -> None:
         for s, previous in zip(SIGNALS, self._previous):
@@ -32,3 +47,28 @@ class CtrlC:
     def check(self, message: str = "") -> None:
         if self.hit:
             raise KeyboardInterrupt(message)
+
+
+def _interrupt_outside_imports(signum, frame) -> None:
+    """The command line's SIGINT / SIGTERM handler: KeyboardInterrupt, but never inside an import,
+    where it would leave a module half-imported (the next import of it fails with an unrelated
+    error) or PyBullet's C-output capture open; there the signal is taken again 20 ms later
+    (SIGALRM), unless a `CtrlC` has taken over meanwhile, whose next check then stops."""
+    _signalled[0] = True
+    if signum == signal.SIGALRM and signal.getsignal(signal.SIGINT) is not _interrupt_outside_imports:
+        return
+    f = frame
+    while f is not None:
+        if f.f_code.co_filename.startswith("<frozen importlib"):
+            signal.setitimer(signal.ITIMER_REAL, 0.02)
+            return
+        f = f.f_back
+    raise KeyboardInterrupt
+
+
+def take_signals_as_ctrl_c() -> None:
+    """SIGINT and SIGTERM raise KeyboardInterrupt in every command, from its first line on. A shell
+    starts background jobs with SIGINT ignored (Python then never raises KeyboardInterrupt), and
+    SIGTERM would otherwise end the process without its clean-up: temp files, locks, workers."""
+    for s in (*SIGNALS, signal.SIGALRM):
+        signal.signal(s, _interrupt_outside_imports)

@@ -80,7 +80,16 @@ def summarize(
     out["train_transitions"] = train_transitions
     out["config"] = {**cfg.to_dict(), **(extra_config or {})}
     out["seeds"] = [min(e.seed for e in episodes), max(e.seed for e in episodes)] if n else None  # first, last
-    out["cases"] = [{"case": e.case, "seed": e.seed, "event": e.event, "time_s": e.steps * cfg.dt} for e in episodes]
+    out["cases"] = [
+        {
+            "case": e.case,
+            "seed": e.seed,
+            "event": e.event,
+            "time_s": e.steps * cfg.dt,
+            "reward": discounted_return(e.rewards_crowdnav, REWARD_GAMMA, cfg.dt, cfg.v_pref),  # its Reward
+        }
+        for e in episodes
+    ]
     return out
 
 

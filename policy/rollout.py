@@ -19,6 +19,7 @@ from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.state import CrowdState, FrameStack, joint_state
 from policy.crowd.world import CrowdWorld, StepResult
 from policy.errors import UserError
+from policy.interrupt import signalled
 from policy.metrics import Episode, summarize
 
 
@@ -57,7 +58,8 @@ def run_episodes(
 
     `record` keeps every state (start included) and every executed action (the robot's velocity
     after the step). Each Episode's `policy_s` is its share of the batched act and feature time.
-    `stop()`, asked before every step, ends the run with KeyboardInterrupt when it is true.
+    `stop()`, asked before every step, ends the run with KeyboardInterrupt when it is true, as does a
+    signal to the command line (`policy.interrupt.signalled`).
     """
     n = len(worlds)
     cases = list(range(n)) if cases is None else list(cases)
@@ -75,7 +77,7 @@ def run_episodes(
             o.on_reset(i, w, ep)
     active = list(range(n))
     while active:
-        if stop is not None and stop():
+        if signalled() or (stop is not None and stop()):
             raise KeyboardInterrupt("stopped")
         t0 = time.perf_counter()
         state = batch_states([states[i] for i in active])
@@ -150,11 +152,13 @@ def evaluate(
     progress: bool = True,
     extra_config: dict | None = None,
     stop: Callable[[], bool] | None = None,
+    world: Callable[[], World] | None = None,
 ) -> dict:
-    """Cases 0..episodes-1 of `phase` in the 2D world, `batch` (default: the policy's `lockstep`)
-    worlds in lock-step; the metrics dict. `stop` as in `run_episodes`."""
+    """Cases 0..episodes-1 of `phase`, `batch` (default: the policy's `lockstep`) worlds in lock-step;
+    the metrics dict. `world()` makes one world (default: the 2D `CrowdWorld`); `stop` as in
+    `run_episodes`."""
     seeds = [case_seed(phase, i) for i in range(episodes)]  # checks the range before any work
-    worlds = [CrowdWorld(cfg) for _ in range(min(batch or policy.lockstep, episodes))]
+    worlds = [(world or (lambda: CrowdWorld(cfg)))() for _ in range(min(batch or policy.lockstep, episodes))]
     eps = []
     with tqdm(
         total=episodes, desc=f"{policy.name} {cfg.scenario}", unit="ep", disable=not progress, leave=False

@@ -17,8 +17,8 @@ import numpy as np
 
 from policy.base import Policy
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT, discounted_return
-from policy.metrics import REWARD_GAMMA, Episode, summarize
+from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT
+from policy.metrics import Episode, summarize
 from policy.rollout import run_episodes
 from policy.video import VideoRecorder
 from turtlebot_sim.camera import overlay, project
@@ -238,13 +238,12 @@ def deploy_summary(
     results: list, policy: Policy, cfg: CrowdConfig, deploy: DeployConfig, extra_config: dict | None = None
 ) -> dict:
     """`summarize()`'s metrics of (Episode, DeployStats, ...) results plus a "deploy" block; each
-    case also gets its return and whether the model discs overlapped."""
+    case also says whether the model discs overlapped."""
     eps, stats = [r[0] for r in results], [r[1] for r in results]
     out = summarize(
         eps, cfg, policy.name, policy.train_transitions, {**(extra_config or {}), "deploy": deploy.to_dict()}
     )
-    for row, ep, st in zip(out["cases"], eps, stats):
-        row["reward"] = discounted_return(ep.rewards_crowdnav, REWARD_GAMMA, cfg.dt, cfg.v_pref)
+    for row, st in zip(out["cases"], stats):
         row["disc_overlap"] = st.model_overlap
     out["deploy"] = deploy_metrics(stats, cfg, deploy)
     return out

@@ -22,12 +22,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from tqdm import tqdm
-
-from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.reward import SUCCESS, discounted_return
-from policy.metrics import summarize
-from policy.rollout import evaluate, run_episodes
+from policy.crowd.config import CrowdConfig
+from policy.crowd.reward import SUCCESS
+from policy.rollout import evaluate
 from turtlebot_sim.episode import deploy_summary
 from turtlebot_sim.kinematic import UnicycleWorld
 from turtlebot_sim.tracker import DetectorConfig
@@ -73,29 +70,13 @@ def evaluate_unicycle(
     phase: str = "test",
     progress: bool = True,
     extra_config: dict | None = None,
+    stop=None,
 ) -> dict:
     """`policy.rollout.evaluate` with `UnicycleWorld`s: the same lock-step batches, so rungs 1 and 2
-    differ only in how the robot moves. Each case also gets its return."""
-    seeds = [case_seed(phase, i) for i in range(episodes)]
-    worlds = [UnicycleWorld(cfg, deploy, rung) for _ in range(min(policy.lockstep, episodes))]
-    eps = []
-    with tqdm(
-        total=episodes, desc=f"{policy.name} {cfg.scenario} {rung}", unit="ep", disable=not progress, leave=False
-    ) as bar:
-        for first in range(0, episodes, len(worlds)):
-            chunk = range(first, min(first + len(worlds), episodes))
-            eps += run_episodes(worlds[: len(chunk)], policy, seeds[first : chunk.stop], chunk)
-            bar.update(len(chunk))
-    out = summarize(
-        eps,
-        cfg,
-        policy.name,
-        policy.train_transitions,
-        {**(extra_config or {}), "unicycle": rung, "deploy": deploy.to_dict()},
-    )
-    for row, ep in zip(out["cases"], eps):
-        row["reward"] = discounted_return(ep.rewards_crowdnav, 0.99, cfg.dt, cfg.v_pref)
-    return out
+    differ only in how the robot moves."""
+    extra = {**(extra_config or {}), "unicycle": rung, "deploy": deploy.to_dict()}
+    world = lambda: UnicycleWorld(cfg, deploy, rung)  # noqa: E731
+    return evaluate(policy, cfg, episodes, phase, progress=progress, extra_config=extra, stop=stop, world=world)
 
 
 def run_rows(
@@ -113,15 +94,17 @@ def run_rows(
     pybullet = [r for r in rows if r.world == "pybullet"]
     jobs = [job for r in pybullet for job in deploy_jobs(r.deploy(base), episodes, phase)]
 
-    def two_d():
+    def two_d(stop):
         out = {}
         for r in rows:
             if r.world == "2d":
                 out[r.label] = evaluate(
-                    policy, cfg, episodes, phase=phase, progress=progress, extra_config=extra_config
+                    policy, cfg, episodes, phase=phase, progress=progress, extra_config=extra_config, stop=stop
                 )
             elif r.world != "pybullet":
-                out[r.label] = evaluate_unicycle(policy, cfg, base, r.world, episodes, phase, progress, extra_config)
+                out[r.label] = evaluate_unicycle(
+                    policy, cfg, base, r.world, episodes, phase, progress, extra_config, stop
+                )
         return out
 
     results, flat = run_jobs(

@@ -79,27 +79,28 @@ def run_jobs(
     workers: int = 1,
     desc: str = "deploy",
     progress: bool = True,
-    meanwhile: Callable[[], object] | None = None,
+    meanwhile: Callable[[Callable[[], bool]], object] | None = None,
 ):
     """Every job's (Episode, DeployStats, frames), in job order, on `workers` processes.
 
-    `meanwhile` is this process's own work while the workers run (the 2D rows); with workers it
-    starts after they are forked, so the parent's torch runs only after the fork. Returns
+    `meanwhile(stop)` is this process's own work while the workers run (the 2D rows), stopping when
+    `stop()` is true; with workers it starts after they are forked, so the parent's torch runs only
+    after the fork. Returns
     (results, what `meanwhile` returned).
     """
     jobs, started = list(jobs), time.time()
     out = [None] * len(jobs)
     bar = None
     n = min(workers, len(jobs))
-    pool = (
-        Pool(n, lambda: _case_worker(policy, cfg), "deploy worker", "run the command again, with fewer --workers")
-        if n > 1
-        else None
-    )
+    pool = None
     try:
-        with CtrlC() as ctrl_c:
+        with CtrlC() as ctrl_c:  # before the fork: a signal there is only recorded, never raised in a fork hook
+            if n > 1:
+                pool = Pool(
+                    n, lambda: _case_worker(policy, cfg), "deploy worker", "run the command again, with fewer --workers"
+                )
             results = pool.in_order(jobs, ctrl_c) if pool is not None else None  # the workers start here
-            side = meanwhile() if meanwhile is not None else None
+            side = meanwhile(lambda: ctrl_c.hit) if meanwhile is not None else None
             bar = tqdm(total=len(jobs), desc=desc, unit="ep", disable=not progress, leave=False)
             if pool is None:
                 runner = CaseRunner(policy, cfg)

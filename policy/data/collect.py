@@ -251,8 +251,7 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
 
     bar = tqdm(total=transitions, initial=min(writer.n, transitions), unit="tr", unit_scale=True,
                desc=f"collect {cfg.scenario}", disable=not progress, smoothing=0.05)
-    pool = Pool(workers, lambda: _collect_batch, "collection worker",
-                "completed episodes are kept: run the same command with --resume") if workers > 1 else None
+    pool = None
     # Batches of episodes are handed out a window ahead, so workers keep going while this process
     # writes; results are taken in episode order, so the file does not depend on scheduling.
     inflight, next_ep = deque(), episodes_done
@@ -267,7 +266,10 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
 
     steps, pending = writer.n, []
     try:
-        with CtrlC() as ctrl_c:
+        with CtrlC() as ctrl_c:  # before the fork: a signal there is only recorded, never raised in a fork hook
+            if workers > 1:
+                pool = Pool(workers, lambda: _collect_batch, "collection worker",
+                            "completed episodes are kept: run the same command with --resume")
             while steps < transitions:
                 ctrl_c.check()
                 while len(inflight) < (IN_FLIGHT_PER_WORKER * workers if pool else 1):
