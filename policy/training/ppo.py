@@ -14,7 +14,7 @@ from policy.checkpoint import save_checkpoint
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import COLLISION, SUCCESS
 from policy.rollout import evaluate
-from policy.training.run import Run
+from policy.training.run import Run, online_run
 
 RESUME_VERSION = 1  # its state may lack "pending" (a cut-short validation): the Run reads that as none
 LOG_EVERY = 20  # rollouts between log rows
@@ -25,20 +25,16 @@ def train_ppo(
 ) -> Path:
     """PPO in `out`: log.jsonl, policy.pt (best validation success), resume.pt."""
     # What a resumed run must share; --env-steps may grow, so a rising curve can be extended.
-    identity = {
-        "ppo": {k: v for k, v in asdict(cfg).items() if k not in ("env_steps", "save_every_s")},
-        "env_config": env.to_dict(),
-    }
-    run = Run(
+    run = online_run(
         out,
+        cfg,
+        env,
+        key="ppo",
+        budget=("env_steps", "transitions", "--env-steps"),
+        counters={"rollouts": 0, "transitions": 0, "next_eval": cfg.eval_every},
+        version=RESUME_VERSION,
         resume=resume,
         force=force,
-        version=RESUME_VERSION,
-        key="ppo",
-        identity=identity,
-        counters={"rollouts": 0, "transitions": 0, "next_eval": cfg.eval_every},
-        budget=("transitions", cfg.env_steps, "--env-steps"),
-        save_every_s=cfg.save_every_s,
     )
     with run:
         return _train(cfg, env, run, progress)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -206,3 +207,20 @@ class Run:
 
     def progress(self, total: int, initial: int, desc: str, unit: str, enabled: bool, **kw) -> tqdm:
         return tqdm(total=total, initial=initial, desc=desc, unit=unit, disable=not enabled, smoothing=0.05, **kw)
+
+
+def online_run(out, cfg, env, *, key: str, budget: tuple[str, str, str], counters: dict, version: int, **kw) -> Run:
+    """The Run of an online trainer, whose identity is its config and the world's; `budget` is
+    (the config's field, the state's counter, the flag), and that field may grow on resume."""
+    field, counter, flag = budget
+    mine = {k: v for k, v in asdict(cfg).items() if k not in (field, "save_every_s")}
+    return Run(
+        out,
+        version=version,
+        key=key,
+        identity={key: mine, "env_config": env.to_dict()},
+        counters=counters,
+        budget=(counter, getattr(cfg, field), flag),
+        save_every_s=cfg.save_every_s,
+        **kw,
+    )

@@ -17,7 +17,7 @@ from policy.crowd.config import CrowdConfig, train_seed
 from policy.crowd.reward import COLLISION, SUCCESS
 from policy.crowd.world import CrowdWorld
 from policy.rollout import evaluate, run_episodes
-from policy.training.run import Run
+from policy.training.run import Run, online_run
 
 RESUME_VERSION = 1  # its state may lack "pending" (a cut-short validation): the Run reads that as none
 
@@ -27,20 +27,16 @@ def train_value(
 ) -> Path:
     """Imitation then RL in `out`: log.jsonl, policy.pt (best validation success), resume.pt."""
     # What a resumed run must share; --episodes may grow, so a rising curve can be extended.
-    identity = {
-        "value_rl": {k: v for k, v in asdict(cfg).items() if k not in ("rl_episodes", "save_every_s")},
-        "env_config": env.to_dict(),
-    }
-    run = Run(
+    run = online_run(
         out,
+        cfg,
+        env,
+        key="value_rl",
+        budget=("rl_episodes", "episode", "--episodes"),
+        counters={"il_done": False, "episode": 0, "transitions": 0},
+        version=RESUME_VERSION,
         resume=resume,
         force=force,
-        version=RESUME_VERSION,
-        key="value_rl",
-        identity=identity,
-        counters={"il_done": False, "episode": 0, "transitions": 0},
-        budget=("episode", cfg.rl_episodes, "--episodes"),
-        save_every_s=cfg.save_every_s,
     )
     with run:
         return _train(cfg, env, run, progress)
