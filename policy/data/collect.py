@@ -247,7 +247,12 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
         if first != episodes_done:
             raise UserError(f"{part}: parts are not contiguous (expected episode {episodes_done}); "
                             "pass --force to start over")
-        publish(first, _load_part(part))
+        try:
+            episodes = _load_part(part)
+        except Exception as e:  # a part is written atomically: this one was damaged afterwards
+            raise UserError(f"{part}: damaged ({type(e).__name__}: {str(e)[:80]}); delete it and the parts after "
+                            "it to collect those episodes again with --resume, or pass --force to start over") from None
+        publish(first, episodes)
 
     bar = tqdm(total=transitions, initial=min(writer.n, transitions), unit="tr", unit_scale=True,
                desc=f"collect {cfg.scenario}", disable=not progress, smoothing=0.05)

@@ -190,3 +190,37 @@ def test_a_dead_worker_is_reported_not_waited_on(tmp_path, monkeypatch):
         collect(CrowdConfig(), 5000, tmp_path / "d.h5", workers=2, seed=3, progress=False)
     assert time.time() - t0 < 10
     assert list(tmp_path.iterdir()) == []  # no part was complete: nothing to resume, nothing left
+
+
+def _keep_zip_without_lengths(p):
+    with np.load(p) as z:
+        kept = {k: z[k] for k in z.files if k != "lengths"}
+    with open(p, "wb") as f:
+        np.savez(f, **kept)
+
+
+@pytest.mark.parametrize("damage", [
+    lambda p: p.write_bytes(p.read_bytes()[: p.stat().st_size // 2]),  # truncated
+    lambda p: p.write_bytes(b"not a zip file"),
+    _keep_zip_without_lengths,
+], ids=["truncated", "garbage", "missing-key"])
+def test_a_damaged_part_is_one_line_on_resume(tmp_path, monkeypatch, damage):
+    from policy.data import collect as collect_module
+
+    out, real, written = tmp_path / "d.h5", collect_module._write_part, []
+
+    def stop_after_two(*a, **kw):
+        real(*a, **kw)
+        written.append(1)
+        if len(written) == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(collect_module, "_write_part", stop_after_two)
+    with pytest.raises(KeyboardInterrupt):
+        collect(CrowdConfig(), 3000, out, seed=1, progress=False, episodes_per_part=2)
+    monkeypatch.setattr(collect_module, "_write_part", real)
+    part = sorted(parts_dir(out).glob("part-*.npz"))[0]
+    damage(part)
+    with pytest.raises(ValueError, match=f"{part.name}: damaged .*--force") as e:
+        collect(CrowdConfig(), 3000, out, seed=1, resume=True, progress=False, episodes_per_part=2)
+    assert "\n" not in str(e.value)
