@@ -109,6 +109,12 @@ def lock_holder(lock: Path) -> int | None:
     return None if started is not None and started > written + 1 else pid  # + 1: the clocks' resolutions
 
 
+def _remove_leftovers(path: Path) -> None:
+    """The temp files `atomic_write` left for `path` (or, for a folder, inside it) when its run was killed."""
+    for tmp in path.glob(".*.tmp") if path.is_dir() else path.parent.glob(f".{path.name}.*.tmp"):
+        tmp.unlink(missing_ok=True)
+
+
 @contextmanager
 def output_lock(path, what: str = "run", lock=None):
     """Hold `lock` (default PATH.lock; it holds our pid) while a run writes `path`; a second run is
@@ -125,7 +131,8 @@ def output_lock(path, what: str = "run", lock=None):
                     f"{path}: {who} is writing it; wait for it to end or stop it (its lock is {lock}; "
                     "if no such run exists, delete that file)"
                 ) from None
-            lock.unlink(missing_ok=True)  # stale: its run was killed
+            lock.unlink(missing_ok=True)  # stale: its run was killed, and so were its temp files' owners
+            _remove_leftovers(Path(path))
             continue
         except OSError as e:
             raise UserError(f"{lock}: cannot create the lock ({e.strerror}); pick another output path") from None
@@ -162,7 +169,9 @@ def run_folder(out, resume: bool, force: bool):
             f"for it to end or stop it (its lock is {out / 'run.lock'}; if no such run exists, delete "
             "that file)"
         )
-    left = [p.name for p in out.iterdir() if p.name != "run.lock"] if out.is_dir() else []  # a killed run's lock
+    # A killed run's lock and temp files are not a run's content (the lock's takeover removes them).
+    names = [p.name for p in out.iterdir()] if out.is_dir() else []
+    left = [n for n in names if n != "run.lock" and not n.endswith(".tmp")]
     if not resume and left and not force:
         hint = "--resume to continue its run or " if "resume.pt" in left else ""
         raise UserError(f"{out} is not empty; pass {hint}--force to start over")

@@ -130,3 +130,22 @@ def test_a_lock_names_its_file_and_a_reused_pid_is_stale(tmp_path):
     finally:
         holder.kill()
         holder.wait()
+
+
+def test_taking_over_a_killed_runs_lock_removes_its_temp_files(tmp_path):
+    from policy.io import output_lock, run_folder
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    out = tmp_path / "x.h5"
+    (tmp_path / "x.h5.lock").write_text(str(dead.pid))
+    left, other = tmp_path / ".x.h5.ab12.tmp", tmp_path / ".y.h5.cd34.tmp"
+    left.write_text("half"), other.write_text("another output's")
+    with output_lock(out):
+        assert not left.exists() and other.exists()
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "run.lock").write_text(str(dead.pid))
+    (run / ".resume.pt.ef56.tmp").write_text("half")
+    with run_folder(run, resume=False, force=True):
+        assert not list(run.glob(".*.tmp"))
