@@ -1,8 +1,9 @@
 """Rungs 2 and 3 of the sim-to-sim ladder: the 2D world with the robot as a unicycle, no physics.
 
-`UnicycleWorld` is a `CrowdWorld` (same crowd, same reset, same `score_step` reward and events,
-collision = the model discs overlapping) whose robot is moved by `turtlebot_sim.adapter`'s law
-instead of the holonomic integrator, so `policy.rollout.run_episodes` runs it like the 2D world.
+`UnicycleWorld` is a `CrowdWorld` (same crowd, same reset, the same step with its `score_step` reward
+and events, collision = the model discs overlapping) whose robot body (`move_robot`) is moved by
+`turtlebot_sim.adapter`'s law instead of the holonomic integrator, so `policy.rollout.run_episodes` runs
+it like the 2D world.
 
 * ``unicycle`` (rung 2): the adapter's law as a continuous-time controller (re-evaluated
   LAW_SUBSTEPS times per model step) over the 2D world's dt; v and omega within the Waffle's
@@ -25,7 +26,7 @@ import math
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import CrowdState
-from policy.crowd.world import CrowdWorld, StepResult, clip_action, score_step
+from policy.crowd.world import CrowdWorld
 from policy.errors import UserError
 from turtlebot_sim import adapter
 from turtlebot_sim.bodies import WHEEL_ACCEL_LIMIT
@@ -106,13 +107,10 @@ class UnicycleWorld(CrowdWorld):
         self.wheels = ramp_wheels(left, right, self.wheels, self.ramp_dt, self.max_wheel, a.wheel_radius)
         return adapter.wheels_to_unicycle(*self.wheels, a.wheel_radius, a.separation)
 
-    def step(self, action) -> StepResult:
-        cfg, crowd, k = self.cfg, self.crowd, self.k
-        ax, ay = clip_action(action, cfg.v_pref)
-        start = crowd.pos
-        human_vel = crowd.step(self.robot_pos, self.robot_vel)
+    def move_robot(self, ax: float, ay: float, start: list, human_vel: list) -> float:
+        """The unicycle's body in `CrowdWorld.step`: the adapter's law over the step's blocks."""
+        cfg, k = self.cfg, self.k
         disp = [(vx * cfg.dt, vy * cfg.dt) for vx, vy in human_vel]
-
         x0, y0 = self.robot_pos
         x, y, yaw, f = x0, y0, self.yaw, 0.0
         samples = [(0.0, x, y)]
@@ -121,14 +119,8 @@ class UnicycleWorld(CrowdWorld):
             x, y, yaw = advance(x, y, yaw, v, omega, share * self.period)
             f += share
             samples.append((f, x, y))
-        d_min = swept_distance(start, disp, samples, self._radii_sum)
-
-        dg_prev = self.goal_distance()
         self.robot_pos, self.yaw = (x, y), math.remainder(yaw, math.tau)
         self.robot_vel = (
             (ax, ay) if self.deploy.robot_velocity == "commanded" else ((x - x0) / cfg.dt, (y - y0) / cfg.dt)
         )
-        self.steps += 1
-        return score_step(
-            cfg, d_min, dg_prev, self.goal_distance(), self.steps, discomfort_scale=self._discomfort_scale
-        )
+        return swept_distance(start, disp, samples, self._radii_sum)

@@ -103,18 +103,24 @@ class CrowdWorld:
         return np.concatenate([pos, vel], axis=1)
 
     def step(self, action) -> StepResult:
-        cfg, crowd, dt = self.cfg, self.crowd, self.cfg.dt
+        """The one world step: the crowd moves, the robot's body moves (`move_robot`), then `score_step`."""
+        cfg, crowd = self.cfg, self.crowd
         ax, ay = clip_action(action, cfg.v_pref)
-        rx, ry = self.robot_pos
-        rel_pos = [(px - rx, py - ry) for px, py in crowd.pos]
+        start = crowd.pos  # the crowd's step replaces the list
         human_vel = crowd.step(self.robot_pos, self.robot_vel)
-        rel_vel = [(vx - ax, vy - ay) for vx, vy in human_vel]
-        d_min = min(swept_surface_distance(rel_pos, rel_vel, dt, self._radii_sum))
-
         dg_prev = self.goal_distance()
-        self.robot_pos = (rx + ax * dt, ry + ay * dt)
-        self.robot_vel = (ax, ay)
+        d_min = self.move_robot(ax, ay, start, human_vel)
         self.steps += 1
         return score_step(
             cfg, d_min, dg_prev, self.goal_distance(), self.steps, discomfort_scale=self._discomfort_scale
         )
+
+    def move_robot(self, ax: float, ay: float, start: list, human_vel: list) -> float:
+        """Move the robot for one step at the clipped command; the closest surface distance to the
+        humans (from `start`, at `human_vel`) over the step. Here holonomic: a straight line."""
+        dt, (rx, ry) = self.cfg.dt, self.robot_pos
+        rel_pos = [(px - rx, py - ry) for px, py in start]
+        rel_vel = [(vx - ax, vy - ay) for vx, vy in human_vel]
+        self.robot_pos = (rx + ax * dt, ry + ay * dt)
+        self.robot_vel = (ax, ay)
+        return min(swept_surface_distance(rel_pos, rel_vel, dt, self._radii_sum))
