@@ -13,13 +13,12 @@ from policy.cli_args import (
     add_case_args,
     add_threads_arg,
     add_world_args,
-    check_count,
     count,
     make_run_policy,
     scenario_config,
 )
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
-from policy.errors import UserError
+from policy.errors import UserError, check_count
 from policy.interrupt import take_signals_as_ctrl_c
 from policy.methods import LEARNED, METHODS, trained
 

@@ -102,9 +102,3 @@ def add_threads_arg(p) -> None:
         help="torch threads for this process (default 1: never oversubscribes a shared machine; "
         "at most the usable cores)",
     )
-
-
-def check_count(flag: str, value: int, low: int = 1, high: int | None = None) -> None:
-    if value < low or (high is not None and value > high):
-        bound = f">= {low}" if high is None else f"in {low}..{high}"
-        raise UserError(f"{flag}: must be {bound}, got {value}")

@@ -11,3 +11,10 @@ class DatasetError(UserError):
 
     Here, not in policy.data, so that code which only reads features (deployment) need not import
     the dataset layer (h5py) to raise it."""
+
+
+def check_count(flag: str, value: int, low: int = 1, high: int | None = None) -> None:
+    """One line naming `flag` unless low <= value (<= high)."""
+    if value < low or (high is not None and value > high):
+        bound = f">= {low}" if high is None else f"in {low}..{high}"
+        raise UserError(f"{flag}: must be {bound}, got {value}")

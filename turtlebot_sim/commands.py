@@ -15,13 +15,12 @@ from policy.cli_args import (
     add_case_args,
     add_threads_arg,
     add_world_args,
-    check_count,
     count,
     make_run_policy,
     scenario_config,
 )
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY
-from policy.errors import UserError
+from policy.errors import UserError, check_count
 from policy.threads import usable_cores
 from turtlebot_sim.options import (
     CAMERA_NAMES,

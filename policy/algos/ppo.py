@@ -23,11 +23,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from policy.crowd.config import SEED_CAPACITY, CrowdConfig, train_seed
+from policy.algos.online import check_online
+from policy.crowd.config import CrowdConfig, train_seed
 from policy.crowd.reward import COLLISION, SUCCESS
 from policy.crowd.state import from_goal_frame, joint_state
 from policy.crowd.world import CrowdWorld
-from policy.errors import UserError
+from policy.errors import UserError, check_count
 from policy.learned import RecurrentPolicy
 from policy.nets.dsrnn import DSRNN
 from policy.rollout import batch_states
@@ -66,16 +67,10 @@ class PPOConfig:
             ("epochs", self.epochs, 1),
             ("minibatches", self.minibatches, 1),
         ):
-            if value < low:
-                raise UserError(f"{flag}: must be >= {low}, got {value}")
+            check_count(flag, value, low)
         if self.minibatches > self.n_envs:
             raise UserError(f"minibatches ({self.minibatches}) cannot exceed n_envs ({self.n_envs})")
-        if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
-            raise UserError(f"eval_cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
-        if not 0 < self.gamma < 1:  # NaN fails too
-            raise UserError(f"--gamma: must be in (0, 1), got {self.gamma}")
-        if not 0 <= self.seed < 2000:
-            raise UserError(f"--seed: must be in 0..1999, got {self.seed}")
+        check_online(self.eval_cases, self.gamma, self.seed)
         if self.reward not in REWARDS:
             raise UserError(f"reward: unknown {self.reward!r}; choose one of {', '.join(REWARDS)}")
 

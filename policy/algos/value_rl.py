@@ -22,10 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from policy.crowd.config import SEED_CAPACITY, CrowdConfig
+from policy.algos.online import check_online
+from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import COLLISION, SUCCESS
 from policy.crowd.state import CrowdState, joint_state
-from policy.errors import UserError
+from policy.errors import UserError, check_count
 from policy.lookahead import LOOKAHEADS, ValuePolicy, discount
 from policy.nets import VALUE_NETS
 
@@ -66,14 +67,8 @@ class ValueRLConfig:
             ("--il-epochs", self.il_epochs, 1),
             ("--eval-every", self.eval_every, 1),
         ):
-            if value < low:
-                raise UserError(f"{flag}: must be >= {low}, got {value}")
-        if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
-            raise UserError(f"eval_cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
-        if not 0 < self.gamma < 1:  # NaN fails too
-            raise UserError(f"--gamma: must be in (0, 1), got {self.gamma}")
-        if not 0 <= self.seed < 2000:
-            raise UserError(f"--seed: must be in 0..1999, got {self.seed}")
+            check_count(flag, value, low)
+        check_online(self.eval_cases, self.gamma, self.seed)
 
     def epsilon(self, episode: int) -> float:
         if episode < self.eps_decay:
