@@ -1,6 +1,9 @@
 """The `st2orl` command line. User mistakes end in one line on stderr and exit code 2.
 
-Set ST2ORL_DEBUG=1 to see the full traceback instead.
+Set ST2ORL_DEBUG=1 to see the full traceback instead. Each command imports what it runs inside its
+`cmd_*` function: building the parser (every command, `--help`, a typo) then stays cheap, without
+torch, h5py or PyBullet; those imports are lazy for that reason only, never to hide a circle
+(`tests/test_contracts.py` finds none, function-level imports included).
 """
 
 from __future__ import annotations

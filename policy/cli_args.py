@@ -53,7 +53,7 @@ def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
 
 def scenario_config(args) -> CrowdConfig:
     """The world of this run; `--scenario` defaults to the one the checkpoint was trained on."""
-    from policy.agents import policy_scenario
+    from policy.agents import policy_scenario  # lazy: it brings torch, which parsing does not need
 
     specs = args.policy if isinstance(args.policy, list) else [args.policy]
     scenario = args.scenario or next((s for s in map(policy_scenario, specs) if s), "simple")
@@ -62,7 +62,7 @@ def scenario_config(args) -> CrowdConfig:
 
 def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
     """The policy of `--policy` (or `spec`), and the extra config its metrics JSON records."""
-    from policy.agents import make_policy
+    from policy.agents import make_policy  # lazy: torch
 
     spec = args.policy if spec is None else spec
     policy = make_policy(spec, cfg, args.safety_space, lookahead=args.lookahead or args.default_lookahead)

@@ -7,7 +7,9 @@ mistake costs milliseconds and one line on stderr, not a rollout.
 from __future__ import annotations
 
 # No module-level import of pybullet (via turtlebot_sim.world): building the `st2orl` parser must
-# stay cheap for every other command. DeployConfig validates --perception and --speed-mode.
+# stay cheap for every other command, so each command imports what it runs inside its function.
+# DeployConfig validates --perception and --speed-mode.
+import math
 import sys
 import time
 
@@ -96,8 +98,6 @@ def _add_deploy_args(p):
 
 
 def _check_control_args(args) -> None:
-    import math
-
     if not (math.isfinite(args.adapter_offset) and args.adapter_offset > 0):
         raise UserError(f"--adapter-offset: must be a finite number > 0, got {args.adapter_offset}")
     if not (math.isfinite(args.speed_fraction) and 0 < args.speed_fraction <= 1):
