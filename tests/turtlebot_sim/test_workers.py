@@ -28,7 +28,7 @@ def test_worker_count_does_not_change_episodes(spec):
     tracker = DeployConfig(perception="tracker", detector=DetectorConfig(miss_prob=0.1, max_range=3.5))
     jobs = deploy_jobs(truth, 2, "val") + deploy_jobs(tracker, 2, "val")
     one, _ = run_jobs(jobs, policy, CFG, workers=1, progress=False)
-    two, side = run_jobs(jobs, policy, CFG, workers=2, progress=False, meanwhile=lambda: "2D rows")
+    two, side = run_jobs(jobs, policy, CFG, workers=2, progress=False, meanwhile=lambda stop: "2D rows")
     assert side == "2D rows"
     assert [e.case for e, _, _ in two] == [0, 1, 0, 1]
     _same_episodes(one, two)
