@@ -22,7 +22,7 @@ from policy.cli_args import (
 )
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.errors import UserError, check_count
-from policy.interrupt import take_signals_as_ctrl_c
+from policy.interrupt import signals_as_ctrl_c
 from policy.methods import LEARNED, METHODS, trained
 
 OFFLINE, ONLINE, PPO_ALGOS = trained("offline"), trained("value"), trained("ppo")
@@ -470,7 +470,11 @@ def _name(args) -> str:
 
 
 def main(argv=None) -> int:
-    take_signals_as_ctrl_c()
+    with signals_as_ctrl_c():
+        return _main(argv)
+
+
+def _main(argv) -> int:
     args = None
     try:
         args = build_parser().parse_args(argv)

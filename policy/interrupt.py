@@ -7,7 +7,7 @@ call `check()` where stopping leaves whole work behind. SIGTERM is taken the sam
 stopped training saves as it does on Ctrl-C. Worker processes forked inside it restore both
 signals' defaults.
 
-The command line itself (`take_signals_as_ctrl_c`) raises KeyboardInterrupt at once, outside
+The command line itself (`signals_as_ctrl_c`) raises KeyboardInterrupt at once, outside
 imports, and also records the signal, so that a KeyboardInterrupt lost in a finalizer still stops
 the command at its next check: `CtrlC.hit` and the runner read `signalled()`.
 """
@@ -15,6 +15,7 @@ the command at its next check: `CtrlC.hit` and the runner read `signalled()`.
 from __future__ import annotations
 
 import signal
+from contextlib import contextmanager
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _signalled = [False]
@@ -66,9 +67,18 @@ def _interrupt_outside_imports(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def take_signals_as_ctrl_c() -> None:
-    """SIGINT and SIGTERM raise KeyboardInterrupt in every command, from its first line on. A shell
+@contextmanager
+def signals_as_ctrl_c():
+    """Within it, SIGINT and SIGTERM raise KeyboardInterrupt, from a command's first line on. A shell
     starts background jobs with SIGINT ignored (Python then never raises KeyboardInterrupt), and
-    SIGTERM would otherwise end the process without its clean-up: temp files, locks, workers."""
-    for s in (*SIGNALS, signal.SIGALRM):
-        signal.signal(s, _interrupt_outside_imports)
+    SIGTERM would otherwise end the process without its clean-up: temp files, locks, workers. The
+    previous handlers come back after it (a test that calls the CLI in-process keeps its own)."""
+    _signalled[0] = False
+    previous = {s: signal.signal(s, _interrupt_outside_imports) for s in (*SIGNALS, signal.SIGALRM)}
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        _signalled[0] = False
