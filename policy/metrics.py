@@ -66,10 +66,9 @@ def summarize(
         "timeout_rate": events.count(TIMEOUT) / n,
         "nav_time_s": _mean([e.steps * cfg.dt for e in successes]),
     }
+    returns = {g: [discounted_return(e.rewards_crowdnav, g, cfg.dt, cfg.v_pref) for e in episodes] for g in GAMMAS}
     for g in GAMMAS:
-        out[f"reward_crowdnav_g{g}"] = _mean(
-            [discounted_return(e.rewards_crowdnav, g, cfg.dt, cfg.v_pref) for e in episodes]
-        )
+        out[f"reward_crowdnav_g{g}"] = _mean(returns[g])
     # The paper's Reward column matches CrowdNav's return at gamma 0.99; eq. 5 rewards at the same gamma.
     out["reward_paper"] = _mean([discounted_return(e.rewards, REWARD_GAMMA, cfg.dt, cfg.v_pref) for e in episodes])
     out["efficiency"] = out[REWARD] / train_transitions * 1e5 if train_transitions else None
@@ -81,14 +80,8 @@ def summarize(
     out["config"] = {**cfg.to_dict(), **(extra_config or {})}
     out["seeds"] = [min(e.seed for e in episodes), max(e.seed for e in episodes)] if n else None  # first, last
     out["cases"] = [
-        {
-            "case": e.case,
-            "seed": e.seed,
-            "event": e.event,
-            "time_s": e.steps * cfg.dt,
-            "reward": discounted_return(e.rewards_crowdnav, REWARD_GAMMA, cfg.dt, cfg.v_pref),  # its Reward
-        }
-        for e in episodes
+        {"case": e.case, "seed": e.seed, "event": e.event, "time_s": e.steps * cfg.dt, "reward": r}  # r: its Reward
+        for e, r in zip(episodes, returns[REWARD_GAMMA])
     ]
     return out
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import asdict
 from pathlib import Path
 
@@ -105,26 +106,20 @@ class Run:
         return self.out / "resume.pt"
 
     def __enter__(self) -> Run:
-        self._folder = run_folder(self.out, self.resume, self.force)
-        self._folder.__enter__()
-        try:
+        with ExitStack() as stack:  # a failure here releases what was taken
+            stack.enter_context(run_folder(self.out, self.resume, self.force))
             if self.resume:
                 self._load()
             self._t0 = time.monotonic() - self.state["wall_s"]
             self.last_save = time.monotonic()
-            self.ctrl_c.__enter__()
-        except BaseException as e:
-            self._folder.__exit__(type(e), e, e.__traceback__)
-            raise
+            stack.enter_context(self.ctrl_c)
+            self._held = stack.pop_all()
         return self
 
     def __exit__(self, kind, exc, tb) -> None:
-        try:
-            self.ctrl_c.__exit__(kind, exc, tb)
+        with self._held:  # the signals, then the folder's lock, even if the last save fails
             if kind is None:
                 self.save()
-        finally:
-            self._folder.__exit__(kind, exc, tb)
 
     def _load(self) -> None:
         try:
