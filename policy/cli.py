@@ -14,11 +14,14 @@ import sys
 
 from policy.cli_args import (
     add_case_args,
+    add_detector_args,
+    add_perception_arg,
     add_threads_arg,
     add_world_args,
     count,
     make_run_policy,
     scenario_config,
+    sensor_config,
 )
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.errors import UserError, check_count
@@ -65,6 +68,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def cmd_evaluate(args):
+    from dataclasses import asdict
+
+    from policy.crowd.world import CrowdWorld
     from policy.io import check_output, replacing, write_json
     from policy.metrics import table_header, table_row
     from policy.rollout import evaluate
@@ -73,9 +79,17 @@ def cmd_evaluate(args):
     if args.json:
         check_output(args.json, (".json",))
     note = replacing(args.json)
+    sensor = sensor_config(args)
+    if sensor.perception == "tracker":
+        if args.lookahead == "query_env":
+            raise UserError("--lookahead query_env reads the true crowd; with --perception tracker use --lookahead cv")
+        args.default_lookahead = "cv"  # what the value methods can do with perceived humans
     cfg = scenario_config(args)
     policy, extra = make_run_policy(args, cfg)
-    metrics = evaluate(policy, cfg, args.episodes, phase=args.phase, extra_config=extra)
+    if sensor.perception != "truth":
+        extra["sensor"] = asdict(sensor)
+    world = lambda: CrowdWorld(cfg, sensor=sensor)  # noqa: E731
+    metrics = evaluate(policy, cfg, args.episodes, phase=args.phase, extra_config=extra, world=world)
     print(table_header())
     print(table_row(metrics))
     if args.json:
@@ -326,6 +340,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="run a policy on the fixed test cases of the 2D world")
     add_world_args(p)
+    add_perception_arg(p)
+    add_detector_args(p)
     add_case_args(p, "model selection")
     add_threads_arg(p)
     p.set_defaults(func=cmd_evaluate)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from policy.crowd.config import SCENARIOS, CrowdConfig
+from policy.crowd.config import PERCEPTIONS, SCENARIOS, CrowdConfig
 from policy.errors import UserError
 from policy.methods import LEARNED
 
@@ -102,3 +102,42 @@ def add_threads_arg(p) -> None:
         help="torch threads for this process (default 1: never oversubscribes a shared machine; "
         "at most the usable cores)",
     )
+
+
+def add_perception_arg(p) -> None:
+    p.add_argument(
+        "--perception",
+        choices=PERCEPTIONS,
+        default="truth",
+        help="truth: true pedestrian states; tracker: a range sensor's noisy detections through the Kalman "
+        "tracker (policy.crowd.sensor)",
+    )
+
+
+def add_detector_args(p) -> None:
+    """The range sensor of tracker perception (`policy.crowd.tracker.DetectorConfig`)."""
+    p.add_argument("--miss-prob", type=float, default=0.0, help="tracker perception: detection miss probability")
+    p.add_argument(
+        "--max-range", type=float, default=None, help="tracker perception: detection range, m (the LDS reaches 3.5)"
+    )
+
+
+def detector_flags(args) -> list[str]:
+    """The detector flags this run moves from their defaults."""
+    given = (("--miss-prob", args.miss_prob, 0.0), ("--max-range", args.max_range, None))
+    return [flag for flag, value, default in given if value != default]
+
+
+def detector_config(args):
+    from policy.crowd.tracker import DetectorConfig  # lazy: the tracker's filterpy and scipy (over a second)
+
+    return DetectorConfig(miss_prob=args.miss_prob, max_range=args.max_range)
+
+
+def sensor_config(args):
+    """The run's `SensorConfig` from --perception, --miss-prob and --max-range."""
+    from policy.crowd.sensor import SensorConfig  # lazy: as detector_config
+
+    if args.perception == "truth" and (given := detector_flags(args)):
+        raise UserError(f"{given[0]}: a setting of the tracker's sensor; add --perception tracker")
+    return SensorConfig(args.perception, detector_config(args))

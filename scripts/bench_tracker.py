@@ -29,10 +29,9 @@ from scipy.optimize import linear_sum_assignment
 
 from policy.agents import OrcaPolicy
 from policy.crowd.config import CrowdConfig, case_seed
+from policy.crowd.sensor import PERCEPTION_STREAM
 from policy.crowd.state import CrowdState
-from policy.crowd.world import CrowdWorld
-from policy.rollout import run_episodes
-from turtlebot_sim.tracker import (
+from policy.crowd.tracker import (
     DetectorConfig,
     IMMModel,
     KalmanModel,
@@ -43,8 +42,9 @@ from turtlebot_sim.tracker import (
     kinematic,
     tracking_errors,
 )
+from policy.crowd.world import CrowdWorld
+from policy.rollout import run_episodes
 
-PERCEPTION_STREAM = 1  # turtlebot_sim.world._PERCEPTION_STREAM (not imported: it loads pybullet)
 TARGET = (0.05, 0.15)  # m, m/s (model units): issue 12's tracker target
 BASE = "cv q=1 (deploy before)"
 
@@ -352,9 +352,8 @@ def harness(candidates: dict, cfgs: dict, seeds: list[int]) -> None:
     """PyBullet runs of the ORCA robot with each tracker (None: true perception): outcomes, and the
     harness's tracker RMSE against the offline replay of the same cases and episode lengths."""
     from turtlebot_sim.episode import run_episode  # pybullet only here
-    from turtlebot_sim.world import _PERCEPTION_STREAM, BulletWorld, DeployConfig
+    from turtlebot_sim.world import BulletWorld, DeployConfig
 
-    assert _PERCEPTION_STREAM == PERCEPTION_STREAM
     print(
         f"\nPyBullet, similarity speed mode, ORCA robot, validation cases {seeds[0]}..{seeds[-1]}. "
         "flips: cases won / lost against the first row. RMSE m, m/s: harness | offline replay of the "

@@ -80,12 +80,30 @@ def test_cli_typo_is_one_line_exit_2():
         (["train", "--algo", "bc", "--dataset", "d.h5", "--out", "r", "--threads", "0"], "--threads: 1.."),
         (["deploy", "--episodes", "1", "--video", "v.mp4", "--width", "641"], "--width must be an even number"),
         (["deploy", "--episodes", "1", "--video", "v.mp4", "--height", "100000"], "in 16..4096"),
+        (["evaluate", "--miss-prob", "0.1", "--episodes", "1"], "--miss-prob: a setting of the tracker's sensor"),
+        (["deploy", "--max-range", "3.5", "--episodes", "1"], "--max-range: a setting of the tracker's sensor"),
+        (["evaluate", "--perception", "tracker", "--miss-prob", "2", "--episodes", "1"], "--miss-prob must be in"),
+        (
+            ["evaluate", "--policy", "sarl", "--perception", "tracker", "--lookahead", "query_env", "--episodes", "1"],
+            "--lookahead query_env reads the true crowd",
+        ),
     ],
 )
 def test_user_errors_are_one_line(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_evaluate_with_the_lds_sensor(tmp_path):
+    """The 2D world seen through the tracker: the JSON records the sensor; a value method looks ahead at cv."""
+    out = tmp_path / "m.json"
+    argv = ["evaluate", "--policy", "sarl", "--perception", "tracker", "--max-range", "3.5", "--miss-prob", "0.1"]
+    assert main([*argv, "--episodes", "3", "--json", str(out)]) == 0
+    config = json.loads(out.read_text())["config"]
+    assert config["lookahead"] == "cv"
+    assert config["sensor"]["perception"] == "tracker"
+    assert config["sensor"]["detector"] == {"sigma": 0.05, "miss_prob": 0.1, "max_range": 3.5}
 
 
 def test_render_png_and_video(tmp_path):

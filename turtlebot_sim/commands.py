@@ -15,11 +15,16 @@ import time
 
 from policy.cli_args import (
     add_case_args,
+    add_detector_args,
+    add_perception_arg,
     add_threads_arg,
     add_world_args,
     count,
+    detector_config,
+    detector_flags,
     make_run_policy,
     scenario_config,
+    sensor_config,
 )
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY
 from policy.errors import UserError, check_count
@@ -32,7 +37,6 @@ from turtlebot_sim.options import (
     DEFAULT_SOLVER_ITERATIONS,
     DEFAULT_SPEED_FRACTION,
     DEFAULT_TURN_FIRST,
-    PERCEPTIONS,
     ROBOT_VELOCITIES,
     SPEED_MODES,
 )
@@ -55,10 +59,7 @@ def _add_deploy_args(p):
         default="similarity",
         help="similarity: crowd slowed by k = speed fraction x 0.26 / v_pref; real: 1 m/s humans",
     )
-    p.add_argument("--miss-prob", type=float, default=0.0, help="tracker perception: detection miss probability")
-    p.add_argument(
-        "--max-range", type=float, default=None, help="tracker perception: detection range, m (the LDS reaches 3.5)"
-    )
+    add_detector_args(p)
     p.add_argument("--urdf", default=None, help="robot URDF (default: the packaged turtlebot3_waffle.urdf)")
     g = p.add_argument_group("the robot's control (defaults: docs/deviations.md)")
     g.add_argument("--physics-hz", type=count, default=DEFAULT_PHYSICS_HZ, help="PyBullet steps per real second")
@@ -125,7 +126,6 @@ def _deploy_config(
 ):
     from turtlebot_sim.adapter import AdapterConfig
     from turtlebot_sim.camera import CameraConfig
-    from turtlebot_sim.tracker import DetectorConfig
     from turtlebot_sim.world import DeployConfig
 
     _check_control_args(args)
@@ -138,7 +138,7 @@ def _deploy_config(
         robot_velocity=args.robot_velocity,
         speed_fraction=args.speed_fraction,
         adapter=adapter,
-        detector=DetectorConfig(miss_prob=args.miss_prob, max_range=args.max_range),
+        detector=detector_config(args),
         camera=CameraConfig(name=camera, width=width, height=height),
         frames_per_step=frames_per_step,
         overlay=overlay,
@@ -185,7 +185,13 @@ def cmd_deploy(args):
     if args.h264 and (args.width % 2 or args.height % 2):
         raise UserError(f"--h264 needs an even --width and --height, got {args.width}x{args.height}")
     deploy = _deploy_config(
-        args, args.perception, args.camera, args.width, args.height, args.frames_per_step, not args.no_overlay
+        args,
+        sensor_config(args).perception,
+        args.camera,
+        args.width,
+        args.height,
+        args.frames_per_step,
+        not args.no_overlay,
     )
     cfg, policy, extra = _setup(args)
     m = evaluate_deploy(
@@ -223,12 +229,11 @@ def sim2sim_table(results: dict, first: str = "world") -> str:
 def _check_ladder_args(args) -> None:
     if not args.ladder:
         return
-    for flag, value, default in (("--miss-prob", args.miss_prob, 0.0), ("--max-range", args.max_range, None)):
-        if value != default:
-            raise UserError(
-                f"{flag}: --ladder fixes its tracker rungs (5: no misses, unlimited range; 6: 10% "
-                f"missed, 3.5 m); drop {flag} or drop --ladder"
-            )
+    if given := detector_flags(args):
+        raise UserError(
+            f"{given[0]}: --ladder fixes its tracker rungs (5: no misses, unlimited range; 6: 10% "
+            f"missed, 3.5 m); drop {given[0]} or drop --ladder"
+        )
 
 
 def cmd_sim2sim(args):
@@ -313,12 +318,7 @@ def add_commands(sub):
     """Register the harness's subcommands on the `st2orl` subparsers."""
     p = sub.add_parser("deploy", help="run a policy on the PyBullet TurtleBot3 Waffle (headless)")
     _add_deploy_args(p)
-    p.add_argument(
-        "--perception",
-        choices=PERCEPTIONS,
-        default="truth",
-        help="truth: true pedestrian states; tracker: noisy detections through the Kalman tracker",
-    )
+    add_perception_arg(p)
     p.add_argument("--video", help="MP4 of the first episode (test case 0)")
     p.add_argument("--camera", choices=CAMERA_NAMES, default="topdown", help="video viewpoint")
     p.add_argument("--width", type=int, default=640, help="video width, pixels")

@@ -186,7 +186,7 @@ def run_episode(
     timers = dict(world.timers)
     timers["policy"] += ep.policy_s
     timers["rendering"] += sum(v.seconds for v in video)
-    sq_pos, sq_vel, n = world.track_sq
+    sq_pos, sq_vel, n = world.sensor.track_sq
     stats = DeployStats(
         sim_time_s=world.real_time,
         wall_time_s=time.perf_counter() - t_start,
@@ -195,7 +195,7 @@ def run_episode(
         track_sq_pos=sq_pos,
         track_sq_vel=sq_vel,
         track_n=n,
-        false_tracks=world.false_tracks,
+        false_tracks=world.sensor.false_tracks,
         model_overlap=min(ep.d_min) <= 0,
     )
     return ep, stats

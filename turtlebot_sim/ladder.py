@@ -24,10 +24,10 @@ from dataclasses import dataclass
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import SUCCESS
+from policy.crowd.tracker import DetectorConfig
 from policy.rollout import evaluate
 from turtlebot_sim.episode import deploy_summary
 from turtlebot_sim.kinematic import UnicycleWorld
-from turtlebot_sim.tracker import DetectorConfig
 from turtlebot_sim.workers import deploy_jobs, run_jobs
 from turtlebot_sim.world import DeployConfig
 

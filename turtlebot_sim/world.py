@@ -30,10 +30,9 @@ The policy was trained at v_pref = 1 m/s among 1 m/s humans; the Waffle tops out
 
 Either way the frame stack holds states one model step (the training dt) apart.
 
-Tracker perception runs the detector and `Tracker` once per model step, in model time (tracker dt
-= the crowd dt; positions are geometry-identical, so its velocities come out in model units). At
-reset it first sees the still crowd `tracker_warmup` times (default confirm - 1), so the tracks
-are confirmed at t = 0.
+Perception is `policy.crowd.sensor`'s, as in the 2D world: the truth, or the detector and the
+tracker once per model step, in model time (positions are geometry-identical, so the tracker's
+velocities come out in model units), after watching the still crowd `tracker_warmup` times.
 
 The robot's position is base_footprint (the axle midpoint, what odometry reports). Its velocity in
 the state is, by `robot_velocity`, the commanded holonomic velocity (default: what the 2D world,
@@ -60,7 +59,9 @@ import pybullet_data
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import swept_surface_distance
+from policy.crowd.sensor import Sensor, SensorConfig
 from policy.crowd.state import CrowdState
+from policy.crowd.tracker import DetectorConfig, TrackerConfig
 from policy.crowd.world import CrowdWorld, StepResult, clip_action, score_step
 from policy.errors import UserError
 from turtlebot_sim import adapter, bodies
@@ -71,11 +72,9 @@ from turtlebot_sim.options import (
     DEFAULT_ROBOT_VELOCITY,
     DEFAULT_SOLVER_ITERATIONS,
     DEFAULT_SPEED_FRACTION,
-    PERCEPTIONS,
     ROBOT_VELOCITIES,
     SPEED_MODES,
 )
-from turtlebot_sim.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
 
 TIMERS = ("physics", "crowd", "tracking", "policy", "rendering")
 GRAVITY = 9.81
@@ -84,7 +83,6 @@ GRAVITY = 9.81
 # queried when one is nearer.
 ROBOT_REACH = 0.25
 ADAPTER_HZ = 30  # adapter updates per real second (8 physics steps at 240 Hz)
-_PERCEPTION_STREAM = 1  # the detector's rng is seeded by (case seed, this), apart from the crowd's
 
 
 def _positive_int(x) -> bool:
@@ -106,12 +104,7 @@ class DeployConfig:
     wheel_ramp: bool = True  # limit wheel acceleration so the tyres do not slip
     adapter: AdapterConfig = AdapterConfig()
     detector: DetectorConfig = DetectorConfig()
-    # ORCA humans change velocity at once every model step; TrackerConfig's 0.1 (tuned on smooth
-    # synthetic walkers) lags them. ORCA robot, test cases 0-29, success truth / q 0.1 / 0.3 / 1 / 3:
-    # simple 0.93 / - / 0.87 / 0.97 / 0.93, complex 0.87 / 0.63 / 0.73 / 0.77 / 0.70.
-    # model="imm" nearly halves the velocity RMSE (0.163 vs 0.295 m/s) but costs ORCA 9-13 points
-    # of success on validation cases 0-99 (docs/deviations.md, Tracker): q = 1 stays.
-    tracker: TrackerConfig = TrackerConfig(process_noise=1.0)
+    tracker: TrackerConfig = SensorConfig.tracker  # process noise 1 (policy.crowd.sensor says why)
     camera: CameraConfig = CameraConfig()
     frames_per_step: int = 3  # video frames per model step, when recording (12 fps at dt 0.25)
     overlay: bool = True  # time, event and min distance on video frames
@@ -120,10 +113,6 @@ class DeployConfig:
     pedestrian_height: float = 1.7  # m
 
     def __post_init__(self):
-        if self.perception not in PERCEPTIONS:
-            raise UserError(
-                f"DeployConfig.perception: unknown {self.perception!r}; choose one of {', '.join(PERCEPTIONS)}"
-            )
         if self.speed_mode not in SPEED_MODES:
             raise UserError(
                 f"DeployConfig.speed_mode: unknown {self.speed_mode!r}; choose one of {', '.join(SPEED_MODES)}"
@@ -138,17 +127,10 @@ class DeployConfig:
                 f"DeployConfig.robot_velocity: unknown {self.robot_velocity!r}; "
                 f"choose one of {', '.join(ROBOT_VELOCITIES)}"
             )
-        w = self.tracker_warmup
-        if w is not None and not (isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 0):
-            raise UserError(f"DeployConfig.tracker_warmup must be None or an int >= 0, got {w!r}")
         if self.control_steps is not None and not _positive_int(self.control_steps):
             raise UserError(f"DeployConfig.control_steps must be None or an int >= 1, got {self.control_steps!r}")
-        for name, cls in (
-            ("adapter", AdapterConfig),
-            ("detector", DetectorConfig),
-            ("tracker", TrackerConfig),
-            ("camera", CameraConfig),
-        ):
+        self.sensor  # noqa: B018  (SensorConfig checks perception, detector, tracker and warm-up)
+        for name, cls in (("adapter", AdapterConfig), ("camera", CameraConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise UserError(f"DeployConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
         f = self.speed_fraction
@@ -157,6 +139,10 @@ class DeployConfig:
         h = self.pedestrian_height
         if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
             raise UserError(f"DeployConfig.pedestrian_height must be a finite number > 0, got {h!r}")
+
+    @property
+    def sensor(self) -> SensorConfig:
+        return SensorConfig(self.perception, self.detector, self.tracker, self.tracker_warmup)
 
     def timing(self, cfg: CrowdConfig) -> tuple[int, float]:
         """(physics steps per model step, speed scale k) of this deployment in world `cfg`."""
@@ -234,17 +220,10 @@ class BulletWorld:
         self.cfg = cfg = cfg or CrowdConfig()
         self.deploy = deploy = deploy or DeployConfig()
         self.steps_per_control, self.k = deploy.timing(cfg)
-        if deploy.perception == "tracker" and not math.isclose(deploy.tracker.dt, cfg.dt):
-            # The tracker runs in model time: positions are geometry-identical to training, so its
-            # velocity estimates come out in model units without rescaling.
-            raise UserError(
-                f"DeployConfig.tracker.dt ({deploy.tracker.dt}) must equal CrowdConfig.dt "
-                f"({cfg.dt}): the tracker runs once per model step"
-            )
         self.urdf = bodies.check_urdf(bodies.WAFFLE_URDF if deploy.urdf_path is None else deploy.urdf_path)
         self.model = CrowdWorld(cfg)  # the 2D world: its reset spawns the crowd; its Crowd steps it
         self.crowd = self.model.crowd
-        self.tracker = Tracker(cfg.human_num, cfg.radius, deploy.tracker) if deploy.perception == "tracker" else None
+        self.sensor = Sensor(deploy.sensor, cfg.human_num, cfg.radius, cfg.dt)
         self._radii_sum = [r + cfg.radius for r in self.crowd.radius]
         self._discomfort_scale = 0.5 * cfg.dt if cfg.crowdnav_discomfort else 1.0
         self._reach = [r + ROBOT_REACH for r in self.crowd.radius]
@@ -322,26 +301,10 @@ class BulletWorld:
         self.steps = 0
         self.contact = False
         self.frames: list[tuple] = []  # (model time, RGB, robot pose) rendered during the last step
-        self.track_sq = [0.0, 0.0, 0]  # sum of squared position / velocity errors, matched tracks
-        self.false_tracks = 0
         self.timers["physics"] += time.perf_counter() - t0
-        if self.tracker is not None:
-            self.rng = np.random.default_rng([self.seed, _PERCEPTION_STREAM])
-            self.tracker.reset()
-            # The tracker watches the crowd, which stands still before t = 0, for a few periods,
-            # as a robot's tracker runs before it is sent off: without this every human is a
-            # placeholder for the first confirm - 1 steps and the robot drives blind into the
-            # circle crossing (ORCA, simple, process noise 0.1: 31% success on cases 0-99 without
-            # the warm-up, 65% on cases 0-19 with it; truth: 93%).
-            warmup = self.deploy.tracker_warmup
-            for _ in range(self.deploy.tracker.confirm - 1 if warmup is None else warmup):
-                truth = self.true_humans()
-                self.tracker.update(
-                    detect(truth[:, :2], self.robot_pos, self.deploy.detector, self.rng),
-                    self.robot_pos,
-                    self.robot_goal,
-                )
-        self._perceive()
+        t0 = time.perf_counter()
+        self.humans = self.sensor.reset(seed, self._true_rows(), self.robot_pos, self.robot_goal)
+        self.timers["tracking"] += time.perf_counter() - t0
         return self.state()
 
     # --- perception -----------------------------------------------------------------------------
@@ -355,21 +318,12 @@ class BulletWorld:
             out[i] = pos[0], pos[1], vel[0] * inv_k, vel[1] * inv_k
         return out
 
+    def _true_rows(self) -> np.ndarray:
+        return np.hstack([self.true_humans(), np.asarray(self.crowd.radius)[:, None]])
+
     def _perceive(self) -> None:
         t0 = time.perf_counter()
-        truth = self.true_humans()
-        radius = np.asarray(self.crowd.radius)[:, None]
-        if self.tracker is None:
-            self.humans = np.hstack([truth, radius])
-        else:
-            z = detect(truth[:, :2], self.robot_pos, self.deploy.detector, self.rng)
-            self.humans = self.tracker.update(z, self.robot_pos, self.robot_goal)
-            pos_err, vel_err = tracking_errors(self.humans, truth, self.tracker.live)
-            ok = ~np.isnan(pos_err)
-            self.track_sq[0] += float(np.sum(pos_err[ok] ** 2))
-            self.track_sq[1] += float(np.sum(vel_err[ok] ** 2))
-            self.track_sq[2] += int(ok.sum())
-            self.false_tracks += int((~ok).sum())
+        self.humans = self.sensor.observe(self._true_rows(), self.robot_pos, self.robot_goal)
         self.timers["tracking"] += time.perf_counter() - t0
 
     def state(self) -> CrowdState:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from policy.errors import UserError
 
 SCENARIOS = {"simple": 6, "complex": 9}  # scenario -> default number of humans (paper, Sec. IV-A)
+PERCEPTIONS = ("truth", "tracker")  # what the robot perceives of the humans (policy.crowd.sensor)
 
 
 @dataclass(frozen=True)

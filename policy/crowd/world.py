@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -11,6 +12,9 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.crowd import Crowd
 from policy.crowd.reward import RUNNING, crowdnav_reward, paper_reward, step_event, swept_surface_distance
 from policy.crowd.state import CrowdState
+
+if TYPE_CHECKING:
+    from policy.crowd.sensor import SensorConfig
 
 
 @dataclass
@@ -65,11 +69,21 @@ def clip_action(action, v_pref: float) -> tuple[float, float]:
 
 
 class CrowdWorld:
-    """Robot state as plain floats, crowd state in `Crowd`; `state()` assembles the CrowdState."""
+    """Robot state as plain floats, crowd state in `Crowd`; `state()` assembles the CrowdState.
 
-    def __init__(self, cfg: CrowdConfig | None = None, crowd_cls=Crowd):
+    The humans in the state are the truth, or with a `sensor` what it perceives (`policy.crowd.sensor`);
+    events and rewards always come from the true crowd.
+    """
+
+    def __init__(self, cfg: CrowdConfig | None = None, crowd_cls=Crowd, sensor: SensorConfig | None = None):
         self.cfg = cfg or CrowdConfig()
         self.crowd = crowd_cls(self.cfg)
+        self.sensor = None
+        if sensor is not None and sensor.perception != "truth":
+            # lazy: the tracker brings filterpy and scipy (over a second), which no other world needs
+            from policy.crowd.sensor import Sensor
+
+            self.sensor = Sensor(sensor, self.cfg.human_num, self.cfg.radius, self.cfg.dt)
         self._radii_sum = [r + self.cfg.radius for r in self.crowd.radius]
         self._discomfort_scale = 0.5 * self.cfg.dt if self.cfg.crowdnav_discomfort else 1.0
 
@@ -82,6 +96,8 @@ class CrowdWorld:
         self.robot_vel = (0.0, 0.0)
         self.crowd.reset(np.random.default_rng(self.seed), self.robot_pos, self.robot_goal)
         self.steps = 0
+        if self.sensor is not None:
+            self.humans = self.sensor.reset(seed, self.crowd.observable(), self.robot_pos, self.robot_goal)
         return self.state()
 
     @property
@@ -94,7 +110,7 @@ class CrowdWorld:
     def state(self) -> CrowdState:
         cfg = self.cfg
         robot = np.array([*self.robot_pos, *self.robot_vel, cfg.radius, *self.robot_goal, cfg.v_pref, 0.0])
-        return CrowdState(robot, self.crowd.observable())
+        return CrowdState(robot, self.crowd.observable() if self.sensor is None else self.humans.copy())
 
     def peek_humans(self) -> np.ndarray:
         """(H, 4) [px, py, vx, vy] of the humans after this step, whatever the robot does now: the
@@ -111,6 +127,8 @@ class CrowdWorld:
         dg_prev = self.goal_distance()
         d_min = self.move_robot(ax, ay, start, human_vel)
         self.steps += 1
+        if self.sensor is not None:
+            self.humans = self.sensor.observe(self.crowd.observable(), self.robot_pos, self.robot_goal)
         return score_step(
             cfg, d_min, dg_prev, self.goal_distance(), self.steps, discomfort_scale=self._discomfort_scale
         )

@@ -56,7 +56,6 @@ def test_real_mode_needs_whole_steps():
 @pytest.mark.parametrize(
     "field,value",
     [
-        ("perception", "lidar"),
         ("speed_mode", "fast"),
         ("physics_hz", 0),
         ("adapter_steps", 0),
@@ -64,12 +63,18 @@ def test_real_mode_needs_whole_steps():
         ("frames_per_step", 0),
         ("pedestrian_height", -1.0),
         ("camera", "topdown"),
-        ("tracker_warmup", -1),
     ],
 )
 def test_deploy_config_validation_names_field(field, value):
     with pytest.raises(ValueError, match=f"DeployConfig.{field}"):
         DeployConfig(**{field: value})
+
+
+def test_deploy_config_checks_its_sensor():
+    with pytest.raises(ValueError, match="perception: unknown 'lidar'"):
+        DeployConfig(perception="lidar")
+    with pytest.raises(ValueError, match="warm-up must be None or an int >= 0, got -1"):
+        DeployConfig(tracker_warmup=-1)
 
 
 def test_world_rejects_bad_control_steps_and_urdf(tmp_path):
@@ -183,20 +188,20 @@ def test_truth_and_tracker_perception(orca):
     with BulletWorld(SHORT, DeployConfig(perception="tracker")) as world:
         state = world.reset(case_seed("test", 0))
         assert state.humans.shape == (SHORT.human_num, 5)
-        assert world.tracker.live.all()  # the warm-up confirmed every track before t = 0
+        assert world.sensor.tracker.live.all()  # the warm-up confirmed every track before t = 0
         for _ in range(4):
             world.step(orca.act(batch_states([state]), None)[0])
             state = world.state()
-        assert world.tracker.live.all()
+        assert world.sensor.tracker.live.all()
         truth = world.true_humans()
         assert not np.array_equal(state.humans[:, :2], truth[:, :2])  # noisy, and slots unordered
         nearest = np.linalg.norm(state.humans[:, None, :2] - truth[None, :, :2], axis=2).min(axis=1)
         assert nearest.max() < 0.25
-        assert world.track_sq[2] > 0
+        assert world.sensor.track_sq[2] > 0
     # Without the warm-up a track needs `confirm` hits: placeholders first, behind the robot.
     with BulletWorld(SHORT, DeployConfig(perception="tracker", tracker_warmup=0)) as world:
         state = world.reset(case_seed("test", 0))
-        assert not world.tracker.live.any()
+        assert not world.sensor.tracker.live.any()
         assert np.all(state.humans[:, 1] < world.robot_pos[1] - 9.0)
 
 

@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.world import CrowdWorld
-from turtlebot_sim.tracker import (
+from policy.crowd.tracker import (
     DetectorConfig,
     Tracker,
     TrackerConfig,
@@ -14,6 +13,7 @@ from turtlebot_sim.tracker import (
     make_filter,
     tracking_errors,
 )
+from policy.crowd.world import CrowdWorld
 
 DT = 0.25
 RADIUS = 0.3

@@ -1,0 +1,97 @@
+"""What the robot perceives of the humans, the same in every world (2D, the unicycle rungs, PyBullet).
+
+* ``truth``: the humans' true rows.
+* ``tracker``: a range sensor's detections (`detect`: Gaussian noise, missed detections, nothing
+  beyond its range) through the Kalman tracker (`Tracker`), once per model step. A slot without a
+  confirmed track is the tracker's placeholder row (10 m behind the robot, still; see
+  `policy.crowd.tracker`). Before t = 0 the tracker watches the still crowd `warmup` times, as a
+  robot's tracker runs before it is sent off, so that the humans in range are confirmed at the start.
+
+The detector's draws come from their own stream, seeded by (case seed, PERCEPTION_STREAM): a case
+perceives the same noise and misses in every world and for every policy, and the crowd's own draws
+are untouched by the sensor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from policy.crowd.config import PERCEPTIONS
+from policy.crowd.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
+from policy.errors import UserError
+
+PERCEPTION_STREAM = 1
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    perception: str = "truth"  # PERCEPTIONS
+    detector: DetectorConfig = DetectorConfig()
+    # ORCA humans change velocity at once every model step; TrackerConfig's 0.1 (tuned on smooth
+    # synthetic walkers) lags them. ORCA robot, test cases 0-29, success truth / q 0.1 / 0.3 / 1 / 3:
+    # simple 0.93 / - / 0.87 / 0.97 / 0.93, complex 0.87 / 0.63 / 0.73 / 0.77 / 0.70.
+    # model="imm" nearly halves the velocity RMSE (0.163 vs 0.295 m/s) but costs ORCA 9-13 points
+    # of success on validation cases 0-99 (docs/deviations.md, Tracker): q = 1 stays.
+    tracker: TrackerConfig = TrackerConfig(process_noise=1.0)
+    warmup: int | None = None  # tracker updates on the still crowd before t = 0; None: confirm - 1
+
+    def __post_init__(self):
+        if self.perception not in PERCEPTIONS:
+            raise UserError(f"perception: unknown {self.perception!r}; choose one of {', '.join(PERCEPTIONS)}")
+        w = self.warmup
+        if w is not None and not (isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 0):
+            raise UserError(f"tracker warm-up must be None or an int >= 0, got {w!r}")
+        for name, cls in (("detector", DetectorConfig), ("tracker", TrackerConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise UserError(f"SensorConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+
+    @property
+    def warmup_steps(self) -> int:
+        return self.tracker.confirm - 1 if self.warmup is None else self.warmup
+
+
+class Sensor:
+    """One world's perception: `reset` at t = 0, then `observe` after every step.
+
+    Both take the true rows (H, 5) [px, py, vx, vy, radius] and return the perceived ones, the same
+    shape. `track_sq` and `false_tracks` accumulate the tracker's errors over the episode.
+    """
+
+    def __init__(self, config: SensorConfig, num_humans: int, radius: float, dt: float):
+        self.config = config
+        self.tracker = None
+        if config.perception == "tracker":
+            if not math.isclose(config.tracker.dt, dt):
+                # The tracker runs in model time: positions are geometry-identical to training, so
+                # its velocity estimates come out in model units without rescaling.
+                raise UserError(
+                    f"the tracker's dt ({config.tracker.dt}) must equal the world's dt ({dt}): "
+                    "the tracker runs once per model step"
+                )
+            self.tracker = Tracker(num_humans, radius, config.tracker)
+
+    def reset(self, seed: int, truth: np.ndarray, robot_xy, goal_xy) -> np.ndarray:
+        self.track_sq = [0.0, 0.0, 0]  # sums of squared position / velocity errors, matched tracks
+        self.false_tracks = 0
+        if self.tracker is not None:
+            self.rng = np.random.default_rng([int(seed), PERCEPTION_STREAM])
+            self.tracker.reset()
+            for _ in range(self.config.warmup_steps):
+                self.tracker.update(detect(truth[:, :2], robot_xy, self.config.detector, self.rng), robot_xy, goal_xy)
+        return self.observe(truth, robot_xy, goal_xy)
+
+    def observe(self, truth: np.ndarray, robot_xy, goal_xy) -> np.ndarray:
+        if self.tracker is None:
+            return np.array(truth, dtype=float)
+        z = detect(truth[:, :2], robot_xy, self.config.detector, self.rng)
+        rows = self.tracker.update(z, robot_xy, goal_xy)
+        pos_err, vel_err = tracking_errors(rows, truth[:, :4], self.tracker.live)
+        ok = ~np.isnan(pos_err)
+        self.track_sq[0] += float(np.sum(pos_err[ok] ** 2))
+        self.track_sq[1] += float(np.sum(vel_err[ok] ** 2))
+        self.track_sq[2] += int(ok.sum())
+        self.false_tracks += int((~ok).sum())
+        return rows
