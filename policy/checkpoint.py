@@ -35,7 +35,7 @@ from policy.methods import ACTOR, METHODS, RECURRENT, VALUE
 SCHEMA_VERSION = 1
 REQUIRED = ("algo", "obs_spec", "norm", "env_config", "train_transitions")
 FEATURE_VERSION = 1  # bump when policy.crowd.state or policy.features change what a row means
-MATCHING_FIELDS = ("scenario", "human_num", "dt", "radius", "v_pref")  # what a policy cannot act without
+MATCHING_FIELDS = ("scenario", "dt", "radius", "v_pref")  # what a policy cannot act without
 
 
 def file_digest(path) -> str:
@@ -137,23 +137,35 @@ def read_checkpoint(path) -> dict:
     return ckpt
 
 
-def check_matches(ckpt: dict, cfg: CrowdConfig, path) -> None:
-    """The world must be the one the policy was trained for (time limit and visibility may differ)."""
+def check_matches(ckpt: dict, cfg: CrowdConfig, path, reads_humans: int | None = None) -> None:
+    """The world must be the one the policy was trained for. Time limit, visibility and the number of
+    humans may differ, unless `reads_humans` says the network reads exactly that many."""
     trained = ckpt["env_config"]
     for name in MATCHING_FIELDS:
         if trained.get(name) != getattr(cfg, name):
-            what = {"human_num": "humans"}.get(name, name)
             raise UserError(
-                f"--policy {path}: trained with {what} {trained.get(name)!r}, but this run has "
+                f"--policy {path}: trained with {name} {trained.get(name)!r}, but this run has "
                 f"{getattr(cfg, name)!r}; pick the matching --scenario or checkpoint"
             )
+    if reads_humans is not None and reads_humans != cfg.human_num:
+        raise UserError(
+            f"--policy {path}: reads exactly {reads_humans} humans, but this run has {cfg.human_num}; "
+            f"give --humans {reads_humans} (a set-based policy, such as st2orl or sarl, reads any number)"
+        )
+
+
+def mlp_humans(ckpt: dict) -> int | None:
+    """The humans an MLP encoder reads (their rows side by side in one input); None for the set-based
+    networks (ST2, the value networks, DS-RNN), whose weights are shared over the humans."""
+    kwargs = ckpt["network"].get("kwargs")
+    encoder = kwargs.get("encoder") if isinstance(kwargs, dict) else None
+    return encoder.get("n_humans") if isinstance(encoder, dict) and encoder.get("kind") == "mlp" else None
 
 
 def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "cv"):
     """The checkpoint's policy: an actor (offline methods), a value lookahead (CADRL, LSTM-RL, SARL)
     or a recurrent actor (DS-RNN)."""
     ckpt = read_checkpoint(path)
-    check_matches(ckpt, cfg, path)
     net, method = ckpt["network"], METHODS.get(ckpt["algo"])
     if method is None or net.get("class") != method.network:
         want = f"{method.network} for {method.name}" if method else f"one of the methods {', '.join(METHODS)}"
@@ -170,12 +182,17 @@ def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "c
             gamma = float(ckpt["value_rl"]["gamma"])
     except (TypeError, RuntimeError, KeyError, ValueError) as e:
         raise UserError(f"{path}: damaged checkpoint ({str(e).splitlines()[0][:120]}); retrain it") from None
+    check_matches(ckpt, cfg, path, mlp_humans(ckpt))  # a sound network, then: does it fit this world?
     if method.acting == RECURRENT:
-        return RecurrentPolicy(actor, name=ckpt["algo"], train_transitions=ckpt["train_transitions"])
-    if method.acting == VALUE:
-        return ValuePolicy(
+        actor.human_num = cfg.human_num  # weights shared over the humans: only the hidden state counts them
+        policy = RecurrentPolicy(actor, name=ckpt["algo"], train_transitions=ckpt["train_transitions"])
+    elif method.acting == VALUE:
+        policy = ValuePolicy(
             actor, cfg, lookahead, name=ckpt["algo"], train_transitions=ckpt["train_transitions"], gamma=gamma
         )
-    return LearnedPolicy(
-        actor, spec, mean, scale, name=ckpt["algo"], train_transitions=ckpt["train_transitions"], device=device
-    )
+    else:
+        policy = LearnedPolicy(
+            actor, spec, mean, scale, name=ckpt["algo"], train_transitions=ckpt["train_transitions"], device=device
+        )
+    policy.trained_humans = ckpt["env_config"].get("human_num")
+    return policy

@@ -15,6 +15,7 @@ import sys
 from policy.cli_args import (
     add_case_args,
     add_detector_args,
+    add_humans_arg,
     add_perception_arg,
     add_threads_arg,
     add_world_args,
@@ -32,6 +33,7 @@ OFFLINE, ONLINE, PPO_ALGOS = trained("offline"), trained("value"), trained("ppo"
 # Config classes name their fields; a user typed the flag. Messages that start with a field say the flag.
 FIELD_FLAGS = {
     "time_limit": "--time-limit",
+    "human_num": "--humans",
     "safety_space": "--safety-space",
     "DetectorConfig.miss_prob": "--miss-prob",
     "DetectorConfig.max_range": "--max-range",
@@ -146,7 +148,7 @@ def cmd_render(args):
 def cmd_collect(args):
     from policy.data.collect import BATCH, collect, plural, usable_workers
 
-    cfg = CrowdConfig(scenario=args.scenario, time_limit=args.time_limit)
+    cfg = CrowdConfig(scenario=args.scenario, human_num=args.humans, time_limit=args.time_limit)
     used = usable_workers(args.workers, args.transitions, BATCH)
     if used < args.workers and args.workers > (os.cpu_count() or 1):
         print(
@@ -358,6 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("collect", help="Algorithm 1: ORCA + N(0, 0.1) noise transitions to HDF5")
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple")
+    add_humans_arg(p)
     p.add_argument("--transitions", type=count, default=500_000, help="capacity N (the paper: 5e5)")
     p.add_argument("--out", required=True, help="FILE.h5")
     p.add_argument(

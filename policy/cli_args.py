@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from policy.crowd.config import PERCEPTIONS, SCENARIOS, CrowdConfig
 from policy.errors import UserError
@@ -46,9 +47,20 @@ def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
         default=None,
         help="default: the checkpoint's own scenario, else simple",
     )
+    add_humans_arg(p)
     p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
     p.add_argument("--robot-visible", action="store_true", help="humans react to the robot")
     p.add_argument("--safety-space", type=float, default=0.2, help="ORCA robot's safety space (m)")
+
+
+def add_humans_arg(p) -> None:
+    p.add_argument(
+        "--humans",
+        type=count,
+        default=None,
+        help=f"humans in the crowd (default: the scenario's, {SCENARIOS['simple']} simple and "
+        f"{SCENARIOS['complex']} complex); a set-based policy reads any number, an MLP (iql) only its own",
+    )
 
 
 def scenario_config(args) -> CrowdConfig:
@@ -57,7 +69,9 @@ def scenario_config(args) -> CrowdConfig:
 
     specs = args.policy if isinstance(args.policy, list) else [args.policy]
     scenario = args.scenario or next((s for s in map(policy_scenario, specs) if s), "simple")
-    return CrowdConfig(scenario=scenario, time_limit=args.time_limit, robot_visible=args.robot_visible)
+    return CrowdConfig(
+        scenario=scenario, human_num=args.humans, time_limit=args.time_limit, robot_visible=args.robot_visible
+    )
 
 
 def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
@@ -66,11 +80,18 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
 
     spec = args.policy if spec is None else spec
     policy = make_policy(spec, cfg, args.safety_space, lookahead=args.lookahead or args.default_lookahead)
+    if policy.trained_humans not in (None, cfg.human_num):
+        print(
+            f"note: --policy {spec} was trained among {policy.trained_humans} humans; this run has {cfg.human_num}",
+            file=sys.stderr,
+        )
     if args.lookahead and not hasattr(policy, "mode") and not isinstance(args.policy, list):  # render: its own check
         raise UserError(
             f"--lookahead: only the value methods (cadrl, lstm_rl, sarl) look ahead; --policy {spec} does not"
         )
     extra = {"safety_space": args.safety_space} if spec == "orca" else {"checkpoint": spec}
+    if policy.trained_humans not in (None, cfg.human_num):
+        extra["trained_humans"] = policy.trained_humans
     if hasattr(policy, "mode"):  # a value lookahead
         extra["lookahead"] = policy.mode
     return policy, extra

@@ -125,7 +125,7 @@ def onnx_scenario(path: Path) -> str | None:
 
 def load_onnx_policy(path: Path, cfg: CrowdConfig, lookahead: str = "cv", threads: int | None = None) -> Policy:
     session, info = open_session(path, threads or torch.get_num_threads())
-    check_matches(info, cfg, path)  # the export's env_config, as a checkpoint's
+    check_matches(info, cfg, path, int(info["env_config"]["human_num"]))  # its graph's shapes fix the humans
     if info["acting"] == ACTOR:
         return OnnxActor(session, info)
     if info["acting"] == RECURRENT:

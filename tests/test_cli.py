@@ -81,6 +81,8 @@ def test_cli_typo_is_one_line_exit_2():
         (["deploy", "--episodes", "1", "--video", "v.mp4", "--width", "641"], "--width must be an even number"),
         (["deploy", "--episodes", "1", "--video", "v.mp4", "--height", "100000"], "in 16..4096"),
         (["evaluate", "--miss-prob", "0.1", "--episodes", "1"], "--miss-prob: a setting of the tracker's sensor"),
+        (["evaluate", "--humans", "0", "--episodes", "1"], "--humans: must be an integer >= 1"),
+        (["evaluate", "--policy", "iql", "--humans", "12", "--episodes", "1"], "reads exactly 6 humans"),
         (["deploy", "--max-range", "3.5", "--episodes", "1"], "--max-range: a setting of the tracker's sensor"),
         (["evaluate", "--perception", "tracker", "--miss-prob", "2", "--episodes", "1"], "--miss-prob must be in"),
         (
@@ -104,6 +106,15 @@ def test_evaluate_with_the_lds_sensor(tmp_path):
     assert config["lookahead"] == "cv"
     assert config["sensor"]["perception"] == "tracker"
     assert config["sensor"]["detector"] == {"sigma": 0.05, "miss_prob": 0.1, "max_range": 3.5}
+
+
+@pytest.mark.parametrize("name", ["st2orl", "dsrnn", "cadrl"])
+def test_set_based_policies_read_other_crowd_sizes(name, tmp_path, capsys):
+    out = tmp_path / "m.json"
+    assert main(["evaluate", "--policy", name, "--humans", "13", "--episodes", "2", "--json", str(out)]) == 0
+    config = json.loads(out.read_text())["config"]
+    assert (config["human_num"], config["trained_humans"]) == (13, 6)
+    assert "was trained among 6 humans; this run has 13" in capsys.readouterr().err
 
 
 def test_render_png_and_video(tmp_path):

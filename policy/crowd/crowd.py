@@ -15,7 +15,7 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.orca import HumanORCA, preferred_velocity, private_orca_step
 
 CIRCLE, SQUARE = 0, 1
-_MAX_TRIES = 1000  # rejection-sampling cap; never reached at the paper's densities
+_MAX_TRIES = 1000  # rejection-sampling cap; never reached at the paper's densities (6 and 9 humans)
 
 
 class Crowd:
@@ -70,14 +70,19 @@ class Crowd:
         return (cfg.circle_radius * math.cos(angle) + noise[0], cfg.circle_radius * math.sin(angle) + noise[1])
 
     def _sample(self, draw, positions: bool, goals: bool):
-        """Draw until the point is clear of the robot and every human so far (positions and/or goals)."""
+        """Draw until the point is clear of the robot and every human so far (positions and/or goals);
+        in a crowd too dense for that (more humans than the paper's), the clearest of _MAX_TRIES draws."""
         min_sq = (2 * self.cfg.radius + self.cfg.discomfort_dist) ** 2
         others = ([self.robot_pos] + self.pos if positions else []) + ([self.robot_goal] + self.goal if goals else [])
+        best, best_sq = None, -1.0
         for _ in range(_MAX_TRIES):
             x, y = draw()
-            if all((ox - x) ** 2 + (oy - y) ** 2 >= min_sq for ox, oy in others):
-                break
-        return x, y
+            clear_sq = min(((ox - x) ** 2 + (oy - y) ** 2 for ox, oy in others), default=math.inf)
+            if clear_sq >= min_sq:
+                return x, y
+            if clear_sq > best_sq:
+                best, best_sq = (x, y), clear_sq
+        return best
 
     def _new_goal(self, i):
         """Humans never stop (paper, Sec. IV-A): a human at its goal gets a fresh one by its rule."""

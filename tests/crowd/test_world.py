@@ -124,3 +124,14 @@ def test_action_norm_is_clipped():
     world.reset(0)
     world.step((3.0, 4.0))
     assert np.hypot(*world.robot_vel) == pytest.approx(1.0)
+
+
+def test_a_crowd_denser_than_the_papers_spawns_without_overlaps():
+    """18 humans on simple's 4 m circle leave the spawn rule's 0.8 m clearance out of reach in some
+    cases; the clearest draw keeps the bodies (0.3 m discs) apart all the same."""
+    cfg = CrowdConfig(scenario="simple", human_num=18)
+    world = CrowdWorld(cfg)
+    for i in range(40):
+        p = world.reset(case_seed("test", i)).humans[:, :2]
+        gaps = np.linalg.norm(p[:, None] - p[None], axis=2) + np.eye(len(p)) * 9
+        assert gaps.min() > 2 * cfg.radius

@@ -1,0 +1,96 @@
+"""Every shipped policy among other crowd sizes than it was trained with (issue 20, part 3).
+
+    python scripts/crowd_sizes.py [--sizes 3 6 9 12 18] [--episodes 500] [--json docs/results/crowd_sizes.json]
+    python scripts/crowd_sizes.py --figure docs/figures/crowd_sizes.png   # from the JSON, no rollouts
+
+Test cases 0..N-1 of the 2D world, each scenario with its own trained policies, the value methods with
+the deployable constant-velocity lookahead; IQL's MLP reads exactly its trained count, so it has that
+cell only. The JSON is written after every cell and a cell already in it is skipped: the script can be
+stopped and started again. One torch thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from policy.agents import make_policy
+from policy.crowd.config import SCENARIOS, CrowdConfig
+from policy.io import write_json
+from policy.methods import LEARNED
+from policy.rollout import evaluate
+
+POLICIES = ("orca", *LEARNED)
+
+
+def cells(results: dict, sizes, policies):
+    for scenario in sorted(SCENARIOS):
+        for name in policies:
+            for n in sizes:
+                if name == "iql" and n != SCENARIOS[scenario]:
+                    continue  # an MLP over the trained count's rows side by side
+                if str(n) not in results.get(scenario, {}).get(name, {}):
+                    yield scenario, name, n
+
+
+def figure(data: dict, out: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, scenario in zip(axes, sorted(SCENARIOS)):
+        for name, row in data["results"].get(scenario, {}).items():
+            sizes = sorted(int(n) for n in row)
+            if len(sizes) > 1:
+                ax.plot(sizes, [row[str(n)]["success"] for n in sizes], marker="o", label=name)
+        ax.axvline(SCENARIOS[scenario], color="grey", lw=0.8, ls=":")
+        ax.set_title(f"{scenario} (trained with {SCENARIOS[scenario]} humans)")
+        ax.set_xlabel("humans")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(f"success, test cases 0-{data['episodes'] - 1}")
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    print(f"figure -> {out}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", nargs="+", type=int, default=[3, 6, 9, 12, 18])
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
+    ap.add_argument("--json", default="docs/results/crowd_sizes.json")
+    ap.add_argument("--figure", help="draw this PNG from --json and stop")
+    args = ap.parse_args(argv)
+    path = Path(args.json)
+    data = json.loads(path.read_text()) if path.exists() else {"episodes": args.episodes, "results": {}}
+    if args.figure:
+        figure(data, args.figure)
+        return 0
+    if data["episodes"] != args.episodes:
+        sys.exit(f"{path} holds {data['episodes']} cases a cell; give --episodes {data['episodes']} or another --json")
+    torch.set_num_threads(1)
+    for scenario, name, n in list(cells(data["results"], args.sizes, args.policies)):
+        cfg = CrowdConfig(scenario=scenario, human_num=n)
+        t0 = time.perf_counter()
+        m = evaluate(make_policy(name, cfg, lookahead="cv"), cfg, args.episodes, progress=False)
+        data["results"].setdefault(scenario, {}).setdefault(name, {})[str(n)] = {
+            "success": m["success_rate"],
+            "collision": m["collision_rate"],
+            "timeout": m["timeout_rate"],
+            "time_s": m["nav_time_s"],
+        }
+        write_json(path, data)
+        print(f"{scenario} {name} {n}: {m['success_rate']:.3f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
