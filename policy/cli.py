@@ -307,6 +307,39 @@ def _train_online(args):
     print(f"best validation checkpoint -> {path}")
 
 
+def cmd_sweep(args):
+    from policy.threads import usable_cores
+    from policy.training.sweep import Sweep, collect_rows, grid, parse_axes, write_tables
+
+    specs = grid(args.algo, args.scenarios, args.seeds, parse_axes(args.axis))
+    if len({s.name for s in specs}) < len(specs):
+        raise UserError("--algo, --seeds and --axis repeat a value: each run needs its own name")
+    if any(s < 0 for s in args.seeds):
+        raise UserError(f"--seeds: must be >= 0, got {min(args.seeds)}")
+    threads = args.threads or 1
+    slots = args.slots or max(1, usable_cores() // threads)
+    check_count("--slots", slots, 1, usable_cores())
+    check_count("--episodes", args.episodes, 1, SEED_CAPACITY["test"])
+    sweep = Sweep(specs, args.out, args.data, args.episodes, slots, threads)
+    parser = build_parser()
+    for spec in specs:  # every run's flags checked (and its dataset found) before the first starts
+        _, unknown = parser.parse_known_args(spec.train_argv(sweep.root, sweep.data, threads))
+        if unknown:
+            raise UserError(f"--axis: st2orl train has no {unknown[0]}")
+        data = sweep.data / f"{spec.scenario}.h5"
+        if METHODS[spec.algo].training == "offline" and not data.is_file():
+            raise UserError(
+                f"--data: {data} does not exist; make it with st2orl collect --scenario {spec.scenario} --out {data}"
+            )
+    if not args.table_only:
+        try:
+            sweep.run()
+        except KeyboardInterrupt:
+            raise KeyboardInterrupt("finished runs are kept; run the same command to continue the others") from None
+    print(write_tables(collect_rows(specs, sweep.root), sweep.root, args.scenarios), end="")
+    print(f"per-seed rows -> {sweep.root / 'sweep.json'}; table -> {sweep.root / 'table.md'}")
+
+
 def cmd_stats(args):
     from policy.data.dataset import load_dataset
     from policy.data.stats import dataset_stats, table1_rows
@@ -466,6 +499,30 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_threads_arg(p)
     p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser(
+        "sweep",
+        help="train a grid (methods x scenarios x seeds x any train flag), evaluate every run on the test "
+        "cases, and tabulate the mean and 95%% interval across seeds; resumable",
+    )
+    p.add_argument("--algo", nargs="+", choices=LEARNED, default=["st2orl"], help="methods")
+    p.add_argument("--scenarios", nargs="+", choices=sorted(SCENARIOS), default=sorted(SCENARIOS))
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    p.add_argument(
+        "--axis",
+        action="append",
+        default=[],
+        metavar="FLAG=V1[,V2...]",
+        help="a train flag and its values, one run per value (e.g. --axis tau=0.7,0.8 --axis updates=20000); "
+        "repeatable",
+    )
+    p.add_argument("--out", required=True, help="folder of the runs, sweep.json and table.md")
+    p.add_argument("--data", default="data", help="folder of the datasets, SCENARIO.h5 (offline methods)")
+    p.add_argument("--episodes", type=count, default=500, help="test cases 0..N-1 of each run's evaluation")
+    p.add_argument("--slots", type=count, help="runs at once (default: the usable cores / --threads)")
+    p.add_argument("--table-only", action="store_true", help="tabulate the runs that have finished, start none")
+    add_threads_arg(p)
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("stats", help="Table 1 row of a dataset beside the paper's")
     p.add_argument("file")

@@ -29,7 +29,7 @@ STALL_S = 600.0  # no job finished in this long: a worker is stuck
 _PR_SET_PDEATHSIG = 1
 
 
-def _die_with(parent: int) -> None:
+def die_with(parent: int) -> None:
     """Ask the kernel to SIGKILL this process when its parent dies (Linux); elsewhere a no-op."""
     if sys.platform.startswith("linux"):
         try:
@@ -41,7 +41,7 @@ def _die_with(parent: int) -> None:
 
 
 def _work(parent: int, make: Callable[[], Callable], tasks, results) -> None:
-    _die_with(parent)
+    die_with(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it stops us
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's CtrlC, inherited by the fork
     run = make()

@@ -34,14 +34,17 @@ SCENARIOS = ("simple", "complex")
 GRID = {
     # complex: first run to 15,000, then resumed (exactly) to 20,000, its validation curve still rising
     "st2orl": (["--algo", "st2orl"], {"simple": 15_000, "complex": 20_000}),
+    # the critic's expectile 0.7, chosen on validation (docs/learning_notes.md sections 9 and 10)
+    "st2orl_tau07": (["--algo", "st2orl", "--tau", "0.7"], {"simple": 15_000, "complex": 20_000}),
     "bc": (["--algo", "bc"], {"simple": 20_000, "complex": 20_000}),
     "iql": (["--algo", "iql"], {"simple": 20_000, "complex": 20_000}),  # the paper's beta = 100
     # beta = 3: tuned on validation (docs/learning_notes.md section 2)
     "iql_b3": (["--algo", "iql", "--beta", "3"], {"simple": 20_000, "complex": 20_000}),
 }
-ORDER = ("st2orl", "bc", "iql", "iql_b3")
+ORDER = ("st2orl_tau07", "st2orl", "bc", "iql", "iql_b3")
 LABEL = {
-    "st2orl": "ST2-ORL",
+    "st2orl_tau07": "ST2-ORL (τ = 0.7)",
+    "st2orl": "ST2-ORL (τ = 0.8, the paper's)",
     "bc": "BC",
     "iql": "IQL (β = 100, the paper's)",
     "iql_b3": "IQL (β = 3, tuned)",
@@ -164,7 +167,10 @@ def interval(xs: list[float]) -> tuple[float, float]:
 
 
 def table() -> None:
-    per = {}
+    """docs/results/seeds.json, each run found here replacing its row (the others stay as they were
+    measured, on whatever machine trained them), and the table of its means."""
+    out = ROOT / "docs" / "results" / "seeds.json"
+    per = json.loads(out.read_text()) if out.exists() else {}
     for name, scenario, seed in jobs():
         path = run_dir(name, scenario, seed) / "test.json"
         if not path.exists():
@@ -172,7 +178,9 @@ def table() -> None:
         m = json.loads(path.read_text())
         ck_val = [json.loads(x) for x in (run_dir(name, scenario, seed) / "log.jsonl").read_text().splitlines()]
         best = max(ck_val, key=lambda r: r["val_success"])  # what policy.pt holds: the first best
-        per.setdefault(name, {}).setdefault(scenario, []).append(
+        rows = per.setdefault(name, {}).setdefault(scenario, [])
+        rows[:] = [r for r in rows if r["seed"] != seed]
+        rows.append(
             {
                 "seed": seed,
                 "success": m["success_rate"],
@@ -184,7 +192,8 @@ def table() -> None:
                 "val_success": best["val_success"],
             }
         )
-    out = ROOT / "docs" / "results" / "seeds.json"
+        rows.sort(key=lambda r: r["seed"])
+    per = {name: per[name] for name in ORDER if name in per}
     out.write_text(json.dumps(per, indent=1) + "\n")
     print(f"per-seed numbers -> {out.relative_to(ROOT)}")
     for scenario in SCENARIOS:
