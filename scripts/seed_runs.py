@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shlex
 import subprocess
 import sys
@@ -26,6 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from policy.io import lock_holder  # noqa: E402
+from policy.training.sweep import seed_row, seed_table  # noqa: E402
 
 RUNS = ROOT / "runs" / "seeds"
 SEEDS = (0, 1, 2)
@@ -49,8 +49,6 @@ LABEL = {
     "iql": "IQL (β = 100, the paper's)",
     "iql_b3": "IQL (β = 3, tuned)",
 }  # the long runs first, so that the two slots end together
-# Student's t, 97.5% quantile, for n - 1 degrees of freedom
-T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776}
 
 
 def run_dir(name: str, scenario: str, seed: int) -> Path:
@@ -156,66 +154,26 @@ def evaluate(slots: int) -> None:
             sys.exit("an evaluation failed")
 
 
-def interval(xs: list[float]) -> tuple[float, float]:
-    """Mean and the half-width of its 95% t-interval across seeds."""
-    n = len(xs)
-    mean = sum(xs) / n
-    if n < 2:
-        return mean, float("nan")
-    sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1))
-    return mean, T975[n - 1] * sd / math.sqrt(n)
-
-
 def table() -> None:
     """docs/results/seeds.json, each run found here replacing its row (the others stay as they were
     measured, on whatever machine trained them), and the table of its means."""
     out = ROOT / "docs" / "results" / "seeds.json"
     per = json.loads(out.read_text()) if out.exists() else {}
     for name, scenario, seed in jobs():
-        path = run_dir(name, scenario, seed) / "test.json"
-        if not path.exists():
+        run = run_dir(name, scenario, seed)
+        if not (run / "test.json").exists():
             continue
-        m = json.loads(path.read_text())
-        ck_val = [json.loads(x) for x in (run_dir(name, scenario, seed) / "log.jsonl").read_text().splitlines()]
-        best = max(ck_val, key=lambda r: r["val_success"])  # what policy.pt holds: the first best
         rows = per.setdefault(name, {}).setdefault(scenario, [])
-        rows[:] = [r for r in rows if r["seed"] != seed]
-        rows.append(
-            {
-                "seed": seed,
-                "success": m["success_rate"],
-                "collision": m["collision_rate"],
-                "time": m["nav_time_s"],
-                "reward": m["reward_crowdnav_g0.99"],
-                "efficiency": m["efficiency"],
-                "selected_update": best["update"],
-                "val_success": best["val_success"],
-            }
-        )
-        rows.sort(key=lambda r: r["seed"])
+        rows[:] = sorted([r for r in rows if r["seed"] != seed] + [seed_row(run, seed)], key=lambda r: r["seed"])
+    for rows in (r for by in per.values() for r in by.values()):
+        for r in rows:  # the rows of earlier stops named the selected update alone
+            if "selected_update" in r:
+                r["selected_at"] = {"update": r.pop("selected_update")}
     per = {name: per[name] for name in ORDER if name in per}
     out.write_text(json.dumps(per, indent=1) + "\n")
     print(f"per-seed numbers -> {out.relative_to(ROOT)}")
     for scenario in SCENARIOS:
-        print(f"\n| {scenario} (3 seeds) | Success | Collision | Time | Reward | Efficiency | per seed: Success |")
-        print("|---|---|---|---|---|---|---|")
-        for name in ORDER:
-            rows = per.get(name, {}).get(scenario, [])
-            if not rows:
-                continue
-            cells = []
-            for key, fmt in (
-                ("success", "{:.1f}%"),
-                ("collision", "{:.1f}%"),
-                ("time", "{:.2f} s"),
-                ("reward", "{:.3f}"),
-                ("efficiency", "{:.3f}"),
-            ):
-                scale = 100 if key in ("success", "collision") else 1
-                mean, half = interval([r[key] * scale for r in rows])
-                cells.append(f"{fmt.format(mean)} ± {fmt.format(half).rstrip('%').rstrip(' s')}")
-            seeds = ", ".join(f"{r['success']:.1%}" for r in rows)
-            print(f"| {LABEL[name]} | {' | '.join(cells)} | {seeds} |")
+        print("\n" + "\n".join(seed_table(per, scenario, LABEL)))
 
 
 def curves() -> None:
