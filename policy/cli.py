@@ -13,6 +13,7 @@ import os
 import sys
 
 from policy.cli_args import (
+    add_backend_args,
     add_case_args,
     add_detector_args,
     add_humans_arg,
@@ -20,6 +21,7 @@ from policy.cli_args import (
     add_threads_arg,
     add_world_args,
     count,
+    executor,
     make_run_policy,
     scenario_config,
     sensor_config,
@@ -149,7 +151,7 @@ def cmd_collect(args):
     from policy.data.collect import BATCH, collect, plural, usable_workers
 
     cfg = CrowdConfig(scenario=args.scenario, human_num=args.humans, time_limit=args.time_limit)
-    used = usable_workers(args.workers, args.transitions, BATCH)
+    used = usable_workers(args.workers, args.transitions, BATCH, executor(args))
     if used < args.workers and args.workers > (os.cpu_count() or 1):
         print(
             f"st2orl collect: --workers {args.workers}: using {used} (the CPUs and the job's batches bound it)",
@@ -157,7 +159,14 @@ def cmd_collect(args):
         )
     try:
         attrs = collect(
-            cfg, args.transitions, args.out, workers=args.workers, seed=args.seed, resume=args.resume, force=args.force
+            cfg,
+            args.transitions,
+            args.out,
+            workers=args.workers,
+            seed=args.seed,
+            resume=args.resume,
+            force=args.force,
+            executor=executor(args),
         )
     except KeyboardInterrupt as e:
         raise KeyboardInterrupt(str(e) or "completed episodes are kept; run the same command with --resume") from None
@@ -394,6 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("collect", help="Algorithm 1: ORCA + N(0, 0.1) noise transitions to HDF5")
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple")
     add_humans_arg(p)
+    add_backend_args(p)
     p.add_argument("--transitions", type=count, default=500_000, help="capacity N (the paper: 5e5)")
     p.add_argument("--out", required=True, help="FILE.h5")
     p.add_argument(

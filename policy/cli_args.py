@@ -7,6 +7,7 @@ import sys
 
 from policy.crowd.config import PERCEPTIONS, SCENARIOS, CrowdConfig
 from policy.errors import UserError
+from policy.executor import BACKENDS, Executor
 from policy.methods import LEARNED
 
 
@@ -162,3 +163,19 @@ def sensor_config(args):
     if args.perception == "truth" and (given := detector_flags(args)):
         raise UserError(f"{given[0]}: a setting of the tracker's sensor; add --perception tracker")
     return SensorConfig(args.perception, detector_config(args))
+
+
+def add_backend_args(p) -> None:
+    """Where --workers run: this machine's processes, or Ray (`policy.pool.Executor`)."""
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="local: forked processes on this machine; ray: Ray actors, one CPU each (pip install 'st2orl[ray]'), "
+        "the same results",
+    )
+    p.add_argument("--ray-address", help="ray: a running cluster (HOST:6379 or auto); default: a Ray on this machine")
+
+
+def executor(args) -> Executor:
+    return Executor(args.backend, args.ray_address)

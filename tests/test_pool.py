@@ -11,6 +11,7 @@ import time
 import pytest
 
 from policy.errors import UserError
+from policy.executor import Executor
 from policy.interrupt import CtrlC
 from policy.pool import Pool
 
@@ -91,3 +92,10 @@ def test_workers_die_with_a_killed_parent():
     while any(_alive(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not any(_alive(w) for w in workers)
+
+
+def test_executor_checks():
+    with pytest.raises(UserError, match="unknown 'dask'"):
+        Executor("dask")
+    with pytest.raises(UserError, match="add --backend ray"):
+        Executor("local", "auto")

@@ -14,6 +14,7 @@ import sys
 import time
 
 from policy.cli_args import (
+    add_backend_args,
     add_case_args,
     add_detector_args,
     add_perception_arg,
@@ -22,6 +23,7 @@ from policy.cli_args import (
     count,
     detector_config,
     detector_flags,
+    executor,
     make_run_policy,
     scenario_config,
     sensor_config,
@@ -53,6 +55,7 @@ def _add_deploy_args(p):
         default=1,
         help="processes for the PyBullet cases, one PyBullet client each (the episodes are the same for any number)",
     )
+    add_backend_args(p)
     p.add_argument(
         "--speed-mode",
         choices=SPEED_MODES,
@@ -180,6 +183,8 @@ def cmd_deploy(args):
     from turtlebot_sim.workers import evaluate_deploy
 
     if args.video:
+        if args.backend != "local":
+            raise UserError("--video: a video is recorded on this machine; drop --backend ray")
         check_writable(args.video)
     notes = replacing(args.video), replacing(args.json)
     if args.h264 and (args.width % 2 or args.height % 2):
@@ -204,6 +209,7 @@ def cmd_deploy(args):
         extra_config=extra,
         phase=args.phase,
         workers=args.workers,
+        executor=executor(args),
     )
     print(table_header())
     print(table_row(m))
@@ -254,7 +260,7 @@ def cmd_sim2sim(args):
         ]
     )
     t0 = time.perf_counter()
-    results = run_rows(rows, policy, cfg, base, args.episodes, args.phase, args.workers, extra)
+    results = run_rows(rows, policy, cfg, base, args.episodes, args.phase, args.workers, extra, executor=executor(args))
     elapsed = time.perf_counter() - t0
     table = sim2sim_table(results, "rung" if args.ladder else "world")
     print(

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import SUCCESS
 from policy.crowd.tracker import DetectorConfig
+from policy.executor import LOCAL, Executor
 from policy.rollout import evaluate
 from turtlebot_sim.episode import deploy_summary
 from turtlebot_sim.kinematic import UnicycleWorld
@@ -89,6 +90,7 @@ def run_rows(
     workers: int = 1,
     extra_config: dict | None = None,
     progress: bool = True,
+    executor: Executor = LOCAL,
 ) -> dict:
     """{row label: metrics} for cases 0..episodes-1 of `phase` in every row's world."""
     pybullet = [r for r in rows if r.world == "pybullet"]
@@ -107,8 +109,9 @@ def run_rows(
                 )
         return out
 
+    desc = f"{policy.name} {cfg.scenario} pybullet"
     results, flat = run_jobs(
-        jobs, policy, cfg, workers, desc=f"{policy.name} {cfg.scenario} pybullet", progress=progress, meanwhile=two_d
+        jobs, policy, cfg, workers, desc=desc, progress=progress, meanwhile=two_d, executor=executor
     )
     for i, r in enumerate(pybullet):
         part = results[i * episodes : (i + 1) * episodes]

@@ -21,8 +21,8 @@ from tqdm import tqdm
 
 from policy.base import Policy
 from policy.crowd.config import CrowdConfig, case_seed
+from policy.executor import LOCAL, Executor
 from policy.interrupt import CtrlC
-from policy.pool import Pool
 from policy.video import VideoRecorder, discard_temp_videos
 from turtlebot_sim.episode import deploy_summary, run_episode
 from turtlebot_sim.world import BulletWorld, DeployConfig
@@ -80,6 +80,7 @@ def run_jobs(
     desc: str = "deploy",
     progress: bool = True,
     meanwhile: Callable[[Callable[[], bool]], object] | None = None,
+    executor: Executor = LOCAL,
 ):
     """Every job's (Episode, DeployStats, frames), in job order, on `workers` processes.
 
@@ -95,8 +96,8 @@ def run_jobs(
     pool = None
     try:
         with CtrlC() as ctrl_c:  # before the fork: a signal there is only recorded, never raised in a fork hook
-            if n > 1:
-                pool = Pool(
+            if n > 1 or executor.parallel:
+                pool = executor.pool(
                     n, lambda: _case_worker(policy, cfg), "deploy worker", "run the command again, with fewer --workers"
                 )
             results = pool.in_order(jobs, ctrl_c) if pool is not None else None  # the workers start here
@@ -147,13 +148,13 @@ def evaluate_deploy(
     extra_config: dict | None = None,
     phase: str = "test",
     workers: int = 1,
+    executor: Executor = LOCAL,
 ) -> dict:
     """Cases 0..episodes-1 of `phase` in PyBullet on `workers` processes (the same episodes for any
-    number); `summarize()`'s metrics plus a "deploy" block."""
+    number and either executor); `summarize()`'s metrics plus a "deploy" block."""
     jobs = deploy_jobs(deploy, episodes, phase, video, h264)
-    results, _ = run_jobs(
-        jobs, policy, cfg, workers, desc=f"{policy.name} {cfg.scenario} pybullet+{deploy.perception}", progress=progress
-    )
+    desc = f"{policy.name} {cfg.scenario} pybullet+{deploy.perception}"
+    results, _ = run_jobs(jobs, policy, cfg, workers, desc=desc, progress=progress, executor=executor)
     out = deploy_summary(results, policy, cfg, deploy, extra_config)
     if video is not None:
         out["deploy"]["video"] = {

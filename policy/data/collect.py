@@ -30,7 +30,7 @@ from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
 from policy.errors import UserError
 from policy.interrupt import CtrlC
 from policy.io import atomic_write, check_output, output_lock
-from policy.pool import Pool
+from policy.executor import LOCAL, Executor
 from policy.rollout import run_episodes
 
 NOISE_STD, SAFETY_SPACE = 0.1, 0.2  # the paper's Algorithm 1 and "Creating Datasets"
@@ -162,10 +162,10 @@ def _manifest(cfg: CrowdConfig, transitions: int, seed: int, noise_std: float, s
 def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int = 0,
             resume: bool = False, force: bool = False, noise_std: float = NOISE_STD,
             safety_space: float = SAFETY_SPACE, progress: bool = True,
-            episodes_per_part: int = EPISODES_PER_PART, batch: int = BATCH) -> dict:
+            episodes_per_part: int = EPISODES_PER_PART, batch: int = BATCH, executor: Executor = LOCAL) -> dict:
     """Collect `transitions` transitions to `out`; returns the file's attributes.
 
-    The file depends on `seed` and the settings only, never on `workers` or `batch`. Every check
+    The file depends on `seed` and the settings only, never on `workers`, `batch` or `executor`. Every check
     comes before the first file is touched; while it runs, `OUT.lock` refuses a second collection."""
     out = Path(out)
     if transitions < 1:
@@ -176,17 +176,20 @@ def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int
         raise UserError(f"--seed: must be >= 0, got {seed}")
     check_output(out, (".h5", ".hdf5"))
     with output_lock(out, "collection"):
-        return _collect_locked(cfg, transitions, out, usable_workers(workers, transitions, batch), seed, resume,
-                               force, noise_std, safety_space, progress, episodes_per_part, batch)
+        workers = usable_workers(workers, transitions, batch, executor)
+        return _collect_locked(cfg, transitions, out, workers, seed, resume, force, noise_std, safety_space, progress,
+                               episodes_per_part, batch, executor)
 
 
-def usable_workers(workers: int, transitions: int, batch: int) -> int:
-    """No more workers than CPUs, nor than the job has batches (an episode is 30+ steps)."""
-    return max(1, min(workers, os.cpu_count() or 1, -(-transitions // (batch * 30))))
+def usable_workers(workers: int, transitions: int, batch: int, executor: Executor = LOCAL) -> int:
+    """No more workers than the job has batches (an episode is 30+ steps), nor than this machine's
+    CPUs unless they run on a Ray cluster."""
+    cpus = workers if executor.address is not None else os.cpu_count() or 1
+    return max(1, min(workers, cpus, -(-transitions // (batch * 30))))
 
 
 def _collect_locked(cfg, transitions, out: Path, workers, seed, resume, force, noise_std, safety_space, progress,
-                    episodes_per_part, batch) -> dict:
+                    episodes_per_part, batch, executor) -> dict:
     folder = parts_dir(out)
     manifest = _manifest(cfg, transitions, seed, noise_std, safety_space)
     if force:
@@ -212,7 +215,8 @@ def _collect_locked(cfg, transitions, out: Path, workers, seed, resume, force, n
     try:
         atomic_write(folder / "manifest.json", lambda tmp: tmp.write_text(json.dumps(manifest)))
         atomic_write(out, lambda tmp: _collect_into(tmp, folder, cfg, transitions, workers, seed, noise_std,
-                                                    safety_space, progress, episodes_per_part, batch, attrs))
+                                                    safety_space, progress, episodes_per_part, batch, attrs,
+                                                    executor))
     except BaseException:
         if fresh and not _read_parts(folder):  # nothing worth resuming: leave nothing behind
             shutil.rmtree(folder, ignore_errors=True)
@@ -235,7 +239,8 @@ def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, *args):
 
 
 def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: int, workers: int, seed: int,
-          noise_std: float, safety_space: float, progress: bool, episodes_per_part: int, batch: int, attrs: dict):
+          noise_std: float, safety_space: float, progress: bool, episodes_per_part: int, batch: int, attrs: dict,
+          executor: Executor):
     episodes_done = 0
 
     def publish(first: int, episodes: list[dict]):
@@ -272,9 +277,9 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
     steps, pending = writer.n, []
     try:
         with CtrlC() as ctrl_c:  # before the fork: a signal there is only recorded, never raised in a fork hook
-            if workers > 1:
-                pool = Pool(workers, lambda: _collect_batch, "collection worker",
-                            "completed episodes are kept: run the same command with --resume")
+            if workers > 1 or executor.parallel:
+                pool = executor.pool(workers, lambda: _collect_batch, "collection worker",
+                                     "completed episodes are kept: run the same command with --resume")
             while steps < transitions:
                 ctrl_c.check()
                 while len(inflight) < (IN_FLIGHT_PER_WORKER * workers if pool else 1):

@@ -1,0 +1,44 @@
+"""Where case-parallel work runs: `--backend local` (this machine's forked `policy.pool.Pool`, the
+default, nothing to install) or `--backend ray` (`policy.ray_pool.RayPool`). Both take the same jobs
+and give the same results in the same order."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from policy.errors import UserError
+from policy.pool import Pool
+
+BACKENDS = ("local", "ray")
+
+
+@dataclass(frozen=True)
+class Executor:
+    """The backend, and for Ray the cluster's address (None: a Ray started on this machine)."""
+
+    backend: str = "local"
+    address: str | None = None
+
+    def __post_init__(self):
+        if self.backend not in BACKENDS:
+            raise UserError(f"--backend: unknown {self.backend!r}; choose one of {', '.join(BACKENDS)}")
+        if self.address is not None and self.backend != "ray":
+            raise UserError("--ray-address: a Ray cluster's address; add --backend ray")
+
+    @property
+    def parallel(self) -> bool:
+        """Ray runs even one worker remotely; the local backend runs one worker in this process."""
+        return self.backend != "local"
+
+    def pool(self, n: int, make: Callable[[], Callable], what: str, advice: str):
+        if self.backend == "ray":
+            try:
+                from policy.ray_pool import RayPool  # lazy: Ray is an optional extra
+            except ImportError:
+                raise UserError("--backend ray needs Ray: pip install 'st2orl[ray]'") from None
+            return RayPool(n, make, what, advice, self.address)
+        return Pool(n, make, what, advice)
+
+
+LOCAL = Executor()

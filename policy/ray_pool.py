@@ -1,0 +1,108 @@
+"""The worker pool on Ray (`--backend ray`): the same interface and results as `policy.pool.Pool`.
+
+`n` Ray actors, one CPU each, each building `make()` once and running its jobs on it. Jobs are the same
+seeded cases as the local pool's, and results are taken by key (in job order by the callers), so a
+file written from them is the same whatever the backend or the number of workers. An actor that dies
+is restarted once and its job run again: jobs only compute, the caller writes every output (the deploy
+video excepted, which the commands keep on the local pool). Ctrl-C or SIGTERM (`CtrlC`) cancels the
+jobs within a second and kills the actors.
+
+`address` None starts a Ray on this machine for the run (and stops it after); otherwise it joins a
+running cluster (`ray start --head` there, then `--ray-address HOST:6379`, or "auto").
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Iterable, Iterator
+
+import ray
+from ray.exceptions import RayActorError, RayTaskError
+
+from policy.errors import UserError
+from policy.interrupt import CtrlC
+from policy.pool import STALL_S
+
+
+@ray.remote(num_cpus=1, max_restarts=1, max_task_retries=1)
+class _Worker:
+    def __init__(self, make: Callable[[], Callable]):
+        self.run = make()
+
+    def do(self, job):
+        return self.run(job)
+
+
+class RayPool:
+    def __init__(self, n: int, make: Callable[[], Callable], what: str, advice: str, address: str | None = None):
+        self.what, self.advice, self.n = what, advice, n
+        self.started = not ray.is_initialized()
+        if self.started:
+            # Ray starts its workers at nice 15; here they are the job itself, so they run as the
+            # local pool's workers do (a cluster keeps its own setting).
+            os.environ.setdefault("RAY_worker_niceness", "0")
+            try:
+                ray.init(
+                    address=address,
+                    num_cpus=n if address is None else None,
+                    include_dashboard=False,
+                    log_to_driver=False,
+                    logging_level="ERROR",
+                    configure_logging=False,
+                )
+            except (ConnectionError, ValueError, RuntimeError) as e:
+                raise UserError(f"--ray-address {address}: cannot reach a Ray cluster ({str(e)[:100]})") from None
+        self.actors = [_Worker.remote(make) for _ in range(n)]
+        self.running: dict = {}  # ObjectRef -> key
+        self.done: dict = {}
+        self.handed = 0
+
+    def __enter__(self) -> RayPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def submit(self, key, job) -> None:
+        """Round-robin onto the actors at once: each runs its jobs in order while the caller goes on
+        (over hundreds of cases an actor's share evens out)."""
+        actor = self.actors[self.handed % self.n]
+        self.handed += 1
+        self.running[actor.do.remote(job)] = key
+
+    def get(self, key, ctrl_c: CtrlC):
+        """The result of job `key`, once it is done; results of other jobs are kept for later."""
+        last = time.monotonic()
+        while key not in self.done:
+            ctrl_c.check()
+            ready, _ = ray.wait(list(self.running), num_returns=len(self.running), timeout=0.2)
+            if not ready:
+                if time.monotonic() - last > STALL_S:
+                    raise UserError(f"no {self.what} finished a job in {STALL_S:.0f} s; {self.advice}") from None
+                continue
+            for ref in ready:
+                try:
+                    self.done[self.running.pop(ref)] = ray.get(ref)
+                except RayActorError:
+                    raise UserError(f"a {self.what} died twice (out of memory?); {self.advice}") from None
+                except RayTaskError as e:
+                    raise RuntimeError(f"a {self.what} failed:\n{e}") from None
+            last = time.monotonic()
+        return self.done.pop(key)
+
+    def in_order(self, jobs: Iterable, ctrl_c: CtrlC) -> Iterator:
+        keys = []
+        for key, job in enumerate(jobs):
+            self.submit(key, job)
+            keys.append(key)
+        return (self.get(key, ctrl_c) for key in keys)
+
+    def close(self) -> None:
+        for ref in self.running:  # the queued jobs first, so that none is retried on the way out
+            ray.cancel(ref)
+        for actor in self.actors:
+            ray.kill(actor, no_restart=True)
+        self.running, self.actors = {}, []
+        if self.started:
+            ray.shutdown()

@@ -1,0 +1,83 @@
+"""--backend ray: the same files and episodes as the local pool, failures named, Ctrl-C within a second."""
+
+import json
+import os
+import signal
+import threading
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from policy.cli import main
+from policy.crowd.config import CrowdConfig
+from policy.data.collect import collect
+from policy.executor import Executor
+from policy.interrupt import CtrlC
+
+ray = pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'st2orl[ray]'")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def local_ray():
+    """One Ray for the module (its start-up takes seconds); the pools join it and leave it running."""
+    os.environ.setdefault("RAY_worker_niceness", "0")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    yield
+    ray.shutdown()
+
+
+def _arrays(path) -> dict:
+    with h5py.File(path) as f:
+        out = {}
+        f.visititems(lambda k, v: out.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)
+        return out
+
+
+def test_collect_on_ray_writes_the_local_pools_file(tmp_path):
+    cfg = CrowdConfig(scenario="complex")
+    collect(cfg, 1200, tmp_path / "local.h5", workers=2, progress=False)
+    collect(cfg, 1200, tmp_path / "ray.h5", workers=2, progress=False, executor=Executor("ray"))
+    a, b = _arrays(tmp_path / "local.h5"), _arrays(tmp_path / "ray.h5")
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_deploy_on_ray_runs_the_same_episodes(tmp_path):
+    argv = ["deploy", "--policy", "st2orl", "--episodes", "3", "--workers", "2", "--time-limit", "12"]
+    assert main([*argv, "--json", str(tmp_path / "l.json")]) == 0
+    assert main([*argv, "--backend", "ray", "--json", str(tmp_path / "r.json")]) == 0
+    local, remote = (json.loads((tmp_path / f).read_text()) for f in ("l.json", "r.json"))
+    assert local["cases"] == remote["cases"]
+
+
+def _boom(job):
+    raise ZeroDivisionError(f"job {job}")
+
+
+def _slow(job):
+    time.sleep(job)
+    return job
+
+
+def test_a_failing_job_shows_its_error_and_ctrl_c_stops_within_a_second():
+    ex = Executor("ray")
+    with CtrlC() as ctrl_c:
+        pool = ex.pool(1, lambda: _boom, "test worker", "advice")
+        try:
+            pool.submit(0, 7)
+            with pytest.raises(RuntimeError, match="a test worker failed:(.|\n)*ZeroDivisionError: job 7"):
+                pool.get(0, ctrl_c)
+        finally:
+            pool.close()
+        pool = ex.pool(2, lambda: _slow, "test worker", "advice")
+        try:
+            results = pool.in_order([0.1, 60.0], ctrl_c)
+            assert next(results) == 0.1
+            threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+            t0 = time.monotonic()
+            with pytest.raises(KeyboardInterrupt):
+                next(results)
+            assert time.monotonic() - t0 < 2.0
+        finally:
+            pool.close()
