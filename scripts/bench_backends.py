@@ -1,0 +1,90 @@
+"""The local pool against Ray on the same jobs, side by side: throughput and identical results.
+
+    python scripts/bench_backends.py [--transitions 100000] [--episodes 100] [--workers 1 2]
+
+For each worker count: `collect` of --transitions (simple) and the PyBullet rows of `sim2sim --ladder`
+(rungs 4-6, the shipped ST2-ORL on simple's test cases 0..N-1), once on the local pool and once on a
+Ray started here with one CPU per worker (`ray.init(num_cpus=...)` before the clock starts, so Ray's
+start-up is left out, as for a cluster that is already up; each run's actors are started inside it).
+Prints cases (or transitions) per second, the Ray/local ratio and whether the outputs are identical.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import ray
+import torch
+
+from policy.agents import make_policy
+from policy.crowd.config import CrowdConfig
+from policy.data.collect import collect
+from policy.executor import Executor
+from turtlebot_sim.ladder import LADDER, run_rows
+from turtlebot_sim.world import DeployConfig
+
+
+def arrays(path) -> dict:
+    with h5py.File(path) as f:
+        out = {}
+        f.visititems(lambda k, v: out.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)
+        return out
+
+
+def timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--transitions", type=int, default=100_000)
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    args = ap.parse_args()
+    os.environ.setdefault("RAY_worker_niceness", "0")  # as policy.ray_pool does for a Ray it starts
+    torch.set_num_threads(1)  # the commands' rule; and a fork after torch's thread pool started can hang
+    cfg = CrowdConfig(scenario="simple")
+    policy = make_policy("st2orl", cfg)
+    rows = [r for r in LADDER if r.world == "pybullet"]
+    print("| job | workers | local /s | ray /s | ray / local | identical |\n|---|---|---|---|---|---|")
+    for n in args.workers:
+        ray.init(num_cpus=n, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+        with tempfile.TemporaryDirectory() as tmp:
+            out = {}
+            for backend in ("local", "ray"):
+                path = Path(tmp) / f"{backend}.h5"
+                ex = Executor(backend)
+                _, out[backend] = timed(lambda: collect(cfg, args.transitions, path, n, progress=False, executor=ex))
+            same = (lambda a, b: a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a))(
+                arrays(Path(tmp) / "local.h5"), arrays(Path(tmp) / "ray.h5")
+            )
+            rate = {b: args.transitions / s for b, s in out.items()}
+            print(f"| collect {args.transitions:,} transitions | {n} | {rate['local']:,.0f} | {rate['ray']:,.0f} "
+                  f"| {rate['ray'] / rate['local']:.2f} | {same} |", flush=True)  # fmt: skip
+        res, secs = {}, {}
+        for backend in ("local", "ray"):
+            ex = Executor(backend)
+            res[backend], secs[backend] = timed(
+                lambda: run_rows(
+                    rows, policy, cfg, DeployConfig(), args.episodes, workers=n, progress=False, executor=ex
+                )  # fmt: skip
+            )
+        same = all(res["local"][r.label]["cases"] == res["ray"][r.label]["cases"] for r in rows)
+        rate = {b: len(rows) * args.episodes / s for b, s in secs.items()}
+        print(f"| ladder rungs 4-6, {args.episodes} cases | {n} | {rate['local']:.2f} | {rate['ray']:.2f} "
+              f"| {rate['ray'] / rate['local']:.2f} | {same} |", flush=True)  # fmt: skip
+        ray.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
