@@ -2,6 +2,7 @@
 
     python scripts/sensor_causes.py [--episodes 300] [--policies orca st2orl dsrnn sarl]
                                     [--json docs/results/sensor_causes.json]
+    python scripts/sensor_causes.py --table     # the markdown table of --json, no rollouts
 
 Validation cases 0..N-1 of both scenarios, 2D holonomic world, no PyBullet, so that what the sensor does
 is apart from physics. Rows, each against the first (true perception), with the cases that flip:
@@ -22,9 +23,11 @@ thread; two processes of this script at once are fine.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import torch
 
@@ -53,13 +56,28 @@ ROWS = {
 }
 
 
+def table(data: dict) -> None:
+    rows = data["rows"]
+    print(f"| scenario | policy | {' | '.join(rows)} |\n|---|---|{'---|' * len(rows)}")
+    for scenario, by_policy in data["results"].items():
+        for name, res in by_policy.items():
+            cells = [
+                f"{res[r]['success']:.3f}" + (f" (−{len(res[r]['lost'])})" if res[r].get("lost") else "") for r in rows
+            ]
+            print(f"| {scenario} | {name} | {' | '.join(cells)} |")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=300, help="validation cases 0..N-1")
     ap.add_argument("--policies", nargs="+", default=["orca", "st2orl", "dsrnn", "sarl"])
     ap.add_argument("--scenarios", nargs="+", default=sorted(SCENARIOS), choices=sorted(SCENARIOS))
     ap.add_argument("--json", default="docs/results/sensor_causes.json")
+    ap.add_argument("--table", action="store_true", help="print the table of --json and stop")
     args = ap.parse_args(argv)
+    if args.table:
+        table(json.loads(Path(args.json).read_text()))
+        return 0
     torch.set_num_threads(1)
     out = {"episodes": args.episodes, "phase": "val", "rows": list(ROWS), "results": {}}
     for scenario in args.scenarios:
