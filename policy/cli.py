@@ -325,11 +325,11 @@ def cmd_sweep(args):
         raise UserError("--algo, --seeds and --axis repeat a value: each run needs its own name")
     if any(s < 0 for s in args.seeds):
         raise UserError(f"--seeds: must be >= 0, got {min(args.seeds)}")
-    threads = args.threads or 1
+    threads, ex = args.threads or 1, executor(args)
     slots = args.slots or max(1, usable_cores() // threads)
-    check_count("--slots", slots, 1, usable_cores())
+    check_count("--slots", slots, 1, None if ex.address else usable_cores())  # a cluster has more cores
     check_count("--episodes", args.episodes, 1, SEED_CAPACITY["test"])
-    sweep = Sweep(specs, args.out, args.data, args.episodes, slots, threads)
+    sweep = Sweep(specs, args.out, args.data, args.episodes, slots, threads, ex)
     parser = build_parser()
     for spec in specs:  # every run's flags checked (and its dataset found) before the first starts
         _, unknown = parser.parse_known_args(spec.train_argv(sweep.root, sweep.data, threads))
@@ -531,6 +531,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=count, default=500, help="test cases 0..N-1 of each run's evaluation")
     p.add_argument("--slots", type=count, help="runs at once (default: the usable cores / --threads)")
     p.add_argument("--table-only", action="store_true", help="tabulate the runs that have finished, start none")
+    add_backend_args(p)
     add_threads_arg(p)
     p.set_defaults(func=cmd_sweep)
 

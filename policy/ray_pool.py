@@ -14,6 +14,8 @@ running cluster (`ray start --head` there, then `--ray-address HOST:6379`, or "a
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import time
 from collections.abc import Callable, Iterable, Iterator
 
@@ -22,7 +24,7 @@ from ray.exceptions import RayActorError, RayTaskError
 
 from policy.errors import UserError
 from policy.interrupt import CtrlC
-from policy.pool import STALL_S
+from policy.pool import STALL_S, die_with
 
 
 @ray.remote(num_cpus=1, max_restarts=1, max_task_retries=1)
@@ -106,3 +108,45 @@ class RayPool:
         self.running, self.actors = {}, []
         if self.started:
             ray.shutdown()
+
+
+@ray.remote
+def _run_command(argv: list[str], log: str, env: dict) -> int:
+    """A command on a Ray worker, its output appended to `log` (a shared folder on a cluster); a
+    cancel reaches it as SIGINT, so that a training saves and stops as under Ctrl-C."""
+    parent = os.getpid()
+    with open(log, "a") as out:
+        proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env={**os.environ, **env},
+                                preexec_fn=lambda: die_with(parent))  # fmt: skip
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:  # ray.cancel
+        proc.send_signal(signal.SIGINT)
+        return proc.wait()
+
+
+class RemoteCommand:
+    """`subprocess.Popen`'s poll / returncode / send_signal / wait for a command run as a Ray task
+    with `cpus` CPUs (the sweep's runs on Ray)."""
+
+    def __init__(self, argv: list[str], log, env: dict, cpus: int, address: str | None = None):
+        if not ray.is_initialized():
+            os.environ.setdefault("RAY_worker_niceness", "0")
+            ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+        self.ref = _run_command.options(num_cpus=cpus).remote(argv, str(log), env)
+        self.returncode = None
+
+    def poll(self):
+        if self.returncode is None and ray.wait([self.ref], timeout=0)[0]:
+            self.returncode = ray.get(self.ref)
+        return self.returncode
+
+    def send_signal(self, _sig) -> None:
+        ray.cancel(self.ref)
+
+    def wait(self) -> int:
+        try:
+            self.returncode = ray.get(self.ref)
+        except ray.exceptions.TaskCancelledError:
+            self.returncode = 130
+        return self.returncode

@@ -81,3 +81,19 @@ def test_a_failing_job_shows_its_error_and_ctrl_c_stops_within_a_second():
             assert time.monotonic() - t0 < 2.0
         finally:
             pool.close()
+
+
+def test_a_sweep_on_ray_trains_the_runs_a_local_sweep_does(tmp_path):
+    collect(CrowdConfig(), 400, tmp_path / "simple.h5", progress=False)
+    argv = ["sweep", "--algo", "bc", "--scenarios", "simple", "--seeds", "0", "--data", str(tmp_path)]
+    argv += ["--axis", "updates=30", "--axis", "eval-every=30", "--axis", "eval-cases=2", "--episodes", "2"]
+    assert main([*argv, "--out", str(tmp_path / "local")]) == 0
+    assert main([*argv, "--out", str(tmp_path / "ray"), "--backend", "ray"]) == 0
+    run = "bc_updates30_evalevery30_evalcases2_simple_s0"
+    local, remote = (json.loads((tmp_path / w / run / "test.json").read_text()) for w in ("local", "ray"))
+    assert local["cases"] == remote["cases"]
+    logs = [
+        [{k: v for k, v in json.loads(x).items() if k != "wall_s"} for x in (tmp_path / w / run / "log.jsonl").open()]
+        for w in ("local", "ray")
+    ]
+    assert logs[0] == logs[1] and len(logs[0]) == 1  # the same losses: the same training

@@ -28,6 +28,7 @@ from itertools import product
 from pathlib import Path
 
 from policy.errors import UserError
+from policy.executor import LOCAL
 from policy.interrupt import CtrlC
 from policy.io import atomic_write, write_json
 from policy.methods import METHODS
@@ -105,9 +106,9 @@ def _command(argv: list[str]) -> str:
 
 
 class Sweep:
-    def __init__(self, specs: list[RunSpec], root, data, episodes: int, slots: int, threads: int = 1):
+    def __init__(self, specs: list[RunSpec], root, data, episodes: int, slots: int, threads: int = 1, executor=LOCAL):
         self.specs, self.root, self.data = specs, Path(root), Path(data)
-        self.episodes, self.slots, self.threads = episodes, slots, threads
+        self.episodes, self.slots, self.threads, self.executor = episodes, slots, threads, executor
 
     def beside(self, spec: RunSpec, ext: str) -> Path:
         """OUT/NAME.cmd, .done and .out (not with_suffix: a name may hold a dot, as tau0.7 does)."""
@@ -131,7 +132,7 @@ class Sweep:
         queue = [(spec, self.steps(spec)) for spec in self.specs]
         queue = [(spec, todo) for spec, todo in queue if todo]
         print(f"sweep: {len(self.specs)} runs in {self.root}, {len(queue)} with work left, {self.slots} at a time")
-        running: list[tuple[subprocess.Popen, RunSpec, list]] = []
+        running: list[tuple] = []  # (the child: a Popen or a RemoteCommand, its spec, its steps left)
         with CtrlC() as stop:
             try:
                 while queue or running:
@@ -161,15 +162,21 @@ class Sweep:
                     proc.wait()
                 raise
 
-    def _start(self, spec: RunSpec, argv: list[str]) -> subprocess.Popen:
+    def _start(self, spec: RunSpec, argv: list[str]):
         if argv[0] == "train":
             atomic_write(self.beside(spec, ".cmd"), lambda tmp: tmp.write_text(_command(argv) + "\n"))
         print(f"{time.strftime('%H:%M:%S')} {spec.name}: {_command(argv)}", flush=True)
+        argv = [sys.executable, "-m", "policy", *argv]
+        if self.executor.backend == "ray":  # a task with the run's CPUs; OUT must be a folder every node sees
+            from policy.ray_pool import RemoteCommand  # lazy: Ray is an optional extra
+
+            env = {"OMP_NUM_THREADS": str(self.threads)}
+            return RemoteCommand(argv, self.beside(spec, ".out"), env, self.threads, self.executor.address)
         env = {**os.environ, "OMP_NUM_THREADS": str(self.threads)}
         parent = os.getpid()
         with open(self.beside(spec, ".out"), "a") as log:  # the child's progress bars and messages
             return subprocess.Popen(
-                [sys.executable, "-m", "policy", *argv],
+                argv,
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 env=env,
