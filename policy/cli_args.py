@@ -81,11 +81,6 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
 
     spec = args.policy if spec is None else spec
     policy = make_policy(spec, cfg, args.safety_space, lookahead=args.lookahead or args.default_lookahead)
-    if policy.trained_humans not in (None, cfg.human_num):
-        print(
-            f"note: --policy {spec} was trained among {policy.trained_humans} humans; this run has {cfg.human_num}",
-            file=sys.stderr,
-        )
     if args.lookahead and not hasattr(policy, "mode") and not isinstance(args.policy, list):  # render: its own check
         raise UserError(
             f"--lookahead: only the value methods (cadrl, lstm_rl, sarl) look ahead; --policy {spec} does not"
@@ -93,6 +88,10 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
     extra = {"safety_space": args.safety_space} if spec == "orca" else {"checkpoint": spec}
     if policy.trained_humans not in (None, cfg.human_num):
         extra["trained_humans"] = policy.trained_humans
+        print(
+            f"note: --policy {spec} was trained among {policy.trained_humans} humans; this run has {cfg.human_num}",
+            file=sys.stderr,
+        )
     if hasattr(policy, "mode"):  # a value lookahead
         extra["lookahead"] = policy.mode
     return policy, extra
@@ -166,7 +165,7 @@ def sensor_config(args):
 
 
 def add_backend_args(p) -> None:
-    """Where --workers run: this machine's processes, or Ray (`policy.pool.Executor`)."""
+    """Where --workers run: this machine's processes, or Ray (`policy.executor.Executor`)."""
     p.add_argument(
         "--backend",
         choices=BACKENDS,

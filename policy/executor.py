@@ -32,13 +32,23 @@ class Executor:
         return self.backend != "local"
 
     def pool(self, n: int, make: Callable[[], Callable], what: str, advice: str):
+        """`n` workers running `make()(job)` (case-parallel jobs: collect, deploy, the ladder)."""
         if self.backend == "ray":
-            try:
-                from policy.ray_pool import RayPool  # lazy: Ray is an optional extra
-            except ImportError:
-                raise UserError("--backend ray needs Ray: pip install 'st2orl[ray]'") from None
-            return RayPool(n, make, what, advice, self.address)
+            return _ray().RayPool(n, make, what, advice, self.address)
         return Pool(n, make, what, advice)
+
+    def remote_command(self, argv: list[str], log, env: dict, cpus: int):
+        """A command as a Ray task with `cpus` CPUs, with Popen's poll / returncode / send_signal / wait
+        (run-parallel jobs: the sweep's trainings; the local backend starts them as child processes)."""
+        return _ray().RemoteCommand(argv, log, env, cpus, self.address)
+
+
+def _ray():
+    try:
+        from policy import ray_pool  # lazy: Ray is an optional extra
+    except ImportError:
+        raise UserError("--backend ray needs Ray: pip install 'st2orl[ray]'") from None
+    return ray_pool
 
 
 LOCAL = Executor()

@@ -167,11 +167,9 @@ class Sweep:
             atomic_write(self.beside(spec, ".cmd"), lambda tmp: tmp.write_text(_command(argv) + "\n"))
         print(f"{time.strftime('%H:%M:%S')} {spec.name}: {_command(argv)}", flush=True)
         argv = [sys.executable, "-m", "policy", *argv]
-        if self.executor.backend == "ray":  # a task with the run's CPUs; OUT must be a folder every node sees
-            from policy.ray_pool import RemoteCommand  # lazy: Ray is an optional extra
-
+        if self.executor.parallel:  # a Ray task with the run's CPUs; OUT must be a folder every node sees
             env = {"OMP_NUM_THREADS": str(self.threads)}
-            return RemoteCommand(argv, self.beside(spec, ".out"), env, self.threads, self.executor.address)
+            return self.executor.remote_command(argv, self.beside(spec, ".out"), env, self.threads)
         env = {**os.environ, "OMP_NUM_THREADS": str(self.threads)}
         parent = os.getpid()
         with open(self.beside(spec, ".out"), "a") as log:  # the child's progress bars and messages
