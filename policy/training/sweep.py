@@ -2,15 +2,16 @@
 evaluated on the test cases, and the table across seeds.
 
 Every run is a plain `st2orl train` in OUT/NAME (its own lock, log, policy.pt and resume.pt), started
-as a child process with one torch thread, `slots` at a time; NAME is the method, each axis's flag and
-value, the scenario and the seed (``st2orl_tau0.7_complex_s2``). OUT/NAME.cmd holds its exact command
-and OUT/NAME.out its output. Selection is the trainer's own (best validation success); the test cases are read only by
-the evaluation that follows, `st2orl evaluate --episodes N --json OUT/NAME/test.json`.
+as a child process with one torch thread (or, with `--backend ray`, a Ray task), `slots` at a time.
+NAME is the method, each axis's flag and value, the scenario and the seed (``st2orl_tau0.7_complex_s2``);
+OUT/NAME.cmd holds its exact command and OUT/NAME.out its output. Selection is the trainer's own (best
+validation success); the test cases are read only by the evaluation that follows,
+`st2orl evaluate --episodes N --json OUT/NAME/test.json`.
 
-Started again, a sweep skips what is done (a training whose OUT/NAME.done holds its command, a test.json
-newer than its policy.pt) and resumes an unfinished training from its resume.pt. Ctrl-C or SIGTERM reaches
-every child: each saves and stops, and the same command continues. The children die with the sweep
-(Linux's PR_SET_PDEATHSIG), so none writes after it is gone.
+Started again, a sweep skips what is done (a training whose OUT/NAME.done holds its command, a
+test.json newer than its policy.pt) and resumes an unfinished training from its resume.pt. Ctrl-C or
+SIGTERM reaches every child: each saves and stops, and the same command continues. The children die
+with the sweep (Linux's PR_SET_PDEATHSIG), so none writes after it is gone.
 """
 
 from __future__ import annotations
@@ -72,9 +73,8 @@ class RunSpec:
 
     def eval_argv(self, root: Path, episodes: int, threads: int) -> list[str]:
         run = root / self.name
-        return ["evaluate", "--policy", str(run / "policy.pt"), "--scenario", self.scenario]  + [
-            "--episodes", str(episodes), "--json", str(run / "test.json"), "--threads", str(threads),
-        ]  # fmt: skip
+        test = ["--episodes", str(episodes), "--json", str(run / "test.json"), "--threads", str(threads)]
+        return ["evaluate", "--policy", str(run / "policy.pt"), "--scenario", self.scenario, *test]
 
 
 def parse_axes(axes: list[str]) -> list[tuple[str, list[str]]]:
