@@ -2,6 +2,7 @@
 
     python scripts/crowd_sizes.py [--sizes 3 6 9 12 18] [--episodes 500] [--json docs/results/crowd_sizes.json]
     python scripts/crowd_sizes.py --figure docs/figures/crowd_sizes.png   # from the JSON, no rollouts
+    python scripts/crowd_sizes.py --table                                 # the markdown table of the JSON
 
 Test cases 0..N-1 of the 2D world, each scenario with its own trained policies, the value methods with
 the deployable constant-velocity lookahead; IQL's MLP reads exactly its trained count, so it has that
@@ -61,6 +62,23 @@ def figure(data: dict, out: str) -> None:
     print(f"figure -> {out}")
 
 
+def table(data: dict) -> None:
+    for scenario in sorted(data["results"]):
+        by_policy = data["results"][scenario]
+        sizes = sorted({int(n) for row in by_policy.values() for n in row})
+        head = " | ".join(f"{n}{' (trained)' if n == SCENARIOS[scenario] else ''}" for n in sizes)
+        print(f"\n| {scenario}: success / time | {head} |\n|---|{'---|' * len(sizes)}")
+        for name in POLICIES:
+            row = by_policy.get(name, {})
+            if not row:
+                continue
+            cells = [
+                "–" if str(n) not in row else f"{row[str(n)]['success']:.3f} / {row[str(n)]['time_s'] or 0:.1f} s"
+                for n in sizes
+            ]
+            print(f"| {name} | {' | '.join(cells)} |")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", nargs="+", type=int, default=[3, 6, 9, 12, 18])
@@ -68,11 +86,12 @@ def main(argv=None) -> int:
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
     ap.add_argument("--json", default="docs/results/crowd_sizes.json")
     ap.add_argument("--figure", help="draw this PNG from --json and stop")
+    ap.add_argument("--table", action="store_true", help="print the table of --json and stop")
     args = ap.parse_args(argv)
     path = Path(args.json)
     data = json.loads(path.read_text()) if path.exists() else {"episodes": args.episodes, "results": {}}
-    if args.figure:
-        figure(data, args.figure)
+    if args.figure or args.table:
+        figure(data, args.figure) if args.figure else table(data)
         return 0
     if data["episodes"] != args.episodes:
         sys.exit(f"{path} holds {data['episodes']} cases a cell; give --episodes {data['episodes']} or another --json")
