@@ -17,6 +17,7 @@ import os
 import signal
 import subprocess
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 
 import ray
@@ -25,6 +26,8 @@ from ray.exceptions import RayActorError, RayTaskError
 from policy.errors import UserError
 from policy.interrupt import CtrlC
 from policy.pool import STALL_S, die_with
+
+AHEAD = 2  # jobs an actor holds: one running, one queued so that it never waits on the driver
 
 
 @ray.remote(num_cpus=1, max_restarts=1, max_task_retries=1)
@@ -56,9 +59,10 @@ class RayPool:
             except (ConnectionError, ValueError, RuntimeError) as e:
                 raise UserError(f"--ray-address {address}: cannot reach a Ray cluster ({str(e)[:100]})") from None
         self.actors = [_Worker.remote(make) for _ in range(n)]
-        self.running: dict = {}  # ObjectRef -> key
+        self.running: dict = {}  # ObjectRef -> (key, actor index)
+        self.load = [0] * n  # jobs held by each actor
+        self.pending: deque = deque()  # (key, job) not yet handed to an actor
         self.done: dict = {}
-        self.handed = 0
 
     def __enter__(self) -> RayPool:
         return self
@@ -67,29 +71,41 @@ class RayPool:
         self.close()
 
     def submit(self, key, job) -> None:
-        """Round-robin onto the actors at once: each runs its jobs in order while the caller goes on
-        (over hundreds of cases an actor's share evens out)."""
-        actor = self.actors[self.handed % self.n]
-        self.handed += 1
-        self.running[actor.do.remote(job)] = key
+        self.pending.append((key, job))
+        self._dispatch()
+
+    def _dispatch(self) -> None:
+        """Each actor holds at most AHEAD jobs, the rest wait here and go to whichever actor frees
+        first, as the local pool's shared queue does. (Handing every job out at once, round-robin, left
+        an actor idle while another worked through long episodes: collect ran at 0.85x the local pool.)"""
+        while self.pending:
+            i = min(range(self.n), key=self.load.__getitem__)
+            if self.load[i] >= AHEAD:
+                return
+            key, job = self.pending.popleft()
+            self.running[self.actors[i].do.remote(job)] = (key, i)
+            self.load[i] += 1
 
     def get(self, key, ctrl_c: CtrlC):
         """The result of job `key`, once it is done; results of other jobs are kept for later."""
         last = time.monotonic()
         while key not in self.done:
             ctrl_c.check()
-            ready, _ = ray.wait(list(self.running), num_returns=len(self.running), timeout=0.2)
+            ready, _ = ray.wait(list(self.running), num_returns=1, timeout=0.2)  # the first to finish
             if not ready:
                 if time.monotonic() - last > STALL_S:
                     raise UserError(f"no {self.what} finished a job in {STALL_S:.0f} s; {self.advice}") from None
                 continue
             for ref in ready:
+                key_i, i = self.running.pop(ref)
+                self.load[i] -= 1
                 try:
-                    self.done[self.running.pop(ref)] = ray.get(ref)
+                    self.done[key_i] = ray.get(ref)
                 except RayActorError:
                     raise UserError(f"a {self.what} died twice (out of memory?); {self.advice}") from None
                 except RayTaskError as e:
                     raise RuntimeError(f"a {self.what} failed:\n{e}") from None
+            self._dispatch()
             last = time.monotonic()
         return self.done.pop(key)
 
@@ -105,7 +121,7 @@ class RayPool:
             ray.cancel(ref)
         for actor in self.actors:
             ray.kill(actor, no_restart=True)
-        self.running, self.actors = {}, []
+        self.running, self.actors, self.pending = {}, [], deque()
         if self.started:
             ray.shutdown()
 

@@ -60,6 +60,24 @@ def _slow(job):
     return job
 
 
+def _pid_after(job):
+    time.sleep(job)
+    return os.getpid()
+
+
+def test_a_free_actor_takes_the_next_job_while_another_runs_a_long_one():
+    """Jobs wait in the driver, not in an actor's queue: while one actor sleeps 3 s, the other runs all
+    the short jobs but the one queued behind the long job (round-robin would have left it half)."""
+    ex = Executor("ray")
+    with CtrlC() as ctrl_c:
+        pool = ex.pool(2, lambda: _pid_after, "test worker", "advice")
+        try:
+            pids = list(pool.in_order([3.0] + [0.01] * 12, ctrl_c))
+        finally:
+            pool.close()
+    assert pids.count(pids[0]) <= 2  # the long job and at most the one its actor held next
+
+
 def test_a_failing_job_shows_its_error_and_ctrl_c_stops_within_a_second():
     ex = Executor("ray")
     with CtrlC() as ctrl_c:
