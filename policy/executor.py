@@ -8,7 +8,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from policy.errors import UserError
-from policy.pool import Pool
+from policy.pool import JobPool, Pool
 
 BACKENDS = ("local", "ray")
 
@@ -31,7 +31,7 @@ class Executor:
         """Ray runs even one worker remotely; the local backend runs one worker in this process."""
         return self.backend != "local"
 
-    def pool(self, n: int, make: Callable[[], Callable], what: str, advice: str):
+    def pool(self, n: int, make: Callable[[], Callable], what: str, advice: str) -> JobPool:
         """`n` workers running `make()(job)` (case-parallel jobs: collect, deploy, the ladder)."""
         if self.backend == "ray":
             return _ray().RayPool(n, make, what, advice, self.address)

@@ -53,7 +53,35 @@ def _work(parent: int, make: Callable[[], Callable], tasks, results) -> None:
             results.put((key, False, traceback.format_exc()))
 
 
-class Pool:
+class JobPool:
+    """What every pool shares: submit / get / close (each pool's own), in_order, and `with`."""
+
+    def submit(self, key, job) -> None:
+        raise NotImplementedError
+
+    def get(self, key, ctrl_c: CtrlC):
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def in_order(self, jobs: Iterable, ctrl_c: CtrlC) -> Iterator:
+        """Every job's result, in job order. All jobs are submitted at once (neither pool blocks on a
+        submit), and the workers start while the caller goes on."""
+        keys = []
+        for key, job in enumerate(jobs):
+            self.submit(key, job)
+            keys.append(key)
+        return (self.get(key, ctrl_c) for key in keys)
+
+
+class Pool(JobPool):
     """`n` forked workers, each running `make()(job)` for the jobs it is given.
 
     `make` runs in the worker after the fork (it builds what the worker keeps between jobs);
@@ -70,14 +98,8 @@ class Pool:
         for p in self.procs:
             p.start()
 
-    def __enter__(self) -> Pool:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
     def submit(self, key, job) -> None:
-        self.tasks.put((key, job))
+        self.tasks.put((key, job))  # the task queue's feeder thread writes it: this never blocks
 
     def get(self, key, ctrl_c: CtrlC):
         """The result of job `key`, once it is done; results of other jobs are kept for later."""
@@ -99,15 +121,6 @@ class Pool:
                 raise RuntimeError(f"a {self.what} failed:\n{value}")
             self.done[k], last = value, time.monotonic()
         return self.done.pop(key)
-
-    def in_order(self, jobs: Iterable, ctrl_c: CtrlC) -> Iterator:
-        """Every job's result, in job order. All jobs are handed out at once (the task queue's feeder
-        thread writes them, so this never blocks), and the workers start while the caller goes on."""
-        keys = []
-        for key, job in enumerate(jobs):
-            self.submit(key, job)
-            keys.append(key)
-        return (self.get(key, ctrl_c) for key in keys)
 
     def close(self) -> None:
         for p in self.procs:

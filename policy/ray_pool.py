@@ -18,14 +18,14 @@ import signal
 import subprocess
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable
 
 import ray
 from ray.exceptions import RayActorError, RayTaskError
 
 from policy.errors import UserError
 from policy.interrupt import CtrlC
-from policy.pool import STALL_S, die_with
+from policy.pool import STALL_S, JobPool, die_with
 
 AHEAD = 2  # jobs an actor holds: one running, one queued so that it never waits on the driver
 
@@ -39,7 +39,7 @@ class _Worker:
         return self.run(job)
 
 
-class RayPool:
+class RayPool(JobPool):
     def __init__(self, n: int, make: Callable[[], Callable], what: str, advice: str, address: str | None = None):
         self.what, self.advice, self.n = what, advice, n
         self.started = not ray.is_initialized()
@@ -63,12 +63,6 @@ class RayPool:
         self.load = [0] * n  # jobs held by each actor
         self.pending: deque = deque()  # (key, job) not yet handed to an actor
         self.done: dict = {}
-
-    def __enter__(self) -> RayPool:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def submit(self, key, job) -> None:
         self.pending.append((key, job))
@@ -108,13 +102,6 @@ class RayPool:
             self._dispatch()
             last = time.monotonic()
         return self.done.pop(key)
-
-    def in_order(self, jobs: Iterable, ctrl_c: CtrlC) -> Iterator:
-        keys = []
-        for key, job in enumerate(jobs):
-            self.submit(key, job)
-            keys.append(key)
-        return (self.get(key, ctrl_c) for key in keys)
 
     def close(self) -> None:
         for ref in self.running:  # the queued jobs first, so that none is retried on the way out
