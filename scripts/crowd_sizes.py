@@ -1,6 +1,7 @@
 """Every shipped policy among other crowd sizes than it was trained with (issue 20, part 3).
 
     python scripts/crowd_sizes.py [--sizes 3 6 9 12 18] [--episodes 500] [--json docs/results/crowd_sizes.json]
+                                  [--policies ...] [--scenarios ...]   # a part, e.g. one per process
     python scripts/crowd_sizes.py --figure docs/figures/crowd_sizes.png   # from the JSON, no rollouts
     python scripts/crowd_sizes.py --table                                 # the markdown table of the JSON
 
@@ -29,8 +30,8 @@ from policy.rollout import evaluate
 POLICIES = ("orca", *LEARNED)
 
 
-def cells(results: dict, sizes, policies):
-    for scenario in sorted(SCENARIOS):
+def cells(results: dict, sizes, policies, scenarios):
+    for scenario in scenarios:
         for name in policies:
             for n in sizes:
                 if name == "iql" and n != SCENARIOS[scenario]:
@@ -84,6 +85,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", nargs="+", type=int, default=[3, 6, 9, 12, 18])
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
+    ap.add_argument("--scenarios", nargs="+", default=sorted(SCENARIOS), choices=sorted(SCENARIOS))
     ap.add_argument("--json", default="docs/results/crowd_sizes.json")
     ap.add_argument("--figure", help="draw this PNG from --json and stop")
     ap.add_argument("--table", action="store_true", help="print the table of --json and stop")
@@ -96,7 +98,7 @@ def main(argv=None) -> int:
     if data["episodes"] != args.episodes:
         sys.exit(f"{path} holds {data['episodes']} cases a cell; give --episodes {data['episodes']} or another --json")
     torch.set_num_threads(1)
-    for scenario, name, n in list(cells(data["results"], args.sizes, args.policies)):
+    for scenario, name, n in list(cells(data["results"], args.sizes, args.policies, args.scenarios)):
         cfg = CrowdConfig(scenario=scenario, human_num=n)
         t0 = time.perf_counter()
         m = evaluate(make_policy(name, cfg, lookahead="cv"), cfg, args.episodes, progress=False)
