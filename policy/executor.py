@@ -31,10 +31,11 @@ class Executor:
         """Ray runs even one worker remotely; the local backend runs one worker in this process."""
         return self.backend != "local"
 
-    def pool(self, n: int, make: Callable[[], Callable], what: str, advice: str) -> JobPool:
-        """`n` workers running `make()(job)` (case-parallel jobs: collect, deploy, the ladder)."""
+    def pool(self, n: int, make: Callable[[], Callable], what: str, advice: str, ahead: int = 2) -> JobPool:
+        """`n` workers running `make()(job)` (case-parallel jobs: collect, deploy, the ladder). `ahead`: the
+        jobs a Ray actor holds at once (the local pool's workers share one queue and need no such bound)."""
         if self.backend == "ray":
-            return _ray().RayPool(n, make, what, advice, self.address)
+            return _ray().RayPool(n, make, what, advice, self.address, ahead)
         return Pool(n, make, what, advice)
 
     def remote_command(self, argv: list[str], log, env: dict, cpus: int):

@@ -27,8 +27,6 @@ from policy.errors import UserError
 from policy.interrupt import CtrlC
 from policy.pool import STALL_S, JobPool, die_with
 
-AHEAD = 2  # jobs an actor holds: one running, one queued so that it never waits on the driver
-
 
 @ray.remote(num_cpus=1, max_restarts=1, max_task_retries=1)
 class _Worker:
@@ -40,8 +38,10 @@ class _Worker:
 
 
 class RayPool(JobPool):
-    def __init__(self, n: int, make: Callable[[], Callable], what: str, advice: str, address: str | None = None):
-        self.what, self.advice, self.n = what, advice, n
+    def __init__(
+        self, n: int, make: Callable[[], Callable], what: str, advice: str, address: str | None = None, ahead: int = 2
+    ):
+        self.what, self.advice, self.n, self.ahead = what, advice, n, ahead
         self.started = not ray.is_initialized()
         if self.started:
             # Ray starts its workers at nice 15; here they are the job itself, so they run as the
@@ -69,12 +69,15 @@ class RayPool(JobPool):
         self._dispatch()
 
     def _dispatch(self) -> None:
-        """Each actor holds at most AHEAD jobs, the rest wait here and go to whichever actor frees
-        first, as the local pool's shared queue does. (Handing every job out at once, round-robin, left
-        an actor idle while another worked through long episodes: collect ran at 0.85x the local pool.)"""
+        """Each actor holds at most `ahead` jobs (one running, the others queued so that it never waits
+        on this process), the rest wait here and go to whichever actor frees first, as the local pool's
+        shared queue does. Handing all 500 ladder cases out at once, round-robin, would leave an actor idle
+        at the end while another works through its long episodes; a caller whose jobs are short and
+        that bounds its own window (collect) asks for a deeper `ahead`, so that the actors keep going
+        while it writes."""
         while self.pending:
             i = min(range(self.n), key=self.load.__getitem__)
-            if self.load[i] >= AHEAD:
+            if self.load[i] >= self.ahead:
                 return
             key, job = self.pending.popleft()
             self.running[self.actors[i].do.remote(job)] = (key, i)

@@ -1,6 +1,7 @@
 """The local pool against Ray on the same jobs, side by side: throughput and identical results.
 
-    python scripts/bench_backends.py [--transitions 100000] [--episodes 100] [--workers 1 2] [--nodes]
+    python scripts/bench_backends.py [--transitions 100000] [--episodes 100] [--workers 1 2]
+                                     [--jobs collect ladder] [--nodes]
 
 For each worker count: `collect` of --transitions (simple) and the PyBullet rows of `sim2sim --ladder`
 (rungs 4-6, the shipped ST2-ORL on simple's test cases 0..N-1), once on the local pool and once on a
@@ -63,11 +64,39 @@ def start_ray(n: int, nodes: bool):
     return cluster
 
 
+def bench_collect(cfg, transitions: int, n: int) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        secs = {}
+        for backend in ("local", "ray"):
+            ex = Executor(backend)
+            path = Path(tmp) / f"{backend}.h5"
+            _, secs[backend] = timed(lambda: collect(cfg, transitions, path, n, progress=False, executor=ex))
+        a, b = arrays(Path(tmp) / "local.h5"), arrays(Path(tmp) / "ray.h5")
+        same = a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    rate = {b: transitions / s for b, s in secs.items()}
+    print(f"| collect {transitions:,} transitions | {n} | {rate['local']:,.0f} | {rate['ray']:,.0f} "
+          f"| {rate['ray'] / rate['local']:.2f} | {same} |", flush=True)  # fmt: skip
+
+
+def bench_ladder(rows, policy, cfg, episodes: int, n: int) -> None:
+    res, secs = {}, {}
+    for backend in ("local", "ray"):
+        ex = Executor(backend)
+        res[backend], secs[backend] = timed(
+            lambda: run_rows(rows, policy, cfg, DeployConfig(), episodes, workers=n, progress=False, executor=ex)
+        )
+    same = all(res["local"][r.label]["cases"] == res["ray"][r.label]["cases"] for r in rows)
+    rate = {b: len(rows) * episodes / s for b, s in secs.items()}
+    print(f"| ladder rungs 4-6, {episodes} cases | {n} | {rate['local']:.2f} | {rate['ray']:.2f} "
+          f"| {rate['ray'] / rate['local']:.2f} | {same} |", flush=True)  # fmt: skip
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--transitions", type=int, default=100_000)
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--jobs", nargs="+", choices=("collect", "ladder"), default=["collect", "ladder"])
     ap.add_argument("--nodes", action="store_true", help="Ray: one simulated node per worker, one CPU each")
     args = ap.parse_args()
     os.environ.setdefault("RAY_worker_niceness", "0")  # as policy.ray_pool does for a Ray it starts
@@ -79,30 +108,10 @@ def main() -> int:
     print(f"| job | workers | local /s | {ray_col} /s | ray / local | identical |\n|---|---|---|---|---|---|")
     for n in args.workers:
         cluster = start_ray(n, args.nodes)
-        with tempfile.TemporaryDirectory() as tmp:
-            out = {}
-            for backend in ("local", "ray"):
-                path = Path(tmp) / f"{backend}.h5"
-                ex = Executor(backend)
-                _, out[backend] = timed(lambda: collect(cfg, args.transitions, path, n, progress=False, executor=ex))
-            same = (lambda a, b: a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a))(
-                arrays(Path(tmp) / "local.h5"), arrays(Path(tmp) / "ray.h5")
-            )
-            rate = {b: args.transitions / s for b, s in out.items()}
-            print(f"| collect {args.transitions:,} transitions | {n} | {rate['local']:,.0f} | {rate['ray']:,.0f} "
-                  f"| {rate['ray'] / rate['local']:.2f} | {same} |", flush=True)  # fmt: skip
-        res, secs = {}, {}
-        for backend in ("local", "ray"):
-            ex = Executor(backend)
-            res[backend], secs[backend] = timed(
-                lambda: run_rows(
-                    rows, policy, cfg, DeployConfig(), args.episodes, workers=n, progress=False, executor=ex
-                )  # fmt: skip
-            )
-        same = all(res["local"][r.label]["cases"] == res["ray"][r.label]["cases"] for r in rows)
-        rate = {b: len(rows) * args.episodes / s for b, s in secs.items()}
-        print(f"| ladder rungs 4-6, {args.episodes} cases | {n} | {rate['local']:.2f} | {rate['ray']:.2f} "
-              f"| {rate['ray'] / rate['local']:.2f} | {same} |", flush=True)  # fmt: skip
+        if "collect" in args.jobs:
+            bench_collect(cfg, args.transitions, n)
+        if "ladder" in args.jobs:
+            bench_ladder(rows, policy, cfg, args.episodes, n)
         ray.shutdown()
         if cluster:
             cluster.shutdown()

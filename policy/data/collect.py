@@ -279,7 +279,8 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
         with CtrlC() as ctrl_c:  # before the fork: a signal there is only recorded, never raised in a fork hook
             if workers > 1 or executor.parallel:
                 pool = executor.pool(workers, lambda: _collect_batch, "collection worker",
-                                     "completed episodes are kept: run the same command with --resume")
+                                     "completed episodes are kept: run the same command with --resume",
+                                     ahead=IN_FLIGHT_PER_WORKER)  # the window below bounds it
             while steps < transitions:
                 ctrl_c.check()
                 while len(inflight) < (IN_FLIGHT_PER_WORKER * workers if pool else 1):
