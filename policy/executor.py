@@ -38,10 +38,11 @@ class Executor:
             return _ray().RayPool(n, make, what, advice, self.address, ahead)
         return Pool(n, make, what, advice)
 
-    def remote_command(self, argv: list[str], log, env: dict, cpus: int):
-        """A command as a Ray task with `cpus` CPUs, with Popen's poll / returncode / send_signal / wait
-        (run-parallel jobs: the sweep's trainings; the local backend starts them as child processes)."""
-        return _ray().RemoteCommand(argv, log, env, cpus, self.address)
+    def remote_command(self, argv: list[str], log, env: dict, cpus: int, gpus: int = 0):
+        """A command as a Ray task with `cpus` CPUs (and `gpus` GPUs), with Popen's poll / returncode /
+        send_signal / wait (run-parallel jobs: the sweep's trainings; the local backend starts them as
+        child processes)."""
+        return _ray().RemoteCommand(argv, log, env, cpus, self.address, gpus)
 
 
 def _ray():

@@ -133,13 +133,13 @@ def _run_command(argv: list[str], log: str, env: dict) -> int:
 
 class RemoteCommand:
     """`subprocess.Popen`'s poll / returncode / send_signal / wait for a command run as a Ray task
-    with `cpus` CPUs (the sweep's runs on Ray)."""
+    with `cpus` CPUs and `gpus` GPUs (the sweep's runs on Ray)."""
 
-    def __init__(self, argv: list[str], log, env: dict, cpus: int, address: str | None = None):
+    def __init__(self, argv: list[str], log, env: dict, cpus: int, address: str | None = None, gpus: int = 0):
         if not ray.is_initialized():
             os.environ.setdefault("RAY_worker_niceness", "0")
             ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
-        self.ref = _run_command.options(num_cpus=cpus).remote(argv, str(log), env)
+        self.ref = _run_command.options(num_cpus=cpus, num_gpus=gpus).remote(argv, str(log), env)
         self.returncode = None
 
     def poll(self):

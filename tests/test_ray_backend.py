@@ -3,6 +3,7 @@
 import json
 import os
 import signal
+import sys
 import threading
 import time
 
@@ -76,6 +77,20 @@ def test_a_free_actor_takes_the_next_job_while_another_runs_a_long_one():
         finally:
             pool.close()
     assert pids.count(pids[0]) <= 2  # the long job and at most the one its actor held next
+
+
+def test_a_run_that_asks_for_a_gpu_waits_for_one(tmp_path):
+    """The sweep's `--axis device=cuda` runs declare a GPU: on this CPU-only Ray one stays unscheduled
+    (and can be cancelled), while the same command without it runs."""
+    argv = [sys.executable, "-c", "print('ran')"]
+    ex = Executor("ray")
+    cpu = ex.remote_command(argv, tmp_path / "cpu.out", {}, 1)
+    gpu = ex.remote_command(argv, tmp_path / "gpu.out", {}, 1, gpus=1)
+    assert cpu.wait() == 0 and "ran" in (tmp_path / "cpu.out").read_text()
+    time.sleep(1.0)
+    assert gpu.poll() is None
+    gpu.send_signal(signal.SIGINT)
+    assert gpu.wait() == 130 and not (tmp_path / "gpu.out").exists()
 
 
 def test_a_failing_job_shows_its_error_and_ctrl_c_stops_within_a_second():

@@ -169,7 +169,8 @@ class Sweep:
         argv = [sys.executable, "-m", "policy", *argv]
         if self.executor.parallel:  # a Ray task with the run's CPUs; OUT must be a folder every node sees
             env = {"OMP_NUM_THREADS": str(self.threads)}
-            return self.executor.remote_command(argv, self.beside(spec, ".out"), env, self.threads)
+            gpus = 1 if ("device", "cuda") in spec.flags else 0  # --axis device=cuda: Ray places it on a GPU
+            return self.executor.remote_command(argv, self.beside(spec, ".out"), env, self.threads, gpus)
         env = {**os.environ, "OMP_NUM_THREADS": str(self.threads)}
         parent = os.getpid()
         with open(self.beside(spec, ".out"), "a") as log:  # the child's progress bars and messages
