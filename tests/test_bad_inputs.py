@@ -22,9 +22,10 @@ BASE = {
     "deploy": ["--episodes", "1"],
     "sim2sim": ["--episodes", "1"],
     "export": ["--policy", "iql", "--out", "{tmp}/p.onnx", "--unicycle"],
+    "sweep": "--scenarios simple --seeds 0 --axis updates=1 --episodes 1 --data {dsdir} --out {tmp}/s".split(),
 }
 OUTPUTS = {
-    "out": {"render": ".png", "collect": ".h5", "train": "", "export": ".onnx"},
+    "out": {"render": ".png", "collect": ".h5", "train": "", "export": ".onnx", "sweep": ""},
     "json": ".json",
     "video": ".mp4",
 }
@@ -51,6 +52,12 @@ def _bad_values(action: argparse.Action, command: str) -> list[str]:
         return ["abc", "nan", "-1"]
     if dest == "id":
         return ["noslash", "bad id/x-v0", "../../x-v0"]
+    if dest == "ray_address":  # without --backend ray (and a Ray that cannot be reached is not waited for here)
+        return ["nohost:1"]
+    if dest == "axis":
+        return ["noequals", "nosuchflag=1", "updates=abc"]
+    if dest == "data":  # sweep's folder of SCENARIO.h5
+        return ["{tmp}/missing"]
     raise AssertionError(f"st2orl {command} --{dest}: no bad values known for this kind of flag; add them here")
 
 
@@ -65,7 +72,7 @@ def _cases():
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    path = tmp_path_factory.mktemp("ds") / "d.h5"
+    path = tmp_path_factory.mktemp("ds") / "simple.h5"  # named as sweep's --data folder wants it
     collect(CrowdConfig(), 300, path, workers=1, progress=False)
     return path
 
@@ -93,7 +100,8 @@ def test_bad_value_is_one_line_and_leaves_nothing(command, flag, value, dataset,
     junk.write_bytes(b"\x00not a real file\xff" * 10)
     monkeypatch.chdir(tmp_path)
     before = _files(tmp_path)
-    argv = _argv(command, flag, value, {"tmp": str(tmp_path), "ds": str(dataset), "junk": str(junk)})
+    fill = {"tmp": str(tmp_path), "ds": str(dataset), "dsdir": str(dataset.parent), "junk": str(junk)}
+    argv = _argv(command, flag, value, fill)
     try:
         rc = main(argv)
     except SystemExit as e:  # argparse's own errors
