@@ -318,6 +318,7 @@ def _train_online(args):
 
 
 def cmd_sweep(args):
+    from policy.io import check_out_folder
     from policy.threads import usable_cores
     from policy.training.sweep import Sweep, collect_rows, grid, parse_axes, write_tables
 
@@ -330,12 +331,8 @@ def cmd_sweep(args):
     slots = args.slots or max(1, usable_cores() // threads)
     check_count("--slots", slots, 1, None if ex.address else usable_cores())  # a cluster has more cores
     check_count("--episodes", args.episodes, 1, SEED_CAPACITY["test"])
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: is a file; give a folder")
-    if not out.parent.is_dir():  # as train's --out: a typo does not become a tree of new folders
-        raise UserError(f"--out {out}: folder {out.parent} does not exist; create it first (mkdir -p {out.parent})")
-    sweep = Sweep(specs, out, args.data, args.episodes, slots, threads, ex)
+    check_out_folder(Path(args.out))
+    sweep = Sweep(specs, args.out, args.data, args.episodes, slots, threads, ex)
     parser = build_parser()
     for spec in specs:  # every run's flags checked (and its dataset found) before the first starts
         _, unknown = parser.parse_known_args(spec.train_argv(sweep.root, sweep.data, threads))

@@ -150,6 +150,15 @@ def output_lock(path, what: str = "run", lock=None):
 RUN_FILES = ("policy.pt", "resume.pt", "log.jsonl")  # what a training run writes in its folder
 
 
+def check_out_folder(out: Path) -> None:
+    """An `--out` folder (a training run's, a sweep's) may be new, but not a file, and its parent must
+    exist: a typo does not become a tree of new folders."""
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: is a file; give a folder")
+    if not out.parent.is_dir():
+        raise UserError(f"--out {out}: folder {out.parent} does not exist; create it first (mkdir -p {out.parent})")
+
+
 @contextmanager
 def run_folder(out, resume: bool, force: bool):
     """A training run's folder, checked before any work: resume needs its resume.pt, a new run an
@@ -158,10 +167,7 @@ def run_folder(out, resume: bool, force: bool):
     out = Path(out)
     if resume and not (out / "resume.pt").is_file():
         raise UserError(f"--resume: no checkpoint in {out} (resume.pt missing); start without --resume")
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: is a file; give a folder")
-    if not out.parent.is_dir():
-        raise UserError(f"--out {out}: folder {out.parent} does not exist; create it first (mkdir -p {out.parent})")
+    check_out_folder(out)
     holder = lock_holder(out / "run.lock")
     if holder is not None:
         raise UserError(
