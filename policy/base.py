@@ -22,6 +22,7 @@ class Policy:
     uses_obs = True  # False lets the runner skip building the feature stack
     train_transitions = None  # for the paper's Efficiency metric; None for ORCA
     trained_humans = None  # the crowd size a learned policy was trained among (None for ORCA)
+    trained_sensor = None  # the SensorConfig dict whose perceived states it was trained on (None: the truth)
     lockstep = 500  # episodes evaluated together: one network forward serves them all
 
     def reset(self, n: int) -> None:

@@ -174,7 +174,7 @@ def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "c
         actor = nets.build(net)
         actor.load_state_dict(net["state_dict"])
         if method.acting == ACTOR:
-            spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
+            spec = ObsSpec.from_dict(ckpt["obs_spec"])
             mean, scale = ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy()
             if mean.shape != (JOINT_DIM,) or scale.shape != (JOINT_DIM,):
                 raise ValueError(f"normalisation of shape {mean.shape}, expected ({JOINT_DIM},)")
@@ -195,4 +195,5 @@ def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "c
             actor, spec, mean, scale, name=ckpt["algo"], train_transitions=ckpt["train_transitions"], device=device
         )
     policy.trained_humans = ckpt["env_config"].get("human_num")
+    policy.trained_sensor = ckpt.get("sensor")
     return policy

@@ -168,6 +168,7 @@ def cmd_collect(args):
             resume=args.resume,
             force=args.force,
             executor=executor(args),
+            sensor=sensor_config(args),
         )
     except KeyboardInterrupt as e:
         raise KeyboardInterrupt(str(e) or "completed episodes are kept; run the same command with --resume") from None
@@ -201,7 +202,9 @@ def cmd_train(args):
             f"--algo {args.algo} takes its scenario from --dataset"
         )
     frames = args.frames or (1 if args.algo == "iql" else 3)  # the IQL baseline reads the current frame
-    obs = ObsSpec(frames=frames, robot_velocity=args.robot_velocity, ego_history=not args.raw_history)
+    obs = ObsSpec(
+        frames=frames, robot_velocity=args.robot_velocity, ego_history=not args.raw_history, mask_unseen=args.perceived
+    )
     updates = 20_000 if args.updates is None else args.updates
     learner = {
         k: v
@@ -255,6 +258,7 @@ def _train_online(args):
             ("--robot-velocity", args.robot_velocity),
             ("--raw-history", args.raw_history),
             ("--actor-lr-decay", args.actor_lr_decay),
+            ("--perceived", args.perceived),
         )
         if v
     ]
@@ -417,6 +421,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0, help="the collection's seed (>= 0): episodes and noise")
     p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
+    add_perception_arg(p, "also store what this sensor shows along the same episodes (perceived/...)")
+    add_detector_args(p)
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue an interrupted collection")
     g.add_argument("--force", action="store_true", help="overwrite FILE and any interrupted collection")
@@ -470,6 +476,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--raw-history",
         action="store_true",
         help="past frames relative to the past robot positions (the paper's stack) instead of the current one",
+    )
+    g.add_argument(
+        "--perceived",
+        action="store_true",
+        help="learn from what the dataset's sensor showed (a dataset from `collect --perception tracker`), "
+        "ignore the humans it did not see, and validate through that sensor",
     )
     g.add_argument("--beta", type=float, help="IQL inverse temperature (default: the paper's 100)")
     g.add_argument("--tau", type=float, help="IQL expectile (default: the paper's 0.8)")

@@ -92,6 +92,16 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
             f"note: --policy {spec} was trained among {policy.trained_humans} humans; this run has {cfg.human_num}",
             file=sys.stderr,
         )
+    trained = policy.trained_sensor
+    if trained is not None and (not hasattr(args, "perception") or sensor_config(args).to_dict() != trained):
+        extra["trained_sensor"] = trained
+        d = trained["detector"]
+        print(
+            f"note: --policy {spec} was trained on what a sensor showed; this run's perception differs "
+            f"(trained for --perception {trained['perception']} --max-range {d['max_range']} --miss-prob "
+            f"{d['miss_prob']})",
+            file=sys.stderr,
+        )
     if hasattr(policy, "mode"):  # a value lookahead
         extra["lookahead"] = policy.mode
     return policy, extra
@@ -125,13 +135,13 @@ def add_threads_arg(p) -> None:
     )
 
 
-def add_perception_arg(p) -> None:
+def add_perception_arg(p, what: str = "") -> None:
     p.add_argument(
         "--perception",
         choices=PERCEPTIONS,
         default="truth",
         help="truth: true pedestrian states; tracker: a range sensor's noisy detections through the Kalman "
-        "tracker (policy.crowd.sensor)",
+        "tracker (policy.crowd.sensor)" + (f"; {what}" if what else ""),
     )
 
 

@@ -10,6 +10,9 @@ networks get:
   so frame differences show how the humans moved, not how the robot did;
 - `sort_humans`: rows ordered by current distance, nearest first (an MLP has one input slot per
   human: unsorted, each slot must learn every role; sorted, slot 0 is always the nearest).
+- `mask_unseen`: the human-radius column, a constant otherwise dropped, becomes the mask of rows a
+  sensor does not see: 0 on a real human, 1 on a placeholder (`joint_state` gives it radius 0).
+  The ST2 encoder then ignores those rows (`ST2Encoder(mask_col=...)`); an MLP reads the flag.
 Dropped columns and constants are zero after normalisation, so every row stays 13-d.
 """
 
@@ -19,7 +22,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from policy.crowd.state import FRAMES, JOINT_DIM, ROBOT_DIM, goal_axes
+from policy.crowd.state import FRAMES, HUMAN_RADIUS_COL, JOINT_DIM, ROBOT_DIM, goal_axes
 from policy.errors import DatasetError
 
 ROBOT_VEL_COLS = (4, 5)
@@ -32,6 +35,12 @@ class ObsSpec:
     robot_velocity: bool = False
     ego_history: bool = True
     sort_humans: bool = True
+    mask_unseen: bool = False
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ObsSpec:
+        """A checkpoint's spec; fields added since it was saved take their defaults."""
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
 
     def __post_init__(self):
         if self.frames not in (1, 2, 3):
@@ -42,7 +51,8 @@ class ObsSpec:
 
     @property
     def dropped(self) -> tuple[int, ...]:
-        return CONSTANT_COLS + (() if self.robot_velocity else ROBOT_VEL_COLS)
+        cols = CONSTANT_COLS + (() if self.robot_velocity else ROBOT_VEL_COLS)
+        return tuple(c for c in cols if not (self.mask_unseen and c == HUMAN_RADIUS_COL))
 
 
 def ego_frames(obs: np.ndarray, robot_hist: np.ndarray) -> np.ndarray:
@@ -115,9 +125,19 @@ def select(obs: np.ndarray, robot_hist: np.ndarray | None, spec: ObsSpec) -> np.
 
 
 def norm_stats(x: np.ndarray, spec: ObsSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Per-column mean and 1/std over all rows and frames; dropped columns get scale 0."""
+    """Per-column mean and 1/std over all rows and frames; dropped columns get scale 0.
+
+    With `spec.mask_unseen` the human-radius column maps the humans' radius to exactly 0 and a
+    row not seen (radius 0) to exactly 1: (r - r_h) * (-1 / r_h)."""
     flat = x.reshape(-1, JOINT_DIM).astype(np.float64)
     mean, std = flat.mean(0), flat.std(0)
     scale = np.where(std > 1e-6, 1.0 / np.maximum(std, 1e-6), 0.0)
     scale[list(spec.dropped)] = 0.0
-    return mean.astype(np.float32), scale.astype(np.float32)
+    mean, scale = mean.astype(np.float32), scale.astype(np.float32)
+    if spec.mask_unseen:
+        radii = np.unique(flat[:, HUMAN_RADIUS_COL][flat[:, HUMAN_RADIUS_COL] > 0])
+        if len(radii) != 1:
+            raise DatasetError(f"mask_unseen needs one human radius in the data, found {radii.tolist()[:5]}")
+        r = np.float32(radii[0])
+        mean[HUMAN_RADIUS_COL], scale[HUMAN_RADIUS_COL] = r, np.float32(-1.0) / r
+    return mean, scale

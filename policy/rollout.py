@@ -42,7 +42,10 @@ class Observer(Protocol):
 
 
 def batch_states(states: Sequence[CrowdState]) -> CrowdState:
-    return CrowdState(np.array([s.robot for s in states]), np.array([s.humans for s in states]))
+    seen = None
+    if any(s.seen is not None for s in states):
+        seen = np.array([np.ones(len(s.humans), bool) if s.seen is None else s.seen for s in states])
+    return CrowdState(np.array([s.robot for s in states]), np.array([s.humans for s in states]), seen)
 
 
 def run_episodes(

@@ -188,7 +188,7 @@ def graph_for(ckpt: dict, speed_scale: float | None = None, offset: float = DEFA
     v_pref = float(ckpt["env_config"]["v_pref"])
     unicycle_out = [] if speed_scale is None else ["unicycle"]
     if acting == ACTOR:
-        spec = ObsSpec(**{k: ckpt["obs_spec"][k] for k in ObsSpec.__dataclass_fields__})
+        spec = ObsSpec.from_dict(ckpt["obs_spec"])
         graph = ActorGraph(
             net, spec, ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy(), v_pref, speed_scale, offset
         )

@@ -329,7 +329,7 @@ class BulletWorld:
     def state(self) -> CrowdState:
         cfg = self.cfg
         robot = np.array([*self.robot_pos, *self.robot_vel, cfg.radius, *self.robot_goal, cfg.v_pref, self.yaw])
-        return CrowdState(robot, self.humans.copy())
+        return CrowdState(robot, self.humans.copy(), self.sensor.seen)
 
     def goal_distance(self) -> float:
         return math.hypot(self.robot_goal[0] - self.robot_pos[0], self.robot_goal[1] - self.robot_pos[1])

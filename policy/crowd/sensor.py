@@ -15,7 +15,7 @@ are untouched by the sensor.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -48,6 +48,18 @@ class SensorConfig:
             if not isinstance(getattr(self, name), cls):
                 raise UserError(f"SensorConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
 
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SensorConfig:
+        """The inverse of `to_dict` (JSON turns the tracker's tuple into a list)."""
+        try:
+            tracker = {**d["tracker"], "imm_jump_sigma": tuple(d["tracker"]["imm_jump_sigma"])}
+            return cls(d["perception"], DetectorConfig(**d["detector"]), TrackerConfig(**tracker), d["warmup"])
+        except (KeyError, TypeError) as e:
+            raise UserError(f"not a sensor config ({type(e).__name__}: {e})") from None
+
     @property
     def warmup_steps(self) -> int:
         return self.tracker.confirm - 1 if self.warmup is None else self.warmup
@@ -57,7 +69,8 @@ class Sensor:
     """One world's perception: `reset` at t = 0, then `observe` after every step.
 
     Both take the true rows (H, 5) [px, py, vx, vy, radius] and return the perceived ones, the same
-    shape. `track_sq` and `false_tracks` accumulate the tracker's errors over the episode.
+    shape; `seen` is then the (H,) mask of rows that hold a confirmed track (None: the truth, all
+    real). `track_sq` and `false_tracks` accumulate the tracker's errors over the episode.
     """
 
     def __init__(self, config: SensorConfig, num_humans: int, radius: float, dt: float):
@@ -72,6 +85,7 @@ class Sensor:
                     "the tracker runs once per model step"
                 )
             self.tracker = Tracker(num_humans, radius, config.tracker)
+        self.seen = None
 
     def reset(self, seed: int, truth: np.ndarray, robot_xy, goal_xy) -> np.ndarray:
         self.track_sq = [0.0, 0.0, 0]  # sums of squared position / velocity errors, matched tracks
@@ -88,6 +102,7 @@ class Sensor:
             return np.array(truth, dtype=float)
         z = detect(truth[:, :2], robot_xy, self.config.detector, self.rng)
         rows = self.tracker.update(z, robot_xy, goal_xy)
+        self.seen = self.tracker.live
         pos_err, vel_err = tracking_errors(rows, truth[:, :4], self.tracker.live)
         ok = ~np.isnan(pos_err)
         self.track_sq[0] += float(np.sum(pos_err[ok] ** 2))
@@ -95,3 +110,19 @@ class Sensor:
         self.track_sq[2] += int(ok.sum())
         self.false_tracks += int((~ok).sum())
         return rows
+
+
+def perceive(config: SensorConfig, seed: int, robot: np.ndarray, humans: np.ndarray, radius: float, dt: float):
+    """What a world with this sensor would have shown along a recorded episode: robot (T+1, 9) and
+    true humans (T+1, H, 5) -> perceived humans (T+1, H, 5) and seen (T+1, H).
+
+    The detector draws from the case's own stream, so this equals the online perception of the same
+    episode step for step (the behaviour policy acted on the truth, so the trajectory is the same).
+    """
+    sensor, goal = Sensor(config, humans.shape[1], radius, dt), robot[0, 5:7]
+    rows = [sensor.reset(seed, humans[0], robot[0, :2], goal)]
+    seen = [sensor.seen]
+    for t in range(1, len(robot)):
+        rows.append(sensor.observe(humans[t], robot[t, :2], goal))
+        seen.append(sensor.seen)
+    return np.stack(rows), np.stack(seen)

@@ -13,6 +13,7 @@ import numpy as np
 ROBOT_DIM, HUMAN_DIM = 6, 7
 JOINT_DIM = ROBOT_DIM + HUMAN_DIM  # 13
 FRAMES = 3
+HUMAN_RADIUS_COL, RADIUS_SUM_COL = 10, 12  # joint-row columns; a human not seen has radius 0 there
 
 
 class CrowdState(NamedTuple):
@@ -20,10 +21,15 @@ class CrowdState(NamedTuple):
 
     robot:  (9,)   [px, py, vx, vy, radius, gx, gy, v_pref, theta]  full state
     humans: (H, 5) [px, py, vx, vy, radius]                          observable states
+    seen:   (H,)   bool, or None (every row is a real human)          rows a sensor's tracker holds
+
+    A row that is not seen is the tracker's placeholder (policy.crowd.tracker): a still human far
+    behind the robot, which every policy can read. Only the joint rows mark it (`joint_state`).
     """
 
     robot: np.ndarray
     humans: np.ndarray
+    seen: np.ndarray | None = None
 
 
 def joint_state(state: CrowdState) -> np.ndarray:
@@ -32,6 +38,8 @@ def joint_state(state: CrowdState) -> np.ndarray:
     Robot part [d_g, v_pref, theta, r, vx, vy]; human part [px, py, vx, vy, r, d, r + r_n].
     theta is 0 for the holonomic robot, as in CrowdNav's rotate(). Works on one state
     (robot (9,), humans (H, 5)) or a batch (robot (T, 9), humans (T, H, 5)).
+    A row the sensor does not see gets human radius 0 (r + r_n = r): the mask of real rows that
+    `ObsSpec.mask_unseen` reads. Policies that drop the radius columns see no difference.
     """
     robot, h = np.asarray(state.robot, float), np.asarray(state.humans, float)
     px, py, vx, vy, r, gx, gy, v_pref = np.moveaxis(robot[..., :8], -1, 0)[..., None]  # each (..., 1)
@@ -50,9 +58,9 @@ def joint_state(state: CrowdState) -> np.ndarray:
     out[..., 7] = ry * c - rx * s
     out[..., 8] = h[..., 2] * c + h[..., 3] * s
     out[..., 9] = h[..., 3] * c - h[..., 2] * s
-    out[..., 10] = h[..., 4]
+    out[..., 10] = h[..., 4] if state.seen is None else np.where(state.seen, h[..., 4], 0.0)
     out[..., 11] = np.hypot(rx, ry)
-    out[..., 12] = r + h[..., 4]
+    out[..., 12] = r + out[..., 10]
     return out
 
 

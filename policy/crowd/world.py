@@ -110,7 +110,9 @@ class CrowdWorld:
     def state(self) -> CrowdState:
         cfg = self.cfg
         robot = np.array([*self.robot_pos, *self.robot_vel, cfg.radius, *self.robot_goal, cfg.v_pref, 0.0])
-        return CrowdState(robot, self.crowd.observable() if self.sensor is None else self.humans.copy())
+        if self.sensor is None:
+            return CrowdState(robot, self.crowd.observable())
+        return CrowdState(robot, self.humans.copy(), self.sensor.seen)
 
     def peek_humans(self) -> np.ndarray:
         """(H, 4) [px, py, vx, vy] of the humans after this step, whatever the robot does now: the

@@ -1,5 +1,10 @@
 """Algorithm 1: ORCA (safety space 0.2) + N(0, 0.1) exploration noise, collected to HDF5.
 
+With a `sensor` the file also holds what that sensor would have shown along the same episodes
+(`perceived/...`): the behaviour still acts on the truth, as the paper's does, so the true part of
+the file is the same as without one, and the perceived stacks are the sensor's replay of it
+(`policy.crowd.sensor.perceive`).
+
 Deterministic and resumable:
 - episode e draws everything from `default_rng([seed, e])`, so the content does not depend on the
   number of workers or on scheduling; episodes are assembled in order;
@@ -24,6 +29,7 @@ from tqdm import tqdm
 from policy import __version__
 from policy.agents import NoisyPolicy, OrcaPolicy
 from policy.crowd.config import CrowdConfig, case_seed
+from policy.crowd.sensor import SensorConfig, perceive
 from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
@@ -49,13 +55,13 @@ _worker_cache: dict = {}
 
 
 def collect_episodes(cfg: CrowdConfig, seed: int, episodes: list[int], noise_std: float = NOISE_STD,
-                     safety_space: float = SAFETY_SPACE) -> list[dict]:
+                     safety_space: float = SAFETY_SPACE, sensor: SensorConfig | None = None) -> list[dict]:
     """Episodes `episodes` in lock-step, each as arrays: T+1 joint-state frames and T transitions.
 
     Every episode draws from its own `episode_seeds`, so its content does not depend on which
     episodes share its batch or its worker.
     """
-    key = (cfg, safety_space)
+    key = (cfg, safety_space)  # the sensor replays the recorded episodes: the worlds are the truth's
     if key not in _worker_cache:  # worlds and one ORCA robot per process, reused across batches
         _worker_cache.clear()
         _worker_cache[key] = [], OrcaPolicy(cfg, safety_space)
@@ -64,14 +70,19 @@ def collect_episodes(cfg: CrowdConfig, seed: int, episodes: list[int], noise_std
     world_seeds, rngs = zip(*(episode_seeds(seed, e) for e in episodes))
     eps = run_episodes(worlds[:len(episodes)], NoisyPolicy(orca, noise_std, rngs), world_seeds, episodes,
                        record=True)
-    return [_arrays(ep) for ep in eps]
+    return [_arrays(ep, cfg, sensor) for ep in eps]
 
 
-def _arrays(ep) -> dict:
+def _arrays(ep, cfg: CrowdConfig, sensor: SensorConfig | None) -> dict:
     robot, humans = np.asarray(ep.robot_states), np.asarray(ep.human_states)
     events = np.zeros(ep.steps, np.int8)
     events[-1] = EVENT_CODES[ep.event]
+    perceived = {}
+    if sensor is not None:
+        rows, seen = perceive(sensor, ep.seed, robot, humans, cfg.radius, cfg.dt)
+        perceived["perceived_frames"] = joint_state(CrowdState(robot, rows, seen)).astype(np.float32)
     return {
+        **perceived,
         "frames": joint_state(CrowdState(robot, humans)).astype(np.float32),
         "actions": np.asarray(ep.actions, np.float32),
         "rewards": np.asarray(ep.rewards, np.float32),
@@ -108,8 +119,7 @@ def _load_part(path: Path) -> list[dict]:
     lengths = data.pop("lengths")
     out, t, f = [], 0, 0
     for n in lengths:
-        ep = {k: v[t:t + n] for k, v in data.items() if k != "frames"}
-        ep["frames"] = data["frames"][f:f + n + 1]
+        ep = {k: (v[f:f + n + 1] if k.endswith("frames") else v[t:t + n]) for k, v in data.items()}
         out.append(ep)
         t, f = t + n, f + n + 1
     return out
@@ -139,9 +149,15 @@ def assemble(episodes: list[dict], first: int, capacity: int) -> dict:
         f += n + 1
     cat = lambda k: np.concatenate([e[k] for e in episodes])[:capacity]  # noqa: E731
     events = cat("events")
+    obs_idx, next_idx = np.concatenate(obs_idx)[:capacity], np.concatenate(next_idx)[:capacity]
+    perceived = {}
+    if "perceived_frames" in episodes[0]:
+        seen = np.concatenate([e["perceived_frames"] for e in episodes])
+        perceived = {"perceived/observations": seen[obs_idx], "perceived/next_observations": seen[next_idx]}
     return {
-        "observations": frames[np.concatenate(obs_idx)[:capacity]],
-        "next_observations": frames[np.concatenate(next_idx)[:capacity]],
+        **perceived,
+        "observations": frames[obs_idx],
+        "next_observations": frames[next_idx],
         "actions": cat("actions"),
         "rewards": cat("rewards"),
         "terminals": np.isin(events, [EVENT_CODES["success"], EVENT_CODES["collision"]]),
@@ -154,16 +170,20 @@ def assemble(episodes: list[dict], first: int, capacity: int) -> dict:
     }
 
 
-def _manifest(cfg: CrowdConfig, transitions: int, seed: int, noise_std: float, safety_space: float) -> dict:
+def _manifest(cfg: CrowdConfig, transitions: int, seed: int, noise_std: float, safety_space: float,
+              sensor: SensorConfig | None) -> dict:
     return {"schema_version": SCHEMA_VERSION, "env_config": cfg.to_json(), "scenario": cfg.scenario,
-            "transitions": transitions, "seed": seed, "noise_std": noise_std, "safety_space": safety_space}
+            "transitions": transitions, "seed": seed, "noise_std": noise_std, "safety_space": safety_space,
+            **({} if sensor is None else {"sensor": json.dumps(sensor.to_dict())})}
 
 
 def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int = 0,
             resume: bool = False, force: bool = False, noise_std: float = NOISE_STD,
             safety_space: float = SAFETY_SPACE, progress: bool = True,
-            episodes_per_part: int = EPISODES_PER_PART, batch: int = BATCH, executor: Executor = LOCAL) -> dict:
-    """Collect `transitions` transitions to `out`; returns the file's attributes.
+            episodes_per_part: int = EPISODES_PER_PART, batch: int = BATCH, executor: Executor = LOCAL,
+            sensor: SensorConfig | None = None) -> dict:
+    """Collect `transitions` transitions to `out`; returns the file's attributes. A `sensor` other
+    than the truth adds its perceived stacks.
 
     The file depends on `seed` and the settings only, never on `workers`, `batch` or `executor`. Every check
     comes before the first file is touched; while it runs, `OUT.lock` refuses a second collection."""
@@ -175,10 +195,12 @@ def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int
     if seed < 0:
         raise UserError(f"--seed: must be >= 0, got {seed}")
     check_output(out, (".h5", ".hdf5"))
+    if sensor is not None and sensor.perception == "truth":
+        sensor = None  # the true stacks are the file's own
     with output_lock(out, "collection"):
         workers = usable_workers(workers, transitions, batch, executor)
         return _collect_locked(cfg, transitions, out, workers, seed, resume, force, noise_std, safety_space, progress,
-                               episodes_per_part, batch, executor)
+                               episodes_per_part, batch, executor, sensor)
 
 
 def usable_workers(workers: int, transitions: int, batch: int, executor: Executor = LOCAL) -> int:
@@ -189,9 +211,9 @@ def usable_workers(workers: int, transitions: int, batch: int, executor: Executo
 
 
 def _collect_locked(cfg, transitions, out: Path, workers, seed, resume, force, noise_std, safety_space, progress,
-                    episodes_per_part, batch, executor) -> dict:
+                    episodes_per_part, batch, executor, sensor) -> dict:
     folder = parts_dir(out)
-    manifest = _manifest(cfg, transitions, seed, noise_std, safety_space)
+    manifest = _manifest(cfg, transitions, seed, noise_std, safety_space, sensor)
     if force:
         shutil.rmtree(folder, ignore_errors=True)  # OUT itself is replaced only when the new one is whole
     elif out.exists() and not folder.exists():
@@ -214,7 +236,7 @@ def _collect_locked(cfg, transitions, out: Path, workers, seed, resume, force, n
              "created": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     try:
         atomic_write(folder / "manifest.json", lambda tmp: tmp.write_text(json.dumps(manifest)))
-        atomic_write(out, lambda tmp: _collect_into(tmp, folder, cfg, transitions, workers, seed, noise_std,
+        atomic_write(out, lambda tmp: _collect_into(tmp, folder, cfg, sensor, transitions, workers, seed, noise_std,
                                                     safety_space, progress, episodes_per_part, batch, attrs,
                                                     executor))
     except BaseException:
@@ -229,10 +251,10 @@ def _collect_batch(args: tuple) -> list[dict]:
     return collect_episodes(*args)
 
 
-def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, *args):
-    writer = DatasetWriter(path, cfg.human_num)
+def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, sensor: SensorConfig | None, *args):
+    writer = DatasetWriter(path, cfg.human_num, perceived=sensor is not None)
     try:
-        _fill(writer, folder, cfg, *args)
+        _fill(writer, folder, cfg, *args, sensor)
     except BaseException:
         writer.abort()  # before the temp file is removed: h5py must not flush into a full disk at exit
         raise
@@ -240,7 +262,7 @@ def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, *args):
 
 def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: int, workers: int, seed: int,
           noise_std: float, safety_space: float, progress: bool, episodes_per_part: int, batch: int, attrs: dict,
-          executor: Executor):
+          executor: Executor, sensor: SensorConfig | None):
     episodes_done = 0
 
     def publish(first: int, episodes: list[dict]):
@@ -268,7 +290,7 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
 
     def submit():
         nonlocal next_ep
-        args = (cfg, seed, list(range(next_ep, next_ep + batch)), noise_std, safety_space)
+        args = (cfg, seed, list(range(next_ep, next_ep + batch)), noise_std, safety_space, sensor)
         if pool:
             pool.submit(next_ep, args)
         inflight.append((next_ep, args))

@@ -10,6 +10,10 @@ Layout (N transitions, H humans):
     infos/event (N,) int8                                      EVENT_CODES; 0 (running) except at an end
     infos/robot_state (N, 9) float32                           s_t's robot [px, py, vx, vy, r, gx, gy, v_pref, theta]
     infos/d_min (N,) float32                                   closest surface distance over the step
+    perceived/observations, perceived/next_observations        with a sensor only (`collect --perception
+                  (N, 3, H, 13) float32                         tracker`): the same stacks as the sensor
+                                                               showed them (rows not seen: radius 0);
+                                                               the `sensor` attribute says which sensor
 
 The last episode may be cut by the capacity (Algorithm 1 stops when D is full): it then ends with
 event 0 and neither flag. Loading reads h5py arrays and JSON attributes only; no pickle, no code.
@@ -35,11 +39,15 @@ SCHEMA_VERSION = 1
 EVENT_CODES = {RUNNING: 0, SUCCESS: 1, COLLISION: 2, TIMEOUT: 3}
 EVENT_NAMES = {v: k for k, v in EVENT_CODES.items()}
 REQUIRED_ATTRS = ("schema_version", "env_config", "scenario", "noise_std", "seed")
+OBSERVATIONS = ("true", "perceived")  # which stacks a learner reads
+PERCEIVED = ("perceived/observations", "perceived/next_observations")
 
 
-def _keys(h: int):
-    """Every dataset with its per-row shape and dtype."""
+def _keys(h: int, perceived: bool = False):
+    """Every dataset with its per-row shape and dtype (`perceived`: with the sensor's stacks)."""
+    stack = ((FRAMES, h, JOINT_DIM), np.float32)
     return {
+        **({k: stack for k in PERCEIVED} if perceived else {}),
         "observations": ((FRAMES, h, JOINT_DIM), np.float32),
         "next_observations": ((FRAMES, h, JOINT_DIM), np.float32),
         "actions": ((2,), np.float32),
@@ -64,11 +72,11 @@ class DatasetWriter:
     read speed. Appending as episodes arrive overlaps compression with collection.
     """
 
-    def __init__(self, path: Path, human_num: int):
+    def __init__(self, path: Path, human_num: int, perceived: bool = False):
         # A chunk cache that holds the partly filled chunk of every dataset between appends.
         self.file, self.path = h5py.File(path, "w", rdcc_nbytes=64 * 2**20), Path(path)
         self.n = 0
-        for key, (row, dtype) in _keys(human_num).items():
+        for key, (row, dtype) in _keys(human_num, perceived).items():
             rows = max(1, 2**20 // (int(np.prod(row)) * np.dtype(dtype).itemsize))  # ~1 MiB chunks
             self.file.create_dataset(key, shape=(0, *row), maxshape=(None, *row), dtype=dtype,
                                      chunks=(rows, *row), compression="gzip", compression_opts=1,
@@ -166,10 +174,17 @@ def _check_episodes(path, arrays: dict) -> None:
         _fail(path, "terminals/timeouts disagree with infos/event", "re-collect it")
 
 
-def load_dataset(path, scenario: str | None = None, human_num: int | None = None) -> OfflineDataset:
+def load_dataset(
+    path, scenario: str | None = None, human_num: int | None = None, observations: str = "true"
+) -> OfflineDataset:
     """Open and validate a dataset: schema version, keys, shapes, dtypes, finite values, and (when
-    given) that its scenario and number of humans match the model's. One-line DatasetError otherwise."""
+    given) that its scenario and number of humans match the model's. One-line DatasetError otherwise.
+
+    `observations="perceived"` reads the sensor's stacks as `observations` and `next_observations`
+    (and not the true ones, which would double the memory)."""
     path = Path(path)
+    if observations not in OBSERVATIONS:
+        raise UserError(f"observations: {observations!r}; choose one of {', '.join(OBSERVATIONS)}")
     if path.is_dir():
         _fail(path, "is a folder, not a dataset file", "give the .h5 file `st2orl collect --out` wrote")
     if not path.is_file():
@@ -200,8 +215,20 @@ def load_dataset(path, scenario: str | None = None, human_num: int | None = None
                 _fail(path, f"env_config is for scenario '{world.scenario}' but the scenario attribute says "
                       f"'{attrs['scenario']}'", "re-collect it")
             h = int(cfg.get("human_num") or -1)
+            perceived = observations == "perceived"
+            if perceived and not all(k in f for k in PERCEIVED):
+                _fail(path, "holds no perceived observations",
+                      "collect it with a sensor (`st2orl collect --perception tracker ...`)")
+            if perceived:
+                try:
+                    attrs["sensor"] = json.loads(attrs["sensor"])
+                except (KeyError, json.JSONDecodeError, TypeError):
+                    _fail(path, "perceived observations without a valid sensor attribute", "re-collect it")
             arrays = {}
-            for key, (row_shape, dtype) in _keys(h).items():
+            skip = ("observations", "next_observations") if perceived else ()
+            for key, (row_shape, dtype) in _keys(h, perceived).items():
+                if key in skip:
+                    continue
                 if key not in f:
                     _fail(path, f"missing dataset '{key}'")
                 ds = f[key]
@@ -229,5 +256,6 @@ def load_dataset(path, scenario: str | None = None, human_num: int | None = None
     if human_num is not None and h != human_num:
         _fail(path, f"dataset has {h} humans per state, the model expects {human_num}")
     infos = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("infos/")}
-    return OfflineDataset(arrays["observations"], arrays["actions"], arrays["rewards"],
-                          arrays["next_observations"], arrays["terminals"].astype(np.float32), infos, attrs)
+    prefix = "perceived/" if observations == "perceived" else ""
+    return OfflineDataset(arrays[prefix + "observations"], arrays["actions"], arrays["rewards"],
+                          arrays[prefix + "next_observations"], arrays["terminals"].astype(np.float32), infos, attrs)

@@ -28,14 +28,20 @@ from torch import nn
 _SEQ_DIM = {"spatial": 3, "temporal": 2}
 
 
-def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, seq_dim: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """softmax(Q K^T / sqrt(dk)) V over axis `seq_dim` of (heads, dk, T, H, B) tensors.
+def attend(
+    q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, seq_dim: int, bias: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """softmax(Q K^T / sqrt(dk) + bias) V over axis `seq_dim` of (heads, dk, T, H, B) tensors.
 
     Returns the output (same shape as q) and the weights, shaped (heads, T, H, B)
     with the query axis at seq_dim - 1 and a key axis inserted right after it:
-    spatial (heads, T, Hq, Hk, B), temporal (heads, Tq, Tk, H, B).
+    spatial (heads, T, Hq, Hk, B), temporal (heads, Tq, Tk, H, B). `bias` broadcasts to the
+    weights (a key mask: 0 or MASKED).
     """
-    return _Attention.apply(q, k, v, seq_dim)
+    return _Attention.apply(q, k, v, seq_dim, bias)
+
+
+MASKED = -1e9  # a key's score bias: its weight underflows to exactly 0 (a query keeps its own key)
 
 
 class _Attention(torch.autograd.Function):
@@ -49,10 +55,11 @@ class _Attention(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, q, k, v, s: int):
+    def forward(ctx, q, k, v, s: int, bias=None):
         n, scale = q.shape[s], 1.0 / math.sqrt(q.shape[1])
         scores = torch.stack([(q * k.narrow(s, j, 1)).sum(1) for j in range(n)], dim=s)  # contract dk per key
-        w = torch.softmax(scores.mul_(scale), dim=s)
+        scores.mul_(scale)
+        w = torch.softmax(scores if bias is None else scores.add_(bias), dim=s)
         out = torch.zeros_like(q)
         for j in range(n):
             out.addcmul_(w.select(s, j).unsqueeze(1), v.narrow(s, j, 1))
@@ -73,7 +80,7 @@ class _Attention(torch.autograd.Function):
         for j in range(n):
             d_q.addcmul_(d_scores.select(s, j).unsqueeze(1), k.narrow(s, j, 1))
         d_k = torch.cat([(d_scores.select(s, j).unsqueeze(1) * q).sum(s, keepdim=True) for j in range(n)], dim=s)
-        return d_q, d_k, d_v, None
+        return d_q, d_k, d_v, None, None  # a constant bias: the softmax's backward is the same
 
 
 class AxialBlock(nn.Module):
@@ -93,13 +100,18 @@ class AxialBlock(nn.Module):
         self.ff1, self.ff2 = nn.Linear(d, d_ff), nn.Linear(d_ff, d)
         self.weights: torch.Tensor | None = None  # last attention map (detached, internal layout)
 
-    def forward(self, f: torch.Tensor, shape: tuple[int, int, int]) -> torch.Tensor:
-        """f: (N, d) tokens ordered (t, h, b); shape = (T, H, B)."""
+    def forward(self, f: torch.Tensor, shape: tuple[int, int, int], real: torch.Tensor | None = None) -> torch.Tensor:
+        """f: (N, d) tokens ordered (t, h, b); shape = (T, H, B); `real` (T, H, B) bool: the tokens
+        that are humans (None: all), the only keys a query reads."""
         d = f.shape[1]
         # (3d, N) = W f^T: the GEMM emits the channel-first layout for free.
         qkv = torch.relu(torch.addmm(self.qkv.bias.unsqueeze(1), self.qkv.weight, f.t()))
         q, k, v = qkv.view(3, self.heads, d // self.heads, *shape).unbind(0)
-        o, w = attend(q, k, v, self.seq_dim)
+        if real is None:
+            o, w = attend(q, k, v, self.seq_dim)
+        else:  # (T, H, B) -> the weights' (heads, T, Hq, Hk, B) or (heads, Tq, Tk, H, B), per key
+            keys = real.unsqueeze(self.seq_dim - 2).unsqueeze(0)
+            o, w = attend(q, k, v, self.seq_dim, torch.where(keys, 0.0, MASKED))
         self.weights = w.detach()
         f = F.linear(o.view(d, -1).t(), self.out.weight, self.out.bias) + f  # eq. 19
         return self.ff2(torch.relu(self.ff1(self.norm(f)))) + f  # eq. 20
@@ -116,6 +128,11 @@ class ST2Encoder(nn.Module):
     grows ~2.1x per doubling of d, and d=16 is hardly the "higher dimension" of eq. 14;
     heads=4 (dk=8) since the head count changes the time by < 10%; d_ff=2d since the
     paper's FNN maps to a higher-dimensional space and 4d costs ~17% more.
+
+    `mask_col` (not in the paper, which sees every human): the input column that is 1 on a row the
+    sensor does not see (`policy.features.ObsSpec.mask_unseen`). Such a token is no key of either
+    attention and no part of the mean, so its content changes nothing; with no human seen at all
+    the pooled part is 0.
     """
 
     def __init__(
@@ -127,6 +144,7 @@ class ST2Encoder(nn.Module):
         d_ff: int = 64,
         frames: int = 3,
         temporal_pos: bool = False,
+        mask_col: int | None = None,
     ):
         super().__init__()
         self.config = dict(
@@ -137,7 +155,9 @@ class ST2Encoder(nn.Module):
             d_ff=d_ff,
             frames=frames,
             temporal_pos=temporal_pos,
+            **({} if mask_col is None else {"mask_col": mask_col}),  # old checkpoints' config unchanged
         )
+        self.mask_col = mask_col
         self.robot_dim, self.out_dim = robot_dim, d + robot_dim
         self.embed = nn.Linear(n_features, d)  # f_p
         # Not in the paper: without it the encoder is invariant to the order of the frames.
@@ -145,18 +165,30 @@ class ST2Encoder(nn.Module):
         self.spatial = AxialBlock(d, heads, d_ff, "spatial")
         self.temporal = AxialBlock(d, heads, d_ff, "temporal")
 
+    def real(self, x: torch.Tensor) -> torch.Tensor | None:
+        """(B, T, H) bool: the rows that are humans (None without a mask column)."""
+        return None if self.mask_col is None else x[..., self.mask_col] < 0.5
+
     def tokens(self, x: torch.Tensor) -> torch.Tensor:
         """Token features f_st before pooling, (B, T, H, d)."""
         b, t, h, _ = x.shape
+        real = self.real(x)
+        real = None if real is None else real.permute(1, 2, 0)  # (T, H, B), the tokens' order
         f = torch.relu(self.embed(x.permute(1, 2, 0, 3)))  # (T, H, B, d): batch inner for attention
         if self.pos is not None:
             f = f + self.pos
         f = f.reshape(t * h * b, -1)
-        f = self.temporal(self.spatial(f, (t, h, b)), (t, h, b))
+        f = self.temporal(self.spatial(f, (t, h, b), real), (t, h, b), real)
         return f.view(t, h, b, -1).permute(2, 0, 1, 3)
 
     def forward(self, x: torch.Tensor, r: torch.Tensor | None = None) -> torch.Tensor:
-        pooled = self.tokens(x).mean(dim=(1, 2))  # Average(f_st) over T*H tokens
+        f = self.tokens(x)
+        real = self.real(x)
+        if real is None:
+            pooled = f.mean(dim=(1, 2))  # Average(f_st) over T*H tokens
+        else:  # over the real tokens only
+            w = real.unsqueeze(-1)
+            pooled = torch.where(w, f, 0.0).sum(dim=(1, 2)) / w.sum(dim=(1, 2)).clamp(min=1)
         return torch.cat([pooled, r], dim=1) if self.robot_dim else pooled
 
     @property

@@ -21,7 +21,9 @@ from policy.algos.bc import BC, BCConfig
 from policy.algos.iql import IQL, IQLConfig, lerp_params
 from policy.checkpoint import file_digest, save_checkpoint
 from policy.crowd.config import SEED_CAPACITY, CrowdConfig
-from policy.crowd.state import to_goal_frame
+from policy.crowd.sensor import SensorConfig
+from policy.crowd.state import HUMAN_RADIUS_COL, to_goal_frame
+from policy.crowd.world import CrowdWorld
 from policy.data.dataset import OfflineDataset, load_dataset
 from policy.errors import UserError
 from policy.features import ObsSpec, dataset_robot_history, norm_stats, robot_part, select
@@ -66,12 +68,15 @@ class TrainConfig:
 
 
 def make_learner(cfg: TrainConfig, human_num: int):
-    """ST2-ORL = IQL + ST2 encoders; IQL = IQL + the flattened current frame; BC = BC + ST2."""
+    """ST2-ORL = IQL + ST2 encoders; IQL = IQL + the flattened current frame; BC = BC + ST2.
+    On perceived stacks (`mask_unseen`) the ST2 encoders ignore the rows not seen."""
     spec = ObsSpec(**cfg.obs)
     if cfg.algo == "iql":
         encoder = {"kind": "mlp", "n_humans": human_num, "robot_dim": 0}
     else:
         encoder = {"kind": "st2", "frames": spec.frames}
+        if spec.mask_unseen:
+            encoder["mask_col"] = HUMAN_RADIUS_COL
     if cfg.algo == "bc":
         return BC(BCConfig(**{"encoder": encoder, **cfg.learner}))
     return IQL(IQLConfig(**{"encoder": encoder, **cfg.learner}))
@@ -105,9 +110,13 @@ class Batches:
         }
 
 
-def validate(actor, batches: Batches, spec: ObsSpec, env: CrowdConfig, cases: int, device: str, stop=None) -> dict:
+def validate(
+    actor, batches: Batches, spec: ObsSpec, env: CrowdConfig, cases: int, device: str, stop=None, sensor=None
+) -> dict:
+    """Success on validation cases, seen through `sensor` (None: the truth), as the policy will act."""
     policy = LearnedPolicy(actor, spec, batches.mean, batches.scale, device=device)
-    m = evaluate(policy, env, cases, phase="val", progress=False, stop=stop)
+    world = lambda: CrowdWorld(env, sensor=sensor)  # noqa: E731
+    m = evaluate(policy, env, cases, phase="val", progress=False, stop=stop, world=world)
     actor.train()
     return m
 
@@ -137,7 +146,8 @@ def train(
         raise UserError("--device cuda: no CUDA device here; use --device cpu")
     if resume and not (Path(out) / "resume.pt").is_file():
         raise UserError(f"--resume: no checkpoint in {out} (resume.pt missing); start without --resume")
-    ds = load_dataset(dataset)  # before anything is created: a bad dataset leaves nothing behind
+    # before anything is created: a bad dataset leaves nothing behind
+    ds = load_dataset(dataset, observations="perceived" if cfg.obs.get("mask_unseen") else "true")
     digest = file_digest(dataset)
     # What a resumed run must share; --updates may grow, so a flattening curve can be extended.
     identity = {"train": {k: v for k, v in asdict(cfg).items() if k != "updates"}, "dataset_sha256": digest}
@@ -179,6 +189,7 @@ def _train(
             f"train {cfg.algo}: {threads} torch thread(s) (--threads; at most {usable_cores()} here)", file=sys.stderr
         )
     spec = ObsSpec(**cfg.obs)
+    sensor = SensorConfig.from_dict(ds.attrs["sensor"]) if spec.mask_unseen else None
     batches = Batches(ds, env, spec, device)
     dataset_info = {
         "path": str(dataset),
@@ -210,10 +221,15 @@ def _train(
             cfg=env,
             train_transitions=batches.n,
             dataset=dataset_info,
-            extra={"train": asdict(cfg), "update": s["update"], "val_success": s["best"]},
+            extra={
+                "train": asdict(cfg),
+                "update": s["update"],
+                "val_success": s["best"],
+                **({"sensor": sensor.to_dict()} if sensor else {}),
+            },
         )
 
-    run.start(parts, lambda stop: validate(acting, batches, spec, env, cfg.eval_cases, device, stop), keep)
+    run.start(parts, lambda stop: validate(acting, batches, spec, env, cfg.eval_cases, device, stop, sensor), keep)
     batch_size = learner.cfg.batch_size
     with run.progress(cfg.updates, s["update"], f"train {cfg.algo} {env.scenario}", "upd", progress) as bar:
         while s["update"] < cfg.updates:  # a signal is taken between updates: the saved state is whole updates
