@@ -357,3 +357,36 @@ def test_sigterm_saves_like_ctrl_c(tiny, tmp_path):
     update = torch.load(out / "resume.pt", weights_only=True)["state"]["update"]  # 0 on a slow machine
     done = subprocess.run(argv + ["--updates", str(update + 10), "--eval-every", "500000", "--resume"])
     assert done.returncode == 0
+
+
+@pytest.mark.parametrize("algo", ["st2orl", "iql"])
+def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo, tmp_path, capsys):
+    from policy.agents import make_policy
+    from policy.crowd.sensor import SensorConfig
+    from policy.crowd.tracker import DetectorConfig
+    from policy.errors import DatasetError
+
+    lds = SensorConfig("tracker", DetectorConfig(miss_prob=0.1, max_range=3.5))
+    data = tmp_path / "lds.h5"
+    collect(CrowdConfig(), 1200, data, progress=False, sensor=lds)
+    encoder = TINY_ST2 if algo == "st2orl" else MLP
+    cfg = TrainConfig(algo=algo, updates=4, eval_every=4, eval_cases=3, obs={"frames": 3 if algo == "st2orl" else 1,
+                      "mask_unseen": True}, learner={"encoder": encoder, "hidden": 8})
+    policy_file = train(cfg, data, tmp_path / "run", progress=False)
+    ckpt = torch.load(policy_file, weights_only=True)
+    assert SensorConfig.from_dict(ckpt["sensor"]) == lds and ckpt["obs_spec"]["mask_unseen"]
+    assert ckpt["network"]["kwargs"]["encoder"].get("mask_col") == (10 if algo == "st2orl" else None)
+    assert ckpt["norm"]["scale"][10] < 0  # the flag column
+    # validation looked through the sensor: the same success as an evaluation with it
+    log = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    val = next(r for r in log if "val_success" in r)["val_success"]
+    assert main(["evaluate", "--policy", str(policy_file), "--episodes", "3", "--phase", "val", "--perception",
+                 "tracker", "--max-range", "3.5", "--miss-prob", "0.1"]) in (0, None)
+    assert f"{val:.1%}" in capsys.readouterr().out
+    main(["evaluate", "--policy", str(policy_file), "--episodes", "1", "--phase", "val"])
+    assert "was trained on what a sensor showed" in capsys.readouterr().err
+    assert make_policy(str(policy_file), CrowdConfig()).trained_sensor == lds.to_dict()
+    plain = tmp_path / "plain.h5"
+    collect(CrowdConfig(), 300, plain, progress=False)
+    with pytest.raises(DatasetError, match="no perceived observations"):
+        train(cfg, plain, tmp_path / "run2", progress=False)

@@ -71,3 +71,29 @@ def test_sorting_and_dropped_columns(ds):
     assert np.all(np.diff(x[:, -1, :, 11], axis=1) >= 0)  # nearest human first
     _, scale = norm_stats(x, spec)
     assert np.all(scale[list(spec.dropped)] == 0) and np.all(scale[[0, 6, 7, 8, 9, 11]] > 0)
+
+
+def test_rows_not_seen_are_marked_and_only_a_masking_spec_reads_the_mark(ds):
+    rng = np.random.default_rng(1)
+    humans = np.column_stack([rng.normal(0, 2, (3, 6, 2)).reshape(-1, 2), np.zeros((18, 2)), np.full(18, 0.3)])
+    humans, seen = humans.reshape(3, 6, 5), rng.random((3, 6)) < 0.6
+    robots = np.array([[0.1 * k, -4 + 0.5 * k, 0.1, 0.5, 0.3, 0, 4, 1, 0] for k in range(3)])
+    from policy.crowd.state import HUMAN_RADIUS_COL, RADIUS_SUM_COL, joint_state
+
+    marked, plain = joint_state(CrowdState(robots, humans, seen)), joint_state(CrowdState(robots, humans))
+    assert np.all(marked[..., HUMAN_RADIUS_COL] == np.where(seen, 0.3, 0.0))
+    assert np.allclose(marked[..., RADIUS_SUM_COL], np.where(seen, 0.6, 0.3))
+    cols = [c for c in range(13) if c not in (HUMAN_RADIUS_COL, RADIUS_SUM_COL)]
+    assert np.array_equal(marked[..., cols], plain[..., cols])
+    obs_m, obs_p = marked[None].astype(np.float32), plain[None].astype(np.float32)
+    hist, _ = _history(ds)
+    for spec, flags in ((ObsSpec(3), False), (ObsSpec(3, mask_unseen=True), True)):
+        mean, scale = norm_stats(select(ds.observations, hist, spec), spec)
+        x_m = (select(obs_m, robots[None], spec) - mean) * scale
+        x_p = (select(obs_p, robots[None], spec) - mean) * scale
+        if not flags:  # a policy trained on the truth reads exactly what it read before
+            assert np.array_equal(x_m, x_p)
+        else:  # the flag: exactly 0 on a human, 1 on a row not seen (rows are sorted by distance)
+            order = np.argsort(obs_m[0, -1, :, 11], kind="stable")
+            assert np.array_equal(x_m[0, ..., HUMAN_RADIUS_COL], (~seen[:, order]).astype(np.float32))
+            assert np.all(x_p[..., HUMAN_RADIUS_COL] == 0)

@@ -75,11 +75,10 @@ def make_learner(cfg: TrainConfig, human_num: int):
         encoder = {"kind": "mlp", "n_humans": human_num, "robot_dim": 0}
     else:
         encoder = {"kind": "st2", "frames": spec.frames}
-        if spec.mask_unseen:
-            encoder["mask_col"] = HUMAN_RADIUS_COL
-    if cfg.algo == "bc":
-        return BC(BCConfig(**{"encoder": encoder, **cfg.learner}))
-    return IQL(IQLConfig(**{"encoder": encoder, **cfg.learner}))
+    learner = {"encoder": encoder, **cfg.learner}
+    if spec.mask_unseen and learner["encoder"]["kind"] == "st2":
+        learner["encoder"] = {**learner["encoder"], "mask_col": HUMAN_RADIUS_COL}
+    return BC(BCConfig(**learner)) if cfg.algo == "bc" else IQL(IQLConfig(**learner))
 
 
 class Batches:

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.sensor import SensorConfig
+from policy.crowd.sensor import SensorConfig, perceive
 from policy.crowd.tracker import DetectorConfig
 from policy.crowd.world import CrowdWorld
+from policy.errors import UserError
 
 CFG = CrowdConfig(scenario="complex", time_limit=10.0)
 LDS = SensorConfig("tracker", DetectorConfig(miss_prob=0.1, max_range=3.5))
@@ -66,3 +67,30 @@ def test_sensor_config_checks():
         SensorConfig("tracker", warmup=-2)
     with pytest.raises(ValueError, match="dt"):
         CrowdWorld(CrowdConfig(dt=0.1), sensor=SensorConfig("tracker"))
+
+
+def test_seen_is_the_trackers_confirmed_rows_and_perceive_replays_it():
+    """`perceive` on a recorded episode shows what the world's sensor showed online, step for step."""
+    world, seed = CrowdWorld(CFG, sensor=LDS), case_seed("val", 7)
+    states, _ = _drive(world, seed)
+    assert CrowdWorld(CFG).reset(seed).seen is None
+    world.reset(seed)
+    robot, truth = [world.state().robot], [world.crowd.observable()]
+    for t in range(len(states) - 1):
+        world.step((0.4 * np.sin(0.3 * t), 0.8))
+        assert np.array_equal(world.state().seen, world.sensor.tracker.live)
+        robot.append(world.state().robot)
+        truth.append(world.crowd.observable())
+    rows, seen = perceive(LDS, seed, np.array(robot), np.array(truth), CFG.radius, CFG.dt)
+    assert np.array_equal(rows, np.array([s.humans for s in states]))
+    assert np.array_equal(seen, np.array([s.seen for s in states]))
+    assert seen.any() and not seen.all()
+
+
+def test_sensor_config_round_trips_through_json():
+    import json
+
+    cfg = SensorConfig("tracker", DetectorConfig(miss_prob=0.1, max_range=3.5), warmup=1)
+    assert SensorConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    with pytest.raises(UserError, match="not a sensor config"):
+        SensorConfig.from_dict({"perception": "tracker"})

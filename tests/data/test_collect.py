@@ -224,3 +224,31 @@ def test_a_damaged_part_is_one_line_on_resume(tmp_path, monkeypatch, damage):
     with pytest.raises(ValueError, match=f"{part.name}: damaged .*--force") as e:
         collect(CrowdConfig(), 3000, out, seed=1, resume=True, progress=False, episodes_per_part=2)
     assert "\n" not in str(e.value)
+
+
+def test_a_sensor_adds_its_stacks_and_leaves_the_true_ones(reference, tmp_path):
+    from policy.crowd.sensor import SensorConfig
+    from policy.crowd.tracker import DetectorConfig
+    from policy.errors import DatasetError
+
+    lds = SensorConfig("tracker", DetectorConfig(miss_prob=0.1, max_range=3.5))
+    path = tmp_path / "lds.h5"
+    attrs = collect(CrowdConfig(), N, path, workers=2, seed=3, progress=False, episodes_per_part=7, sensor=lds)
+    assert same(load_dataset(path), reference)  # the behaviour acted on the truth: the same episodes
+    assert SensorConfig.from_dict(json.loads(attrs["sensor"])) == lds
+    seen = load_dataset(path, observations="perceived")
+    assert SensorConfig.from_dict(seen.attrs["sensor"]) == lds
+    assert np.array_equal(seen.actions, reference.actions) and np.array_equal(seen.rewards, reference.rewards)
+    unseen = seen.observations[..., 10] == 0
+    assert 0.1 < unseen.mean() < 0.9 and not np.any(reference.observations[..., 10] == 0)
+    # the next stack of a row is the stack of the row after it within an episode, as for the truth
+    go_on = reference.infos["episode_id"][1:] == reference.infos["episode_id"][:-1]
+    assert np.array_equal(seen.next_observations[:-1][go_on], seen.observations[1:][go_on])
+    with pytest.raises(DatasetError, match="no perceived observations"):
+        load_dataset(_plain(tmp_path), observations="perceived")
+
+
+def _plain(tmp_path):
+    path = tmp_path / "plain.h5"
+    collect(CrowdConfig(), 200, path, progress=False)
+    return path
