@@ -14,7 +14,7 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.orca import RobotORCA
 from policy.crowd.state import CrowdState
 from policy.errors import UserError
-from policy.methods import LEARNED
+from policy.methods import SENSOR_SUFFIX, SHIPPED
 
 
 class OrcaPolicy(Policy):
@@ -71,7 +71,7 @@ SHIPPED_DIR = Path(__file__).with_name("checkpoints")
 def policy_scenario(spec: str) -> str | None:
     """The scenario a checkpoint path was trained on (None for ORCA and shipped names), so that
     `--scenario` can default to it."""
-    if spec == "orca" or spec in LEARNED or not Path(spec).is_file():
+    if spec == "orca" or spec in SHIPPED or not Path(spec).is_file():
         return None  # make_policy names the problem
     if Path(spec).suffix == ".onnx":
         from policy.onnx_policy import onnx_scenario  # onnxruntime: an optional extra
@@ -101,12 +101,14 @@ def make_policy(
 
 def checkpoint_path(spec: str, scenario: str) -> Path:
     """The checkpoint file of a shipped name (for `scenario`) or of a path."""
-    if spec in LEARNED:
+    if spec in SHIPPED:
         path = SHIPPED_DIR / f"{spec}_{scenario}.pt"
         if not path.is_file():
+            algo = spec.removesuffix(SENSOR_SUFFIX)
             raise UserError(
                 f"--policy {spec}: no shipped checkpoint for scenario {scenario} ({path}); "
-                f"train one with `st2orl train --algo {spec}` and pass its path"
+                f"train one with `st2orl train --algo {algo}{' --perceived' if algo != spec else ''}` "
+                "and pass its path"
             )
         return path
     if Path(spec).suffix == ".pt" or Path(spec).exists():
@@ -114,6 +116,6 @@ def checkpoint_path(spec: str, scenario: str) -> Path:
             raise UserError(f"--policy {spec}: no such checkpoint file")
         return Path(spec)  # read_checkpoint names a folder or a foreign file
     raise UserError(
-        f"--policy: unknown {spec!r}; give orca, one of {', '.join(LEARNED)}, "
+        f"--policy: unknown {spec!r}; give orca, one of {', '.join(SHIPPED)}, "
         "a checkpoint path (.pt) or an exported policy (.onnx)"
     )

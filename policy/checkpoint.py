@@ -30,7 +30,7 @@ from policy.features import ObsSpec
 from policy.io import torch_save
 from policy.learned import LearnedPolicy, RecurrentPolicy
 from policy.lookahead import ValuePolicy
-from policy.methods import ACTOR, METHODS, RECURRENT, VALUE
+from policy.methods import ACTOR, METHODS, RECURRENT, SENSOR_SUFFIX, VALUE
 
 SCHEMA_VERSION = 1
 REQUIRED = ("algo", "obs_spec", "norm", "env_config", "train_transitions")
@@ -192,7 +192,13 @@ def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "c
         )
     else:
         policy = LearnedPolicy(
-            actor, spec, mean, scale, name=ckpt["algo"], train_transitions=ckpt["train_transitions"], device=device
+            actor,
+            spec,
+            mean,
+            scale,
+            name=ckpt["algo"] + (SENSOR_SUFFIX if ckpt.get("sensor") else ""),  # trained on what a sensor showed
+            train_transitions=ckpt["train_transitions"],
+            device=device,
         )
     policy.trained_humans = ckpt["env_config"].get("human_num")
     policy.trained_sensor = ckpt.get("sensor")

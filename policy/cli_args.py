@@ -8,7 +8,7 @@ import sys
 from policy.crowd.config import PERCEPTIONS, SCENARIOS, CrowdConfig
 from policy.errors import UserError
 from policy.executor import BACKENDS, Executor
-from policy.methods import LEARNED
+from policy.methods import SHIPPED
 
 
 def count(text: str) -> int:
@@ -28,7 +28,7 @@ def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
         "--policy",
         default=["orca"] if several else "orca",
         nargs="+" if several else None,
-        help=f"orca, a shipped learned policy ({', '.join(LEARNED)}), a checkpoint path (.pt) or an "
+        help=f"orca, a shipped learned policy ({', '.join(SHIPPED)}), a checkpoint path (.pt) or an "
         "exported policy (.onnx, from `st2orl export`)" + ("; several give one panel each" if several else ""),
     )
     lookaheads = ("query_env", "cv") if query_env else ("cv",)

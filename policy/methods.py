@@ -33,6 +33,9 @@ METHODS = {
     )
 }
 LEARNED = tuple(METHODS)  # shipped as policy/checkpoints/NAME_SCENARIO.pt
+SENSOR_SUFFIX = "_lds"  # NAME_lds: the offline method trained on what the LDS showed (`train --perceived`)
+PERCEPTION_TRAINED = tuple(m.name + SENSOR_SUFFIX for m in METHODS.values() if m.training == "offline")
+SHIPPED = LEARNED + PERCEPTION_TRAINED  # the names `--policy` takes besides orca and paths
 
 
 def trained(how: str) -> tuple[str, ...]:

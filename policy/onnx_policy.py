@@ -65,7 +65,9 @@ class OnnxActor(Policy):
         self.robot, self.humans = self.robot[mask], self.humans[mask]
 
     def act(self, state: CrowdState, obs=None) -> np.ndarray:
-        robot, humans = np.asarray(state.robot, np.float32), np.asarray(state.humans, np.float32)
+        robot, humans = np.asarray(state.robot, np.float32), np.array(state.humans, np.float32)
+        if state.seen is not None:  # the graphs' convention (docs/robot_interface.md): radius 0 = not seen
+            humans[..., 4] = np.where(state.seen, humans[..., 4], 0.0)
         if self.robot is None:  # eq. 14: the first state fills every frame
             self.robot = np.repeat(robot[:, None], FRAMES, axis=1)
             self.humans = np.repeat(humans[:, None], FRAMES, axis=1)

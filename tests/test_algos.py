@@ -370,8 +370,14 @@ def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo,
     data = tmp_path / "lds.h5"
     collect(CrowdConfig(), 1200, data, progress=False, sensor=lds)
     encoder = TINY_ST2 if algo == "st2orl" else MLP
-    cfg = TrainConfig(algo=algo, updates=4, eval_every=4, eval_cases=3, obs={"frames": 3 if algo == "st2orl" else 1,
-                      "mask_unseen": True}, learner={"encoder": encoder, "hidden": 8})
+    cfg = TrainConfig(
+        algo=algo,
+        updates=4,
+        eval_every=4,
+        eval_cases=3,
+        obs={"frames": 3 if algo == "st2orl" else 1, "mask_unseen": True},
+        learner={"encoder": encoder, "hidden": 8},
+    )
     policy_file = train(cfg, data, tmp_path / "run", progress=False)
     ckpt = torch.load(policy_file, weights_only=True)
     assert SensorConfig.from_dict(ckpt["sensor"]) == lds and ckpt["obs_spec"]["mask_unseen"]
@@ -380,8 +386,23 @@ def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo,
     # validation looked through the sensor: the same success as an evaluation with it
     log = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
     val = next(r for r in log if "val_success" in r)["val_success"]
-    assert main(["evaluate", "--policy", str(policy_file), "--episodes", "3", "--phase", "val", "--perception",
-                 "tracker", "--max-range", "3.5", "--miss-prob", "0.1"]) in (0, None)
+    assert main(
+        [
+            "evaluate",
+            "--policy",
+            str(policy_file),
+            "--episodes",
+            "3",
+            "--phase",
+            "val",
+            "--perception",
+            "tracker",
+            "--max-range",
+            "3.5",
+            "--miss-prob",
+            "0.1",
+        ]
+    ) in (0, None)
     assert f"{val:.1%}" in capsys.readouterr().out
     main(["evaluate", "--policy", str(policy_file), "--episodes", "1", "--phase", "val"])
     assert "was trained on what a sensor showed" in capsys.readouterr().err

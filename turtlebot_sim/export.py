@@ -231,6 +231,8 @@ def describe(ckpt: dict, inputs: list[str], outputs: list[str], speed_scale: flo
         out["unicycle"] = {"speed_scale": speed_scale, "offset": offset}
     if "value_rl" in ckpt:
         out["gamma"] = float(ckpt["value_rl"]["gamma"])
+    if ckpt.get("sensor"):  # a perception-trained actor: rows not seen come with radius 0
+        out["sensor"], out["mask_unseen"] = ckpt["sensor"], True
     return out
 
 
