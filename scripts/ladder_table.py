@@ -1,7 +1,8 @@
 """One table of sim-to-sim ladders: Success / disc overlap per rung, one row per JSON written by
 `st2orl sim2sim --ladder --json ...` (python scripts/ladder_table.py FILE.json [...]).
 
-With no arguments it reads docs/results/ladder_{orca,st2orl,dsrnn}_{simple,complex}.json (test cases).
+With no arguments it reads docs/results/ladder_P_{simple,complex}.json (test cases) for P in orca, st2orl,
+dsrnn and the perception-trained st2orl_lds, bc_lds and iql_lds, where they exist.
 """
 
 import json
@@ -9,6 +10,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+POLICIES = ("orca", "st2orl", "dsrnn", "st2orl_lds", "bc_lds", "iql_lds")
 
 
 def cells(m: dict) -> str:
@@ -18,7 +20,7 @@ def cells(m: dict) -> str:
 
 def main():
     files = [Path(a) for a in sys.argv[1:]] or [
-        ROOT / f"docs/results/ladder_{p}_{s}.json" for p in ("orca", "st2orl", "dsrnn") for s in ("simple", "complex")
+        ROOT / f"docs/results/ladder_{p}_{s}.json" for p in POLICIES for s in ("simple", "complex")
     ]
     header = None
     for f in files:

@@ -4,7 +4,8 @@
 
 Beside it: NAME_SCENARIO.log.jsonl (the run's validation curve), NAME_SCENARIO.eval.json (test
 cases 0-499, the `st2orl evaluate` metrics; for a value method with the query_env lookahead, and
-NAME_SCENARIO.cv.eval.json with cv) and NAME_SCENARIO.cmd (the commands that made them).
+NAME_SCENARIO.cv.eval.json with cv; for a perception-trained one, NAME_SCENARIO.sensor.eval.json through
+its sensor in 2D) and NAME_SCENARIO.cmd (the commands that made them).
 """
 
 import shutil
@@ -36,6 +37,8 @@ def main():
         at = f"RL episode {ck['episode']}"
     else:
         runs = [base + ["--json", f"{stem_rel}.eval.json"]]
+        if ck.get("sensor"):
+            runs.append(base + [*sensor_flags(ck["sensor"]), "--json", f"{stem_rel}.sensor.eval.json"])
         at = f"{ck['train_transitions']} env steps" if "ppo" in ck else f"update {ck['update']}"
     for cmd in runs:
         subprocess.run([sys.executable, "-m", "policy", *cmd[1:]], check=True, cwd=ROOT)
@@ -51,7 +54,9 @@ def main():
         if not data
         else (
             f"# its dataset (sha256 {data['sha256'][:12]}...):\nst2orl collect --scenario {data['attrs']['scenario']} "
-            f"--transitions {data['attrs']['transitions']} --seed {data['attrs']['seed']} --out {data['path']}\n"
+            f"--transitions {data['attrs']['transitions']} --seed {data['attrs']['seed']}"
+            + "".join(f" {f}" for f in sensor_flags(data["attrs"].get("sensor")))
+            + f" --out {data['path']}\n"
         )
     )
     Path(f"{stem}.cmd").write_text(
@@ -59,6 +64,19 @@ def main():
         f"{'s' * (threads > 1)}):\n{command}\n"
         f"# evaluated on test cases 0-499:\n" + "".join(" ".join(c) + "\n" for c in runs)
     )
+
+
+def sensor_flags(sensor: dict | None) -> list[str]:
+    """The --perception flags of a sensor config (none for the truth)."""
+    if not sensor or sensor["perception"] == "truth":
+        return []
+    d = sensor["detector"]
+    return ["--perception", sensor["perception"]] + [
+        f
+        for flag, v, default in (("--max-range", d["max_range"], None), ("--miss-prob", d["miss_prob"], 0.0))
+        if v != default
+        for f in (flag, str(v))
+    ]
 
 
 if __name__ == "__main__":
