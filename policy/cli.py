@@ -221,7 +221,12 @@ def cmd_train(args):
         raise UserError(f"--{next(iter(learner)).replace('_', '-')}: an IQL setting; --algo bc has none")
     given = {
         k: v
-        for k, v in (("eval_every", args.eval_every), ("eval_cases", args.eval_cases), ("actor_ema", args.actor_ema))
+        for k, v in (
+            ("eval_every", args.eval_every),
+            ("eval_cases", args.eval_cases),
+            ("actor_ema", args.actor_ema),
+            ("also_true", args.also_true or None),
+        )
         if v is not None
     }
     cfg = TrainConfig(
@@ -259,6 +264,7 @@ def _train_online(args):
             ("--raw-history", args.raw_history),
             ("--actor-lr-decay", args.actor_lr_decay),
             ("--perceived", args.perceived),
+            ("--also-true", args.also_true),
         )
         if v
     ]
@@ -482,6 +488,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="learn from what the dataset's sensor showed (a dataset from `collect --perception tracker`), "
         "ignore the humans it did not see, and validate through that sensor",
+    )
+    g.add_argument(
+        "--also-true",
+        action="store_true",
+        help="with --perceived: learn from the true stacks too (every transition twice: as the sensor "
+        "showed it and as it was)",
     )
     g.add_argument("--beta", type=float, help="IQL inverse temperature (default: the paper's 100)")
     g.add_argument("--tau", type=float, help="IQL expectile (default: the paper's 0.8)")

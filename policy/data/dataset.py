@@ -18,6 +18,7 @@ Layout (N transitions, H humans):
 The last episode may be cut by the capacity (Algorithm 1 stops when D is full): it then ends with
 event 0 and neither flag. Loading reads h5py arrays and JSON attributes only; no pickle, no code.
 """
+
 from __future__ import annotations
 
 import errno
@@ -39,7 +40,7 @@ SCHEMA_VERSION = 1
 EVENT_CODES = {RUNNING: 0, SUCCESS: 1, COLLISION: 2, TIMEOUT: 3}
 EVENT_NAMES = {v: k for k, v in EVENT_CODES.items()}
 REQUIRED_ATTRS = ("schema_version", "env_config", "scenario", "noise_std", "seed")
-OBSERVATIONS = ("true", "perceived")  # which stacks a learner reads
+OBSERVATIONS = ("true", "perceived", "both")  # which stacks a learner reads
 PERCEIVED = ("perceived/observations", "perceived/next_observations")
 
 
@@ -78,9 +79,16 @@ class DatasetWriter:
         self.n = 0
         for key, (row, dtype) in _keys(human_num, perceived).items():
             rows = max(1, 2**20 // (int(np.prod(row)) * np.dtype(dtype).itemsize))  # ~1 MiB chunks
-            self.file.create_dataset(key, shape=(0, *row), maxshape=(None, *row), dtype=dtype,
-                                     chunks=(rows, *row), compression="gzip", compression_opts=1,
-                                     shuffle=True)
+            self.file.create_dataset(
+                key,
+                shape=(0, *row),
+                maxshape=(None, *row),
+                dtype=dtype,
+                chunks=(rows, *row),
+                compression="gzip",
+                compression_opts=1,
+                shuffle=True,
+            )
         self.file["infos/event"].attrs["codes"] = json.dumps(EVENT_CODES)
 
     def append(self, arrays: dict):
@@ -93,7 +101,7 @@ class DatasetWriter:
         for key, data in arrays.items():
             ds = self.file[key]
             ds.resize(self.n + m, axis=0)
-            ds[self.n:] = data
+            ds[self.n :] = data
         self.n += m
 
     def close(self, attrs: dict):
@@ -144,8 +152,10 @@ class OfflineDataset:
         import torch
 
         idx = rng.integers(0, len(self), batch_size)
-        return tuple(torch.from_numpy(x[idx]) for x in
-                     (self.observations, self.actions, self.rewards, self.next_observations, self.terminals))
+        return tuple(
+            torch.from_numpy(x[idx])
+            for x in (self.observations, self.actions, self.rewards, self.next_observations, self.terminals)
+        )
 
 
 def _fail(path, problem: str, fix: str = ""):
@@ -169,8 +179,10 @@ def _check_episodes(path, arrays: dict) -> None:
     if np.any(events[~last] != EVENT_CODES[RUNNING]):
         _fail(path, "an episode has an end event before its last row", "re-collect it")
     terminal = np.isin(events, [EVENT_CODES[SUCCESS], EVENT_CODES[COLLISION]])
-    if not (np.array_equal(arrays["terminals"], terminal)
-            and np.array_equal(arrays["timeouts"], events == EVENT_CODES[TIMEOUT])):
+    if not (
+        np.array_equal(arrays["terminals"], terminal)
+        and np.array_equal(arrays["timeouts"], events == EVENT_CODES[TIMEOUT])
+    ):
         _fail(path, "terminals/timeouts disagree with infos/event", "re-collect it")
 
 
@@ -181,7 +193,8 @@ def load_dataset(
     given) that its scenario and number of humans match the model's. One-line DatasetError otherwise.
 
     `observations="perceived"` reads the sensor's stacks as `observations` and `next_observations`
-    (and not the true ones, which would double the memory)."""
+    (and not the true ones, which would double the memory); "both" gives every transition twice,
+    first as the sensor showed it, then as it was (2N rows, whole episodes in order in each half)."""
     path = Path(path)
     if observations not in OBSERVATIONS:
         raise UserError(f"observations: {observations!r}; choose one of {', '.join(OBSERVATIONS)}")
@@ -198,34 +211,45 @@ def load_dataset(
             if missing:
                 _fail(path, f"missing attribute(s) {missing}", "not an st2orl dataset")
             if int(attrs["schema_version"]) != SCHEMA_VERSION:
-                _fail(path, f"schema version {attrs['schema_version']}, this st2orl reads {SCHEMA_VERSION}",
-                      "re-collect it with this version")
+                _fail(
+                    path,
+                    f"schema version {attrs['schema_version']}, this st2orl reads {SCHEMA_VERSION}",
+                    "re-collect it with this version",
+                )
             try:
                 cfg = json.loads(attrs["env_config"])
             except (json.JSONDecodeError, TypeError):
                 _fail(path, "env_config attribute is not valid JSON", "not an st2orl dataset")
             if not isinstance(cfg, dict):
-                _fail(path, f"env_config attribute is a JSON {type(cfg).__name__}, not an object",
-                      "not an st2orl dataset")
+                _fail(
+                    path, f"env_config attribute is a JSON {type(cfg).__name__}, not an object", "not an st2orl dataset"
+                )
             try:
                 world = CrowdConfig.from_dict(cfg)
             except (UserError, TypeError) as e:
                 _fail(path, f"env_config attribute is not a valid world config ({e})", "re-collect it")
             if world.scenario != attrs["scenario"]:  # stats, train and export would each trust another
-                _fail(path, f"env_config is for scenario '{world.scenario}' but the scenario attribute says "
-                      f"'{attrs['scenario']}'", "re-collect it")
+                _fail(
+                    path,
+                    f"env_config is for scenario '{world.scenario}' but the scenario attribute says "
+                    f"'{attrs['scenario']}'",
+                    "re-collect it",
+                )
             h = int(cfg.get("human_num") or -1)
-            perceived = observations == "perceived"
+            perceived = observations != "true"
             if perceived and not all(k in f for k in PERCEIVED):
-                _fail(path, "holds no perceived observations",
-                      "collect it with a sensor (`st2orl collect --perception tracker ...`)")
+                _fail(
+                    path,
+                    "holds no perceived observations",
+                    "collect it with a sensor (`st2orl collect --perception tracker ...`)",
+                )
             if perceived:
                 try:
                     attrs["sensor"] = json.loads(attrs["sensor"])
                 except (KeyError, json.JSONDecodeError, TypeError):
                     _fail(path, "perceived observations without a valid sensor attribute", "re-collect it")
             arrays = {}
-            skip = ("observations", "next_observations") if perceived else ()
+            skip = ("observations", "next_observations") if observations == "perceived" else ()
             for key, (row_shape, dtype) in _keys(h, perceived).items():
                 if key in skip:
                     continue
@@ -255,7 +279,12 @@ def load_dataset(
         _fail(path, f"dataset is for scenario '{attrs['scenario']}', the model is for '{scenario}'")
     if human_num is not None and h != human_num:
         _fail(path, f"dataset has {h} humans per state, the model expects {human_num}")
-    infos = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("infos/")}
-    prefix = "perceived/" if observations == "perceived" else ""
-    return OfflineDataset(arrays[prefix + "observations"], arrays["actions"], arrays["rewards"],
-                          arrays[prefix + "next_observations"], arrays["terminals"].astype(np.float32), infos, attrs)
+    true = ("observations", "next_observations")
+    halves = {"true": [true], "perceived": [PERCEIVED], "both": [PERCEIVED, true]}[observations]
+    join = lambda parts: parts[0] if len(parts) == 1 else np.concatenate(parts)  # noqa: E731
+    obs, nxt = (join([arrays[half[j]] for half in halves]) for j in (0, 1))
+    rows = {k: join([a] * len(halves)) for k, a in arrays.items() if not k.endswith("observations")}
+    infos = {k.split("/", 1)[1]: v for k, v in rows.items() if k.startswith("infos/")}
+    return OfflineDataset(
+        obs, rows["actions"], rows["rewards"], nxt, rows["terminals"].astype(np.float32), infos, attrs
+    )

@@ -47,6 +47,7 @@ class TrainConfig:
     save_every_s: float = 120.0
     threads: int = DEFAULT_THREADS  # part of the run: the count changes the numbers in the last bits
     actor_ema: float = 0.0  # > 0: validate and ship an exponential moving average of the actor
+    also_true: bool = False  # with obs mask_unseen: learn from the true stacks as well (every row twice)
     obs: dict = field(default_factory=lambda: ObsSpec(frames=3).to_dict())  # iql reads frames=1
     learner: dict = field(default_factory=dict)  # overrides of the algorithm's config
 
@@ -63,6 +64,8 @@ class TrainConfig:
         if not 0 <= self.actor_ema < 1:
             raise UserError(f"--actor-ema: a decay in [0, 1), got {self.actor_ema}")
         (BCConfig if self.algo == "bc" else IQLConfig)(**self.learner)  # its checks, before any file is made
+        if self.also_true and not self.obs.get("mask_unseen"):
+            raise UserError("--also-true: mixes the true stacks into perceived training; add --perceived")
         if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
             raise UserError(f"--eval-cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
 
@@ -146,7 +149,8 @@ def train(
     if resume and not (Path(out) / "resume.pt").is_file():
         raise UserError(f"--resume: no checkpoint in {out} (resume.pt missing); start without --resume")
     # before anything is created: a bad dataset leaves nothing behind
-    ds = load_dataset(dataset, observations="perceived" if cfg.obs.get("mask_unseen") else "true")
+    stacks = ("both" if cfg.also_true else "perceived") if cfg.obs.get("mask_unseen") else "true"
+    ds = load_dataset(dataset, observations=stacks)
     digest = file_digest(dataset)
     # What a resumed run must share; --updates may grow, so a flattening curve can be extended.
     identity = {"train": {k: v for k, v in asdict(cfg).items() if k != "updates"}, "dataset_sha256": digest}
