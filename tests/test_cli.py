@@ -86,6 +86,7 @@ def test_cli_typo_is_one_line_exit_2():
         (["deploy", "--max-range", "3.5", "--episodes", "1"], "--max-range: a setting of the tracker's sensor"),
         (["collect", "--max-range", "3.5", "--out", "c.h5"], "--max-range: a setting of the tracker's sensor"),
         (["train", "--algo", "cadrl", "--out", "r", "--perceived"], "--perceived: a setting of the offline"),
+        (["train", "--dataset", "d.h5", "--out", "r", "--also-true"], "--also-true: mixes the true stacks"),
         (["evaluate", "--perception", "tracker", "--miss-prob", "2", "--episodes", "1"], "--miss-prob must be in"),
         (
             ["evaluate", "--policy", "sarl", "--perception", "tracker", "--lookahead", "query_env", "--episodes", "1"],

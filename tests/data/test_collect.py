@@ -244,6 +244,11 @@ def test_a_sensor_adds_its_stacks_and_leaves_the_true_ones(reference, tmp_path):
     # the next stack of a row is the stack of the row after it within an episode, as for the truth
     go_on = reference.infos["episode_id"][1:] == reference.infos["episode_id"][:-1]
     assert np.array_equal(seen.next_observations[:-1][go_on], seen.observations[1:][go_on])
+    both = load_dataset(path, observations="both")  # every transition twice: as seen, then as it was
+    n = len(reference)
+    assert len(both) == 2 * n and np.array_equal(both.observations[:n], seen.observations)
+    assert np.array_equal(both.next_observations[n:], reference.next_observations)
+    assert all(np.array_equal(both.infos[k], np.concatenate([reference.infos[k]] * 2)) for k in reference.infos)
     with pytest.raises(DatasetError, match="no perceived observations"):
         load_dataset(_plain(tmp_path), observations="perceived")
 
