@@ -152,8 +152,8 @@ def assemble(episodes: list[dict], first: int, capacity: int) -> dict:
     obs_idx, next_idx = np.concatenate(obs_idx)[:capacity], np.concatenate(next_idx)[:capacity]
     perceived = {}
     if "perceived_frames" in episodes[0]:
-        seen = np.concatenate([e["perceived_frames"] for e in episodes])
-        perceived = {"perceived/observations": seen[obs_idx], "perceived/next_observations": seen[next_idx]}
+        rows = np.concatenate([e["perceived_frames"] for e in episodes])
+        perceived = {"perceived/observations": rows[obs_idx], "perceived/next_observations": rows[next_idx]}
     return {
         **perceived,
         "observations": frames[obs_idx],
