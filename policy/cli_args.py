@@ -93,15 +93,18 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
             file=sys.stderr,
         )
     trained = policy.trained_sensor
-    if trained is not None and (not hasattr(args, "perception") or sensor_config(args).to_dict() != trained):
-        extra["trained_sensor"] = trained
-        d = trained["detector"]
-        print(
-            f"note: --policy {spec} was trained on what a sensor showed; this run's perception differs "
-            f"(trained for --perception {trained['perception']} --max-range {d['max_range']} --miss-prob "
-            f"{d['miss_prob']})",
-            file=sys.stderr,
-        )
+    if trained is not None:
+        from policy.crowd.sensor import SensorConfig  # lazy: as detector_config
+
+        if not hasattr(args, "perception") or sensor_config(args) != SensorConfig.from_dict(trained):
+            extra["trained_sensor"] = trained
+            d = trained["detector"]
+            print(
+                f"note: --policy {spec} was trained on what a sensor showed; this run's perception differs "
+                f"(trained for --perception {trained['perception']} --max-range {d['max_range']} --miss-prob "
+                f"{d['miss_prob']})",
+                file=sys.stderr,
+            )
     if hasattr(policy, "mode"):  # a value lookahead
         extra["lookahead"] = policy.mode
     return policy, extra

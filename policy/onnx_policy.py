@@ -21,7 +21,7 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, CrowdState
 from policy.errors import UserError
 from policy.lookahead import ValuePolicy
-from policy.methods import ACTOR, RECURRENT
+from policy.methods import ACTOR, RECURRENT, SENSOR_SUFFIX
 
 METADATA = "st2orl"  # the metadata key that turtlebot_sim.export writes
 
@@ -55,7 +55,9 @@ class OnnxActor(Policy):
     uses_obs = False
 
     def __init__(self, session, info: dict):
-        self.session, self.name, self.train_transitions = session, info["algo"], info["train_transitions"]
+        self.session, self.train_transitions = session, info["train_transitions"]
+        self.name = info["algo"] + (SENSOR_SUFFIX if info.get("mask_unseen") else "")
+        self.trained_sensor = info.get("sensor")
         self.robot = self.humans = None
 
     def reset(self, n: int) -> None:

@@ -146,3 +146,24 @@ def test_evaluate_runs_an_exported_file_and_takes_its_scenario(tmp_path, capsys)
 
     m = json.loads((tmp_path / "m.json").read_text())
     assert m["scenario"] == "complex" and m["policy"] == "iql" and len(m["cases"]) == 3
+
+
+def test_a_perception_trained_policy_exports_with_its_mask(tmp_path):
+    """Rows the tracker does not hold reach the graph with radius 0: it plays the checkpoint's cases."""
+    from policy.crowd.sensor import SensorConfig
+    from policy.crowd.tracker import DetectorConfig
+    from policy.crowd.world import CrowdWorld
+
+    out = tmp_path / "lds.onnx"
+    info = export_onnx(read_checkpoint("policy/checkpoints/st2orl_lds_simple.pt"), out)
+    assert info["mask_unseen"] and info["sensor"]["detector"]["max_range"] == 3.5
+    cfg = CrowdConfig(scenario="simple")
+    lds = SensorConfig("tracker", DetectorConfig(miss_prob=0.1, max_range=3.5))
+    world = lambda: CrowdWorld(cfg, sensor=lds)  # noqa: E731
+    torch_run = evaluate(make_policy("st2orl_lds", cfg), cfg, 12, progress=False, world=world)
+    onnx_policy = make_policy(str(out), cfg)
+    onnx_run = evaluate(onnx_policy, cfg, 12, progress=False, world=world)
+    assert onnx_policy.name == "st2orl_lds" and SensorConfig.from_dict(onnx_policy.trained_sensor) == lds
+    assert [(c["event"], c["time_s"]) for c in onnx_run["cases"]] == [
+        (c["event"], c["time_s"]) for c in torch_run["cases"]
+    ]
