@@ -30,12 +30,12 @@ def main():
         rungs = list(d["results"])
         if header is None:
             header = rungs
-            print("| policy | scenario | cases | " + " | ".join(rungs) + " | wall (2 workers) |")
+            print("| policy | scenario | cases | " + " | ".join(rungs) + " | wall (workers) |")
             print("|---|---|---|" + "---|" * len(rungs) + "---|")
         row = " | ".join(cells(d["results"][r]) for r in rungs)
         print(
             f"| {d['policy']} | {d['scenario']} | {d['phase']} 0–{d['episodes'] - 1} | {row} "
-            f"| {d['elapsed_s'] / 60:.1f} min |"
+            f"| {d['elapsed_s'] / 60:.1f} min ({d['workers']}) |"
         )
 
 
