@@ -376,6 +376,7 @@ def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo,
         eval_every=4,
         eval_cases=3,
         obs={"frames": 3 if algo == "st2orl" else 1, "mask_unseen": True},
+        also_true=algo == "st2orl",  # both views: twice the rows, the same dataset
         learner={"encoder": encoder, "hidden": 8},
     )
     policy_file = train(cfg, data, tmp_path / "run", progress=False)
@@ -383,6 +384,7 @@ def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo,
     assert SensorConfig.from_dict(ckpt["sensor"]) == lds and ckpt["obs_spec"]["mask_unseen"]
     assert ckpt["network"]["kwargs"]["encoder"].get("mask_col") == (10 if algo == "st2orl" else None)
     assert ckpt["norm"]["scale"][10] < 0  # the flag column
+    assert ckpt["train_transitions"] == 1200  # the Efficiency's count: the dataset's, once
     # validation looked through the sensor: the same success as an evaluation with it
     log = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
     val = next(r for r in log if "val_success" in r)["val_success"]

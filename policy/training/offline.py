@@ -194,6 +194,7 @@ def _train(
     spec = ObsSpec(**cfg.obs)
     sensor = SensorConfig.from_dict(ds.attrs["sensor"]) if spec.mask_unseen else None
     batches = Batches(ds, env, spec, device)
+    transitions = len(ds) // (2 if cfg.also_true else 1)  # the Efficiency's count: both views are one transition
     dataset_info = {
         "path": str(dataset),
         "sha256": digest,
@@ -222,7 +223,7 @@ def _train(
             mean=batches.mean,
             scale=batches.scale,
             cfg=env,
-            train_transitions=batches.n,
+            train_transitions=transitions,
             dataset=dataset_info,
             extra={
                 "train": asdict(cfg),
