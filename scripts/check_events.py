@@ -3,7 +3,7 @@
     python scripts/check_events.py [--only st2orl sarl ...]
 
 Evaluates policy/checkpoints/NAME_SCENARIO.pt on the cases its `NAME_SCENARIO[.cv].eval.json` was
-made on (same lookahead, same episodes), with today's code and one torch thread, and compares every
+made on (same lookahead, same episodes, the same sensor), with today's code and one torch thread, and compares every
 case's (event, time_s). A refactor that keeps behaviour prints "identical" on every row and exits 0;
 any difference is listed with the first cases that moved, and the exit status is 1.
 """
@@ -19,6 +19,8 @@ import torch
 
 from policy.agents import make_policy
 from policy.crowd.config import CrowdConfig
+from policy.crowd.sensor import SensorConfig
+from policy.crowd.world import CrowdWorld
 from policy.rollout import evaluate
 
 SHIPPED = Path(__file__).resolve().parents[1] / "policy" / "checkpoints"
@@ -31,7 +33,9 @@ def check(path: Path) -> list[int]:
     cfg = CrowdConfig(scenario=ref["scenario"], time_limit=conf["time_limit"], robot_visible=conf["robot_visible"])
     policy = make_policy(conf["checkpoint"], cfg, lookahead=conf.get("lookahead", "cv"))
     phase = "test" if ref.get("seeds", [1000])[0] >= 1000 else "val"  # older JSONs: test cases, no "seeds"
-    got = evaluate(policy, cfg, ref["episodes"], phase=phase, progress=False)
+    sensor = SensorConfig.from_dict(conf["sensor"]) if "sensor" in conf else None  # a `*.sensor.eval.json`
+    world = lambda: CrowdWorld(cfg, sensor=sensor)  # noqa: E731
+    got = evaluate(policy, cfg, ref["episodes"], phase=phase, progress=False, world=world)
     return [
         a["case"] for a, b in zip(ref["cases"], got["cases"]) if (a["event"], a["time_s"]) != (b["event"], b["time_s"])
     ]
@@ -49,7 +53,7 @@ def main() -> int:
         moved = check(path)
         bad += bool(moved)
         print(
-            f"{path.name:32s} " + ("identical" if not moved else f"{len(moved)} cases differ: {moved[:10]}"), flush=True
+            f"{path.name:36s} " + ("identical" if not moved else f"{len(moved)} cases differ: {moved[:10]}"), flush=True
         )
     return 1 if bad else 0
 
