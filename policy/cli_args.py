@@ -98,11 +98,9 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
 
         if not hasattr(args, "perception") or sensor_config(args) != SensorConfig.from_dict(trained):
             extra["trained_sensor"] = trained
-            d = trained["detector"]
             print(
                 f"note: --policy {spec} was trained on what a sensor showed; this run's perception differs "
-                f"(trained for --perception {trained['perception']} --max-range {d['max_range']} --miss-prob "
-                f"{d['miss_prob']})",
+                f"(trained for {' '.join(sensor_flags(trained))})",
                 file=sys.stderr,
             )
     if hasattr(policy, "mode"):  # a value lookahead
@@ -175,6 +173,16 @@ def sensor_config(args):
     if args.perception == "truth" and (given := detector_flags(args)):
         raise UserError(f"{given[0]}: a setting of the tracker's sensor; add --perception tracker")
     return SensorConfig(args.perception, detector_config(args))
+
+
+def sensor_flags(sensor: dict | None) -> list[str]:
+    """The command-line flags of a `SensorConfig.to_dict()` (none for the truth): `sensor_config`'s inverse."""
+    if not sensor or sensor["perception"] == "truth":
+        return []
+    d, given = sensor["detector"], (("--max-range", "max_range", None), ("--miss-prob", "miss_prob", 0.0))
+    return ["--perception", sensor["perception"]] + [
+        a for flag, key, default in given if d[key] != default for a in (flag, str(d[key]))
+    ]
 
 
 def add_backend_args(p) -> None:

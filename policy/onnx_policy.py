@@ -18,7 +18,7 @@ import torch
 from policy.base import Policy
 from policy.checkpoint import check_matches
 from policy.crowd.config import CrowdConfig
-from policy.crowd.state import FRAMES, CrowdState
+from policy.crowd.state import FRAMES, CrowdState, seen_radius
 from policy.errors import UserError
 from policy.lookahead import ValuePolicy
 from policy.methods import ACTOR, RECURRENT, SENSOR_SUFFIX
@@ -68,8 +68,7 @@ class OnnxActor(Policy):
 
     def act(self, state: CrowdState, obs=None) -> np.ndarray:
         robot, humans = np.asarray(state.robot, np.float32), np.array(state.humans, np.float32)
-        if state.seen is not None:  # the graphs' convention (docs/robot_interface.md): radius 0 = not seen
-            humans[..., 4] = np.where(state.seen, humans[..., 4], 0.0)
+        humans[..., 4] = seen_radius(humans, state.seen)
         if self.robot is None:  # eq. 14: the first state fills every frame
             self.robot = np.repeat(robot[:, None], FRAMES, axis=1)
             self.humans = np.repeat(humans[:, None], FRAMES, axis=1)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from policy.agents import SHIPPED_DIR
 from policy.checkpoint import read_checkpoint
+from policy.cli_args import sensor_flags
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -64,19 +65,6 @@ def main():
         f"{'s' * (threads > 1)}):\n{command}\n"
         f"# evaluated on test cases 0-499:\n" + "".join(" ".join(c) + "\n" for c in runs)
     )
-
-
-def sensor_flags(sensor: dict | None) -> list[str]:
-    """The --perception flags of a sensor config (none for the truth)."""
-    if not sensor or sensor["perception"] == "truth":
-        return []
-    d = sensor["detector"]
-    return ["--perception", sensor["perception"]] + [
-        f
-        for flag, v, default in (("--max-range", d["max_range"], None), ("--miss-prob", d["miss_prob"], 0.0))
-        if v != default
-        for f in (flag, str(v))
-    ]
 
 
 if __name__ == "__main__":

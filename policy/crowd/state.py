@@ -58,10 +58,16 @@ def joint_state(state: CrowdState) -> np.ndarray:
     out[..., 7] = ry * c - rx * s
     out[..., 8] = h[..., 2] * c + h[..., 3] * s
     out[..., 9] = h[..., 3] * c - h[..., 2] * s
-    out[..., 10] = h[..., 4] if state.seen is None else np.where(state.seen, h[..., 4], 0.0)
+    out[..., 10] = seen_radius(h, state.seen)
     out[..., 11] = np.hypot(rx, ry)
     out[..., 12] = r + out[..., 10]
     return out
+
+
+def seen_radius(humans: np.ndarray, seen: np.ndarray | None) -> np.ndarray:
+    """(..., H) the humans' radii, 0 where the sensor does not see the row: the one mark of a row not
+    seen, in the joint rows and in what an exported graph is given (docs/robot_interface.md)."""
+    return humans[..., 4] if seen is None else np.where(seen, humans[..., 4], 0.0)
 
 
 def stack_frames(history: list[np.ndarray]) -> np.ndarray:
