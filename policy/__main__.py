@@ -1,3 +1,3 @@
-from policy.cli import entry
+from policy.cli.main import entry
 
 entry()

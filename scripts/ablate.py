@@ -11,13 +11,13 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from policy.agents.features import ObsSpec, dataset_robot_history, norm_stats, select
+from policy.agents.learned import LearnedPolicy
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import to_goal_frame
 from policy.data.dataset import load_dataset
-from policy.features import ObsSpec, dataset_robot_history, norm_stats, select
-from policy.learned import LearnedPolicy
 from policy.nets import mlp
-from policy.rollout import evaluate
+from policy.runner.rollout import evaluate
 
 
 class MLPActor(nn.Module):

@@ -17,9 +17,9 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from anywhere
-from policy.agents import make_policy  # noqa: E402
+from policy.agents.make import make_policy  # noqa: E402
 from policy.crowd.config import CrowdConfig  # noqa: E402
-from policy.rollout import evaluate  # noqa: E402
+from policy.runner.rollout import evaluate  # noqa: E402
 from turtlebot_sim.adapter import AdapterConfig  # noqa: E402
 from turtlebot_sim.ladder import LADDER, evaluate_unicycle, flips  # noqa: E402
 from turtlebot_sim.workers import evaluate_deploy  # noqa: E402

@@ -27,10 +27,10 @@ import numpy as np
 import ray
 import torch
 
-from policy.agents import make_policy
+from policy.agents.make import make_policy
 from policy.crowd.config import CrowdConfig
 from policy.data.collect import collect
-from policy.executor import Executor
+from policy.util.executor import Executor
 from turtlebot_sim.ladder import LADDER, run_rows
 from turtlebot_sim.world import DeployConfig
 
@@ -99,7 +99,7 @@ def main() -> int:
     ap.add_argument("--jobs", nargs="+", choices=("collect", "ladder"), default=["collect", "ladder"])
     ap.add_argument("--nodes", action="store_true", help="Ray: one simulated node per worker, one CPU each")
     args = ap.parse_args()
-    os.environ.setdefault("RAY_worker_niceness", "0")  # as policy.ray_pool does for a Ray it starts
+    os.environ.setdefault("RAY_worker_niceness", "0")  # as policy.util.ray_pool does for a Ray it starts
     torch.set_num_threads(1)  # the commands' rule; and a fork after torch's thread pool started can hang
     cfg = CrowdConfig(scenario="simple")
     policy = make_policy("st2orl", cfg)

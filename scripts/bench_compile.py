@@ -17,6 +17,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from policy.algos.iql import expectile_loss  # noqa: E402
+from policy.crowd.config import CrowdConfig  # noqa: E402
 from policy.nets import keep_freed_memory  # noqa: E402
 from policy.training.offline import TrainConfig, make_learner  # noqa: E402
 from scripts.bench_train import batch  # noqa: E402
@@ -30,13 +31,13 @@ def main() -> None:
     torch.set_num_threads(1)
     keep_freed_memory()
     torch.manual_seed(0)
-    learner, b = make_learner(TrainConfig(algo="st2orl"), args.humans), batch(args.humans, 3)
+    learner, b = make_learner(TrainConfig(algo="st2orl"), CrowdConfig(human_num=args.humans)), batch(args.humans, 3)
     c = learner.cfg
 
     def losses(x, r, a, rew, done, x2, r2):
         with torch.no_grad():
             q_t = torch.min(*learner.q_target(x, r, a))
-            target = rew + (1.0 - done) * c.gamma * learner.v(x2, r2)
+            target = rew + (1.0 - done) * learner.gamma * learner.v(x2, r2)
         adv = q_t - learner.v(x, r)
         q1, q2 = learner.q(x, r, a)
         weight = torch.exp(c.beta * adv.detach()).clamp(max=c.exp_clip)

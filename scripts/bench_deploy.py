@@ -23,12 +23,11 @@ import tempfile
 import time
 
 import pybullet as p
-import pybullet_data
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from anywhere
-from policy.agents import make_policy  # noqa: E402
+from policy.agents.make import make_policy  # noqa: E402
 from policy.crowd.config import CrowdConfig  # noqa: E402
-from policy.video import VideoRecorder  # noqa: E402
+from policy.util.video import VideoRecorder  # noqa: E402
 from turtlebot_sim import bodies  # noqa: E402
 from turtlebot_sim.camera import CameraConfig  # noqa: E402
 from turtlebot_sim.episode import run_episode  # noqa: E402
@@ -53,10 +52,7 @@ def bare_rtf(human_num: int, seconds: float, hz: int, iterations: int) -> float:
     """The same bodies, stepped with nothing around them."""
     c = p.connect(p.DIRECT)
     try:
-        p.setGravity(0, 0, -9.81, physicsClientId=c)
-        p.setTimeStep(1 / hz, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=iterations, physicsClientId=c)
-        p.loadURDF(f"{pybullet_data.getDataPath()}/plane.urdf", physicsClientId=c)
+        bodies.ground_scene(c, hz, iterations)
         robot = bodies.load_waffle(c, (0.0, -4.0), math.pi / 2)
         for i in range(human_num):
             a = 2 * math.pi * i / human_num

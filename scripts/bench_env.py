@@ -12,12 +12,12 @@ import argparse
 import platform
 import time
 
-from policy.agents import OrcaPolicy
+from policy.agents.orca import OrcaPolicy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.crowd import Crowd, PrivateSimCrowd
 from policy.crowd.env import CrowdNavEnv
 from policy.crowd.world import CrowdWorld
-from policy.rollout import batch_states, run_episode, run_episodes
+from policy.runner.rollout import batch_states, run_episode, run_episodes
 
 
 def world_rate(cfg, crowd_cls, cases):

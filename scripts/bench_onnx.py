@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from policy.agents import make_policy
-from policy.checkpoint import read_checkpoint
+from policy.agents.checkpoint import read_checkpoint
+from policy.agents.make import make_policy
 from policy.crowd.config import SCENARIOS, CrowdConfig
 from policy.crowd.state import FrameStack, joint_state
 from policy.crowd.world import CrowdWorld
-from policy.rollout import batch_states
+from policy.runner.rollout import batch_states
 from turtlebot_sim.export import export_onnx
 
 KINDS = ("st2orl", "iql", "bc", "dsrnn", "sarl", "lstm_rl", "cadrl")

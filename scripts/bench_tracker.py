@@ -27,7 +27,7 @@ import time
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from policy.agents import OrcaPolicy
+from policy.agents.orca import OrcaPolicy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.sensor import PERCEPTION_STREAM
 from policy.crowd.state import CrowdState
@@ -43,7 +43,7 @@ from policy.crowd.tracker import (
     tracking_errors,
 )
 from policy.crowd.world import CrowdWorld
-from policy.rollout import run_episodes
+from policy.runner.rollout import run_episodes
 
 TARGET = (0.05, 0.15)  # m, m/s (model units): issue 12's tracker target
 BASE = "cv q=1 (deploy before)"

@@ -33,6 +33,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from policy.algos.iql import expectile_loss  # noqa: E402
+from policy.crowd.config import CrowdConfig  # noqa: E402
 from policy.nets import (
     keep_freed_memory,  # noqa: E402
     st2,  # noqa: E402
@@ -60,8 +61,9 @@ class PreviousIQL:
     attention broadcast over all (query, key) pairs with autograd's backward."""
 
     def __init__(self, learner):
-        self.cfg, self.actor, self.q, self.q_target, self.v = (
+        self.cfg, self.gamma, self.actor, self.q, self.q_target, self.v = (
             learner.cfg,
+            learner.gamma,
             learner.actor,
             learner.q,
             learner.q_target,
@@ -83,7 +85,7 @@ class PreviousIQL:
         x, r, a = b["x"], b["r"], b["a"]
         with torch.no_grad():
             q_t = torch.min(*self.q_target(x, r, a))
-            target = b["rew"] + (1.0 - b["done"]) * cfg.gamma * self.v(b["x2"], b["r2"])
+            target = b["rew"] + (1.0 - b["done"]) * self.gamma * self.v(b["x2"], b["r2"])
         adv = q_t - self.v(x, r)
         v_opt.zero_grad(set_to_none=True)
         expectile_loss(adv, cfg.tau).backward()
@@ -147,8 +149,8 @@ def naive(learner):
 
 def per_action_loop(net, state, nxt, actions, cfg, gamma_bar):
     """The lookahead row by row and action by action, one batch-1 forward each."""
+    from policy.agents.lookahead import lookahead, q_values
     from policy.crowd.state import CrowdState
-    from policy.lookahead import lookahead, q_values
 
     best = []
     for i in range(len(state.robot)):
@@ -162,11 +164,11 @@ def per_action_loop(net, state, nxt, actions, cfg, gamma_bar):
 
 
 def online(seconds: float):
+    from policy.agents.lookahead import ValuePolicy, action_set, constant_velocity, lookahead, q_values
     from policy.algos.value_rl import ValueRL, ValueRLConfig
     from policy.crowd.config import CrowdConfig, case_seed
     from policy.crowd.world import CrowdWorld
-    from policy.lookahead import ValuePolicy, action_set, constant_velocity, lookahead, q_values
-    from policy.rollout import batch_states, run_episodes
+    from policy.runner.rollout import batch_states, run_episodes
 
     print(
         f"{'algo':<8} {'scenario':<8} {'updates/s':>9} {'lookahead ms':>12} {'per-action loop ms':>18} "
@@ -260,17 +262,17 @@ while True:
 
 
 def shared(seconds: float) -> None:
-    """ST2-ORL updates/s (simple shapes) at the thread rule's default (policy.threads) and at torch's
+    """ST2-ORL updates/s (simple shapes) at the thread rule's default (policy.util.threads) and at torch's
     own default (a thread per core), on an idle machine and with a CPU-bound process on another core."""
     import os
     import subprocess
 
-    from policy.threads import usable_cores, use_threads
+    from policy.util.threads import usable_cores, use_threads
 
     default = use_threads(None)
     cfg = TrainConfig(algo="st2orl")
     torch.manual_seed(0)
-    learner, b = make_learner(cfg, 6), batch(6, 3)
+    learner, b = make_learner(cfg, CrowdConfig(human_num=6)), batch(6, 3)
     print(
         f"shared machine: ST2-ORL simple updates/s, {usable_cores()} cores; a busy process = a 1-thread "
         "torch matmul loop"
@@ -303,7 +305,7 @@ def profile(updates: int = 20) -> None:
     from torch.profiler import profile as torch_profile
 
     torch.manual_seed(0)
-    learner, b = make_learner(TrainConfig(algo="st2orl"), 6), batch(6, 3)
+    learner, b = make_learner(TrainConfig(algo="st2orl"), CrowdConfig(human_num=6)), batch(6, 3)
     for _ in range(5):
         learner.update(b)
     with torch_profile() as prof:
@@ -347,9 +349,11 @@ def main():
             )
             torch.manual_seed(0)
             b = batch(h, frames)
-            now = make_learner(cfg, h)
-            previous = (PreviousBC if algo == "bc" else PreviousIQL)(make_learner(cfg, h))
-            learners = [now, previous] + ([PreviousIQL(naive(make_learner(cfg, h)))] if algo == "st2orl" else [])
+            now = make_learner(cfg, CrowdConfig(human_num=h))
+            previous = (PreviousBC if algo == "bc" else PreviousIQL)(make_learner(cfg, CrowdConfig(human_num=h)))
+            learners = [now, previous] + (
+                [PreviousIQL(naive(make_learner(cfg, CrowdConfig(human_num=h))))] if algo == "st2orl" else []
+            )
             r = rates(learners, b, args.seconds)
             line = f"{algo:<8} {scenario:<8} {r[0]:>8.1f} {r[1]:>9.1f} {r[0] / r[1]:>8.2f}x"
             if algo == "st2orl":

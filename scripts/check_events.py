@@ -17,11 +17,11 @@ from pathlib import Path
 
 import torch
 
-from policy.agents import make_policy
+from policy.agents.make import make_policy
 from policy.crowd.config import CrowdConfig
 from policy.crowd.sensor import SensorConfig
 from policy.crowd.world import CrowdWorld
-from policy.rollout import evaluate
+from policy.runner.rollout import evaluate
 
 SHIPPED = Path(__file__).resolve().parents[1] / "policy" / "checkpoints"
 

@@ -21,11 +21,11 @@ from pathlib import Path
 
 import torch
 
-from policy.agents import make_policy
+from policy.agents.make import make_policy
+from policy.agents.methods import LEARNED
 from policy.crowd.config import SCENARIOS, CrowdConfig
-from policy.io import write_json
-from policy.methods import LEARNED
-from policy.rollout import evaluate
+from policy.runner.rollout import evaluate
+from policy.util.io import write_json
 
 POLICIES = ("orca", *LEARNED)
 

@@ -21,13 +21,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from policy.agents import make_policy
-from policy.base import Policy
-from policy.checkpoint import read_checkpoint
+from policy.agents.base import Policy
+from policy.agents.checkpoint import read_checkpoint
+from policy.agents.make import make_policy
+from policy.agents.methods import LEARNED
 from policy.crowd.config import SCENARIOS, CrowdConfig
-from policy.io import write_json
-from policy.methods import LEARNED
-from policy.rollout import evaluate
+from policy.runner.rollout import evaluate
+from policy.util.io import write_json
 from turtlebot_sim.export import export_onnx
 
 

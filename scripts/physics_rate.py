@@ -23,10 +23,9 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from anywhere
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import pybullet as p  # noqa: E402
-import pybullet_data  # noqa: E402
 from adapter_levers import variant  # noqa: E402  (scripts/, next to this file)
 
-from policy.agents import make_policy  # noqa: E402
+from policy.agents.make import make_policy  # noqa: E402
 from policy.crowd.config import CrowdConfig  # noqa: E402
 from turtlebot_sim import bodies  # noqa: E402
 from turtlebot_sim.adapter import wheels_to_unicycle  # noqa: E402
@@ -42,10 +41,7 @@ def drive_error(hz: int, adapter_steps: int, iterations: int) -> tuple[float, fl
     """Final position (m) and heading (rad) error of PyBullet against the ideal unicycle."""
     c = p.connect(p.DIRECT)
     try:
-        p.setGravity(0, 0, -9.81, physicsClientId=c)
-        p.setTimeStep(1 / hz, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=iterations, physicsClientId=c)
-        p.loadURDF(f"{pybullet_data.getDataPath()}/plane.urdf", physicsClientId=c)
+        bodies.ground_scene(c, hz, iterations)
         robot = bodies.load_waffle(c, (0.0, 0.0), 0.0)
         ideal, wheels, ramp_dt = (0.0, 0.0, 0.0), (0.0, 0.0), adapter_steps / hz
         for (left, right), seconds in DRIVE:

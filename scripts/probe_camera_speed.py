@@ -15,7 +15,7 @@ import pybullet as p
 import pybullet_data
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from anywhere
-from policy.video import VideoRecorder, read_frame_count  # noqa: E402
+from policy.util.video import VideoRecorder, read_frame_count  # noqa: E402
 from turtlebot_sim.camera import Camera, CameraConfig  # noqa: E402
 
 

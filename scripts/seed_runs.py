@@ -24,8 +24,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from policy.io import lock_holder  # noqa: E402
 from policy.training.sweep import seed_row, seed_table  # noqa: E402
+from policy.util.io import lock_holder  # noqa: E402
 
 RUNS = ROOT / "runs" / "seeds"
 SEEDS = (0, 1, 2)

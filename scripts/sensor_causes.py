@@ -31,13 +31,13 @@ from pathlib import Path
 
 import torch
 
-from policy.agents import make_policy
+from policy.agents.make import make_policy
 from policy.crowd.config import SCENARIOS, CrowdConfig
 from policy.crowd.sensor import SensorConfig
 from policy.crowd.tracker import DetectorConfig
 from policy.crowd.world import CrowdWorld
-from policy.io import write_json
-from policy.rollout import evaluate
+from policy.runner.rollout import evaluate
+from policy.util.io import write_json
 from turtlebot_sim.ladder import LDS_MISS_PROB, LDS_RANGE, flips
 
 TRACKER = SensorConfig.tracker

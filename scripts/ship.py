@@ -13,9 +13,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from policy.agents import SHIPPED_DIR
-from policy.checkpoint import read_checkpoint
-from policy.cli_args import sensor_flags
+from policy.agents.checkpoint import read_checkpoint
+from policy.agents.make import SHIPPED_DIR
+from policy.cli.args import sensor_flags
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,8 +6,8 @@ import argparse
 
 import pytest
 
-from policy.cli import build_parser, main
-from policy.cli_args import count
+from policy.cli.args import count
+from policy.cli.main import build_parser, main
 from policy.crowd.config import CrowdConfig
 from policy.data.collect import collect
 

@@ -48,3 +48,23 @@ def test_no_import_circle():
         if graph.chain_exists(importer=b, imported=a)
     ]
     assert not circles, f"import circles: {circles[:5]}"
+
+
+def test_every_lazy_import_says_why():
+    """An import inside a function is for a heavy or optional module, and a comment beside it (or on
+    the line above) says which; the command modules (policy/cli) say it once in their docstrings."""
+    import ast
+
+    silent = []
+    for path in sorted([*ROOT.glob("policy/**/*.py"), *ROOT.glob("turtlebot_sim/**/*.py")]):
+        if path.parent.name == "cli":
+            continue
+        lines = path.read_text().splitlines()
+        for fn in ast.walk(ast.parse("\n".join(lines))):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for node in ast.walk(fn):
+                    if isinstance(node, (ast.Import, ast.ImportFrom)):
+                        here, above = lines[node.lineno - 1], lines[node.lineno - 2]
+                        if "#" not in here and "#" not in above:
+                            silent.append(f"{path.relative_to(ROOT)}:{node.lineno}: {here.strip()}")
+    assert not silent, "function-level imports without a reason: " + "; ".join(silent)

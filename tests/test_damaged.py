@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from policy.agents import SHIPPED_DIR
-from policy.base import Policy
-from policy.cli import main
+from policy.agents.base import Policy
+from policy.agents.make import SHIPPED_DIR
+from policy.cli.main import main
 from policy.crowd.config import CrowdConfig
-from policy.errors import UserError
-from policy.rollout import evaluate
+from policy.runner.rollout import evaluate
+from policy.util.errors import UserError
 
 # every kind of acting network; the value networks and DS-RNN read raw rows (no normalisation)
 CASES = [(n, "weight") for n in ("st2orl", "iql", "bc", "cadrl", "lstm_rl", "sarl", "dsrnn")] + [
@@ -71,7 +71,7 @@ def small_disk(tmp_path, request):
 
 
 def test_a_full_disk_while_saving_weights_is_one_line_and_keeps_the_old_file(small_disk):
-    from policy.io import torch_save
+    from policy.util.io import torch_save
 
     old = small_disk / "policy.pt"
     torch_save({"w": torch.zeros(10)}, old)
@@ -83,7 +83,7 @@ def test_a_full_disk_while_saving_weights_is_one_line_and_keeps_the_old_file(sma
 
 
 def test_a_vanished_output_folder_is_one_line(tmp_path):
-    from policy.io import write_json
+    from policy.util.io import write_json
 
     folder = tmp_path / "gone"
     folder.mkdir()

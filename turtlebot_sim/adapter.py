@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from policy.errors import UserError
+from policy.util.errors import UserError
 from turtlebot_sim.options import DEFAULT_OFFSET, DEFAULT_TURN_FIRST
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION
 

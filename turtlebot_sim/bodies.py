@@ -10,10 +10,11 @@ import math
 from pathlib import Path
 
 import pybullet as p
+import pybullet_data
 import yourdfpy
 from lxml import etree
 
-from policy.errors import UserError
+from policy.util.errors import UserError
 from turtlebot_sim.quiet import c_output
 
 # The robot spec lives in waffle; MAX_ANGULAR, MAX_LINEAR and WHEEL_SEPARATION are re-exported.
@@ -37,6 +38,20 @@ CASTER_CONTACT_STIFFNESS = 3.0e4  # N/m
 CASTER_CONTACT_DAMPING = 200.0  # N·s/m, about critical for the rear corner's share of the mass
 
 PEDESTRIAN_RGBA = (0.95, 0.45, 0.1, 1.0)
+GRAVITY = 9.81  # m/s²
+
+
+def ground_scene(client_id: int, physics_hz: float, solver_iterations: int) -> int:
+    """Gravity, the time step, the solver and the ground plane of an empty simulation; the plane's id.
+    The same set-up on every reset gives bitwise-identical rollouts (deterministicOverlappingPairs
+    fixes the pair order)."""
+    c = client_id
+    p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
+    p.setTimeStep(1.0 / physics_hz, physicsClientId=c)
+    p.setPhysicsEngineParameter(
+        deterministicOverlappingPairs=1, numSolverIterations=solver_iterations, physicsClientId=c
+    )
+    return p.loadURDF(f"{pybullet_data.getDataPath()}/plane.urdf", physicsClientId=c)
 
 
 class UrdfError(UserError):

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import pybullet as p
 
-from policy.errors import UserError
+from policy.util.errors import UserError
 from turtlebot_sim.options import CAMERA_NAMES
 
 

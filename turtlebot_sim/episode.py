@@ -1,6 +1,6 @@
 """Deploy episodes: a `Policy` in the PyBullet world, measured like `st2orl evaluate` measures 2D.
 
-`run_episode` returns the 2D world's `policy.metrics.Episode` record (so `summarize` gives the same
+`run_episode` returns the 2D world's `policy.runner.metrics.Episode` record (so `summarize` gives the same
 metrics JSON) plus a `DeployStats` with what only a deployment has: simulated real seconds, wall
 time and its split, tracker errors. `evaluate_deploy` runs the cases (in worker processes if asked, see
 `turtlebot_sim.workers`) and merges both.
@@ -15,12 +15,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from policy.base import Policy
+from policy.agents.base import Policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT
-from policy.metrics import Episode, summarize
-from policy.rollout import run_episodes
-from policy.video import VideoRecorder
+from policy.runner.metrics import Episode, summarize
+from policy.runner.rollout import run_episodes
+from policy.util.video import VideoRecorder
 from turtlebot_sim.camera import overlay, project
 from turtlebot_sim.world import TIMERS, BulletWorld, DeployConfig
 

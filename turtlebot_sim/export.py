@@ -2,14 +2,14 @@
 
 The graphs take world-frame states (SI units, the policy's model units: docs/robot_interface.md)
 and do everything else inside: the goal-frame rotation of `policy.crowd.state.joint_state`, the
-frame stack's re-expression (`policy.features.select`), the normalisation, the network and the
+frame stack's re-expression (`policy.agents.features.select`), the normalisation, the network and the
 rotation of its action back to the world frame. A robot keeps a ring buffer of its last three
 states and calls the graph; it needs neither torch nor this package.
 
 - actors (st2orl, iql, bc): robot (N, 3, 9), humans (N, 3, H, 5) -> action (N, 2)
 - dsrnn: robot (N, 9), humans (N, H, 5), hidden (N, D) -> action (N, 2), hidden_out (N, D)
 - value methods (cadrl, lstm_rl, sarl): joint (M, H, 13) -> value (M,); the one-step lookahead over
-  the 81 actions stays the caller's (`policy.lookahead`), as CrowdNav's robots do it.
+  the 81 actions stays the caller's (`policy.agents.lookahead`), as CrowdNav's robots do it.
 
 The geometry runs in float64 with the same cast points as the numpy path, so an exported actor acts
 as its checkpoint does to about 1e-6, DS-RNN to 2e-5 (README, "Exported policies";
@@ -31,12 +31,12 @@ import torch
 from torch import nn
 
 from policy import nets
+from policy.agents.features import ObsSpec
+from policy.agents.methods import ACTOR, METHODS, RECURRENT
+from policy.agents.onnx import METADATA
 from policy.crowd.state import FRAMES, JOINT_DIM, ROBOT_DIM
-from policy.errors import UserError
-from policy.features import ObsSpec
-from policy.io import atomic_write
-from policy.methods import ACTOR, METHODS, RECURRENT
-from policy.onnx_policy import METADATA
+from policy.util.errors import UserError
+from policy.util.io import atomic_write
 from turtlebot_sim.options import DEFAULT_OFFSET
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION
 
@@ -83,7 +83,7 @@ def joint_rows(robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
 
 
 def ego_rows(obs: torch.Tensor, robot: torch.Tensor) -> torch.Tensor:
-    """`policy.features.ego_frames` for tensors: obs (N, 3, H, 13) float32, robot (N, 3, 9) float32."""
+    """`policy.agents.features.ego_frames` for tensors: obs (N, 3, H, 13) float32, robot (N, 3, 9) float32."""
     c, s = goal_axes(robot.double())
     cn, sn = c[:, -1:, None], s[:, -1:, None]
     c, s = c[..., None], s[..., None]

@@ -2,7 +2,7 @@
 
 `UnicycleWorld` is a `CrowdWorld` (same crowd, same reset, the same step with its `score_step` reward
 and events, collision = the model discs overlapping) whose robot body (`move_robot`) is moved by
-`turtlebot_sim.adapter`'s law instead of the holonomic integrator, so `policy.rollout.run_episodes` runs
+`turtlebot_sim.adapter`'s law instead of the holonomic integrator, so `policy.runner.rollout.run_episodes` runs
 it like the 2D world.
 
 * ``unicycle`` (rung 2): the adapter's law as a continuous-time controller (re-evaluated
@@ -25,9 +25,8 @@ from __future__ import annotations
 import math
 
 from policy.crowd.config import CrowdConfig
-from policy.crowd.state import CrowdState
 from policy.crowd.world import CrowdWorld
-from policy.errors import UserError
+from policy.util.errors import UserError
 from turtlebot_sim import adapter
 from turtlebot_sim.bodies import WHEEL_ACCEL_LIMIT
 from turtlebot_sim.world import DeployConfig, adapter_blocks, swept_distance
@@ -84,18 +83,10 @@ class UnicycleWorld(CrowdWorld):
             self.ramp_dt = m / deploy.physics_hz if deploy.wheel_ramp else None
         self.period = cfg.dt / self.k  # real seconds per model step
 
-    def reset(self, seed: int) -> CrowdState:
-        self.yaw = 0.0  # CrowdWorld.reset builds a state before the goal is known
-        super().reset(seed)
+    def place_robot(self) -> None:
         gx, gy = self.robot_goal
         self.yaw = math.atan2(gy - self.robot_pos[1], gx - self.robot_pos[0])  # start facing the goal, as PyBullet
         self.wheels = (0.0, 0.0)
-        return self.state()
-
-    def state(self) -> CrowdState:
-        s = super().state()
-        s.robot[8] = self.yaw
-        return s
 
     def _unicycle(self, cmd_x: float, cmd_y: float, yaw: float) -> tuple[float, float]:
         """(v, omega) the robot really moves at for this command, in real units."""

@@ -1,6 +1,6 @@
 """The sim-to-sim ladder: the same cases through worlds that each add one thing (issue 12).
 
-1. 2D, holonomic (the training world, `policy.rollout.evaluate`);
+1. 2D, holonomic (the training world, `policy.runner.rollout.evaluate`);
 2. 2D, the robot a unicycle moved by the adapter at the Waffle's v and omega limits, one update per
    model step (`UnicycleWorld` rung "unicycle");
 3. the same with the wheel-speed limit, the wheel ramp and the PyBullet run's control period and
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import SUCCESS
 from policy.crowd.tracker import DetectorConfig
-from policy.executor import LOCAL, Executor
-from policy.rollout import evaluate
+from policy.runner.rollout import evaluate
+from policy.util.executor import LOCAL, Executor
 from turtlebot_sim.episode import deploy_summary
 from turtlebot_sim.kinematic import UnicycleWorld
 from turtlebot_sim.workers import deploy_jobs, run_jobs
@@ -73,7 +73,7 @@ def evaluate_unicycle(
     extra_config: dict | None = None,
     stop=None,
 ) -> dict:
-    """`policy.rollout.evaluate` with `UnicycleWorld`s: the same lock-step batches, so rungs 1 and 2
+    """`policy.runner.rollout.evaluate` with `UnicycleWorld`s: the same lock-step batches, so rungs 1 and 2
     differ only in how the robot moves."""
     extra = {**(extra_config or {}), "unicycle": rung, "deploy": deploy.to_dict()}
     world = lambda: UnicycleWorld(cfg, deploy, rung)  # noqa: E731

@@ -5,7 +5,7 @@ rebuilds the simulation and reseeds everything, and the policy acts on one case 
 1, one torch thread). So splitting cases across processes gives the same episodes, bit for bit, as
 one process; tests/turtlebot_sim/test_workers.py checks it.
 
-Workers (`policy.pool.Pool`) are forked, so they inherit the policy the parent already built (no
+Workers (`policy.util.pool.Pool`) are forked, so they inherit the policy the parent already built (no
 re-loading). Fork them before the parent runs torch: a forked child of a process whose thread pools
 have started can hang.
 """
@@ -19,11 +19,11 @@ from dataclasses import dataclass
 
 from tqdm import tqdm
 
-from policy.base import Policy
+from policy.agents.base import Policy
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.executor import LOCAL, Executor
-from policy.interrupt import CtrlC
-from policy.video import VideoRecorder, discard_temp_videos
+from policy.util.executor import LOCAL, Executor
+from policy.util.interrupt import CtrlC
+from policy.util.video import VideoRecorder, discard_temp_videos
 from turtlebot_sim.episode import deploy_summary, run_episode
 from turtlebot_sim.world import BulletWorld, DeployConfig
 

@@ -55,15 +55,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import pybullet as p
-import pybullet_data
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import swept_surface_distance
 from policy.crowd.sensor import Sensor, SensorConfig
 from policy.crowd.state import CrowdState
 from policy.crowd.tracker import DetectorConfig, TrackerConfig
-from policy.crowd.world import CrowdWorld, StepResult, clip_action, score_step
-from policy.errors import UserError
+from policy.crowd.world import CrowdWorld
+from policy.util.errors import UserError
 from turtlebot_sim import adapter, bodies
 from turtlebot_sim.adapter import AdapterConfig
 from turtlebot_sim.camera import Camera, CameraConfig
@@ -77,7 +76,6 @@ from turtlebot_sim.options import (
 )
 
 TIMERS = ("physics", "crowd", "tracking", "policy", "rendering")
-GRAVITY = 9.81
 # Radius about base_footprint that holds the whole Waffle (its box corner is 0.238 m away), plus
 # 12 mm: a pedestrian centre farther than radius + this cannot touch the robot, so contact is only
 # queried when one is nearer.
@@ -209,23 +207,25 @@ def control_timing(
     return n, exact / n
 
 
-class BulletWorld:
-    """The Waffle and kinematic pedestrians in one PyBullet client; API like `CrowdWorld`.
+class BulletWorld(CrowdWorld):
+    """The Waffle and kinematic pedestrians in one PyBullet client: a `CrowdWorld` (the same crowd,
+    reset and step) whose robot is a physics body (`place_robot`, `move_robot`), whose sensor reads
+    the pedestrian bodies (`sensed`) and whose collision is their contact.
 
     reset(seed) -> CrowdState; step(action) -> StepResult; state() -> CrowdState as perceived
     (truth or tracker), in model units. Use as a context manager, or call close().
     """
 
+    peek_humans = None  # a deployed robot cannot ask the crowd for its next step (--lookahead cv only)
+
     def __init__(self, cfg: CrowdConfig | None = None, deploy: DeployConfig | None = None):
-        self.cfg = cfg = cfg or CrowdConfig()
+        super().__init__(cfg)
+        cfg = self.cfg
         self.deploy = deploy = deploy or DeployConfig()
         self.steps_per_control, self.k = deploy.timing(cfg)
         self.urdf = bodies.check_urdf(bodies.WAFFLE_URDF if deploy.urdf_path is None else deploy.urdf_path)
-        self.model = CrowdWorld(cfg)  # the 2D world: its reset spawns the crowd; its Crowd steps it
-        self.crowd = self.model.crowd
+        # Always a sensor, the truth included: it reads the bodies, whose velocities are PyBullet's.
         self.sensor = Sensor(deploy.sensor, cfg.human_num, cfg.radius, cfg.dt)
-        self._radii_sum = [r + cfg.radius for r in self.crowd.radius]
-        self._discomfort_scale = 0.5 * cfg.dt if cfg.crowdnav_discomfort else 1.0
         self._reach = [r + ROBOT_REACH for r in self.crowd.radius]
         self.client = p.connect(p.DIRECT)
         self.camera: Camera | None = None  # made on the first render: frames only when asked for
@@ -261,11 +261,6 @@ class BulletWorld:
         return self.steps_per_control * self.physics_dt
 
     @property
-    def time(self) -> float:
-        """Model time since reset (what the metrics count)."""
-        return self.steps * self.cfg.dt
-
-    @property
     def real_time(self) -> float:
         """Simulated PyBullet seconds since reset."""
         return self.steps * self.control_period
@@ -275,37 +270,24 @@ class BulletWorld:
         c = self.client
         self.timers = dict.fromkeys(TIMERS, 0.0)
         t0 = time.perf_counter()
-        # resetSimulation then the same set-up each episode: the same commands then give
-        # bitwise-identical rollouts (deterministicOverlappingPairs fixes the pair order).
-        p.resetSimulation(physicsClientId=c)
-        p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
-        p.setTimeStep(self.physics_dt, physicsClientId=c)
-        p.setPhysicsEngineParameter(
-            deterministicOverlappingPairs=1, numSolverIterations=self.deploy.solver_iterations, physicsClientId=c
-        )
-        self.plane = p.loadURDF(f"{pybullet_data.getDataPath()}/plane.urdf", physicsClientId=c)
+        p.resetSimulation(physicsClientId=c)  # then the same set-up each episode
+        self.plane = bodies.ground_scene(c, self.deploy.physics_hz, self.deploy.solver_iterations)
+        self.timers["physics"] += time.perf_counter() - t0
+        return super().reset(seed)
 
-        self.model.reset(seed)
-        self.seed = int(seed)
-        self.robot_goal = self.model.robot_goal
-        self.robot_pos = self.model.robot_pos
-        self.robot_vel = (0.0, 0.0)
+    def place_robot(self) -> None:
+        """The Waffle facing the goal and a body per human, at the crowd's spawn."""
+        t0, c = time.perf_counter(), self.client
         gx, gy = self.robot_goal
-        yaw = math.atan2(gy - self.robot_pos[1], gx - self.robot_pos[0])  # start facing the goal
-        self.robot = bodies.load_waffle(c, self.robot_pos, yaw, urdf_path=self.urdf)
-        self.yaw = yaw
+        self.yaw = math.atan2(gy - self.robot_pos[1], gx - self.robot_pos[0])  # start facing the goal
+        self.robot = bodies.load_waffle(c, self.robot_pos, self.yaw, urdf_path=self.urdf)
         self.peds = [
             bodies.add_pedestrian(c, xy, radius=r, height=self.deploy.pedestrian_height)
             for xy, r in zip(self.crowd.pos, self.crowd.radius)
         ]
-        self.steps = 0
         self.contact = False
         self.frames: list[tuple] = []  # (model time, RGB, robot pose) rendered during the last step
         self.timers["physics"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        self.humans = self.sensor.reset(seed, self._true_rows(), self.robot_pos, self.robot_goal)
-        self.timers["tracking"] += time.perf_counter() - t0
-        return self.state()
 
     # --- perception -----------------------------------------------------------------------------
     def true_humans(self) -> np.ndarray:
@@ -318,21 +300,13 @@ class BulletWorld:
             out[i] = pos[0], pos[1], vel[0] * inv_k, vel[1] * inv_k
         return out
 
-    def _true_rows(self) -> np.ndarray:
+    def sensed(self) -> np.ndarray:
         return np.hstack([self.true_humans(), np.asarray(self.crowd.radius)[:, None]])
 
-    def _perceive(self) -> None:
+    def perceive(self, reset: bool = False) -> None:
         t0 = time.perf_counter()
-        self.humans = self.sensor.observe(self._true_rows(), self.robot_pos, self.robot_goal)
+        super().perceive(reset)
         self.timers["tracking"] += time.perf_counter() - t0
-
-    def state(self) -> CrowdState:
-        cfg = self.cfg
-        robot = np.array([*self.robot_pos, *self.robot_vel, cfg.radius, *self.robot_goal, cfg.v_pref, self.yaw])
-        return CrowdState(robot, self.humans.copy(), self.sensor.seen)
-
-    def goal_distance(self) -> float:
-        return math.hypot(self.robot_goal[0] - self.robot_pos[0], self.robot_goal[1] - self.robot_pos[1])
 
     # --- rendering ------------------------------------------------------------------------------
     def render(self) -> tuple[np.ndarray, tuple[float, float, float]]:
@@ -346,22 +320,22 @@ class BulletWorld:
         return frame, pose
 
     # --- dynamics -------------------------------------------------------------------------------
-    def step(self, action) -> StepResult:
-        """One model step. With `self.capture`, `self.frames` gets deploy.frames_per_step frames."""
-        cfg, c, k = self.cfg, self.client, self.k
-        ax, ay = clip_action(action, cfg.v_pref)
-        cmd_x, cmd_y = ax * k, ay * k  # real m/s; the adapter applies the robot's limits
-
+    def move_crowd(self) -> list:
         t0 = time.perf_counter()
-        start = self.crowd.pos
-        human_vel = self.crowd.step(self.robot_pos, self.robot_vel)
-        t1 = time.perf_counter()
-        self.timers["crowd"] += t1 - t0
+        human_vel = super().move_crowd()
+        self.timers["crowd"] += time.perf_counter() - t0
+        return human_vel
 
+    def move_robot(self, ax: float, ay: float, start: list, human_vel: list) -> float:
+        """The Waffle's body in `CrowdWorld.step`: the pedestrian bodies replay the crowd's step while
+        the physics drives the robot through the adapter. With `self.capture`, `self.frames` gets
+        deploy.frames_per_step frames."""
+        cfg, c, k = self.cfg, self.client, self.k
+        cmd_x, cmd_y = ax * k, ay * k  # real m/s; the adapter applies the robot's limits
+        t1 = time.perf_counter()
         for b, xy, (vx, vy) in zip(self.peds, start, human_vel):
             bodies.set_pedestrian_velocity(c, b, xy, (vx * k, vy * k))
         disp = [(vx * cfg.dt, vy * cfg.dt) for vx, vy in human_vel]  # model-step displacement
-
         n, m, acfg = self.steps_per_control, self.deploy.adapter_steps_at_rate, self.deploy.adapter
         ramp_dt = m * self.physics_dt if self.deploy.wheel_ramp else None
         render_at = (
@@ -403,15 +377,11 @@ class BulletWorld:
         samples.append((1.0, x, y))
         self.timers["physics"] += time.perf_counter() - t1 - render_s
 
-        d_min = swept_distance(start, disp, samples, self._radii_sum)
-        dg_prev = self.goal_distance()
         self.robot_pos, self.yaw = (x, y), yaw
         self.robot_vel = (
             (ax, ay) if self.deploy.robot_velocity == "commanded" else ((x - x0) / cfg.dt, (y - y0) / cfg.dt)
         )  # mean velocity, model units
-        self.steps += 1
-        self._perceive()
-        return score_step(cfg, d_min, dg_prev, self.goal_distance(), self.steps, self.contact, self._discomfort_scale)
+        return swept_distance(start, disp, samples, self._radii_sum)
 
 
 def swept_distance(start, disp, samples, radii_sum) -> float:

@@ -16,8 +16,10 @@ from dataclasses import dataclass, field
 
 import torch
 
-from policy.errors import UserError
+from policy.crowd.config import CrowdConfig
+from policy.crowd.reward import step_discount
 from policy.nets import GaussianPolicy, TwinQ, VNet
+from policy.util.errors import UserError
 
 
 @dataclass
@@ -25,7 +27,7 @@ class IQLConfig:
     tau: float = 0.8  # the paper's expectile
     beta: float = 100.0  # the paper's inverse temperature
     exp_clip: float = 100.0  # CORL's clip of exp(beta * advantage)
-    gamma: float = 0.9**0.25  # the paper's 0.9 per second of travel at v_pref 1, dt 0.25 (CrowdNav)
+    gamma: float = 0.9  # the paper's, per second of travel (`step_discount`: 0.9 ** 0.25 per 0.25 s step)
     polyak: float = 0.005  # CORL's target update rate
     lr: float = 5e-4
     batch_size: int = 128
@@ -67,8 +69,9 @@ def expectile_loss(diff: torch.Tensor, tau: float) -> torch.Tensor:
 
 
 class IQL:
-    def __init__(self, cfg: IQLConfig):
+    def __init__(self, cfg: IQLConfig, env: CrowdConfig = CrowdConfig()):
         self.cfg = cfg
+        self.gamma = step_discount(cfg.gamma, env.dt, env.v_pref)  # of one step of the dataset's world
         self.actor = GaussianPolicy(encoder=cfg.encoder, hidden=cfg.hidden)
         self.q = TwinQ(encoder=cfg.encoder, hidden=cfg.hidden)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
@@ -87,7 +90,7 @@ class IQL:
         x, r, a = b["x"], b["r"], b["a"]
         with torch.no_grad():
             q_t = torch.min(*self.q_target(x, r, a))
-            target = b["rew"] + (1.0 - b["done"]) * cfg.gamma * self.v(b["x2"], b["r2"])
+            target = b["rew"] + (1.0 - b["done"]) * self.gamma * self.v(b["x2"], b["r2"])
 
         v = self.v(x, r)
         adv = q_t - v

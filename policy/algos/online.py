@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from policy.crowd.config import SEED_CAPACITY
-from policy.errors import UserError, check_count
+from policy.util.errors import UserError, check_count
 
 
 def check_online(eval_cases: int, gamma: float, seed: int) -> None:

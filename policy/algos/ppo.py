@@ -23,15 +23,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from policy.agents.learned import RecurrentPolicy
 from policy.algos.online import check_online
 from policy.crowd.config import CrowdConfig, train_seed
-from policy.crowd.reward import COLLISION, SUCCESS
+from policy.crowd.reward import COLLISION, SUCCESS, step_discount
 from policy.crowd.state import from_goal_frame, joint_state
 from policy.crowd.world import CrowdWorld
-from policy.errors import UserError, check_count
-from policy.learned import RecurrentPolicy
 from policy.nets.dsrnn import DSRNN
-from policy.rollout import batch_states
+from policy.runner.rollout import batch_states
+from policy.util.errors import UserError, check_count
 
 REWARDS = ("paper", "dsrnn")
 
@@ -45,7 +45,7 @@ class PPOConfig:
     minibatches: int = 2
     lr: float = 3e-4  # the authors' 4e-5 is for 1e7 steps; see docs/deviations.md
     adam_eps: float = 1e-5
-    gamma: float = 0.99
+    gamma: float = 0.99**4  # per second (`step_discount`): the authors' 0.99 per 0.25 s step, exactly
     gae_lambda: float = 0.95
     clip: float = 0.2
     value_coef: float = 0.5
@@ -246,7 +246,7 @@ class PPO:
             buf["values"].numpy().astype(float),
             buf["dones"],
             last_value[0].numpy().astype(float),
-            cfg.gamma,
+            step_discount(cfg.gamma, self.env.dt, self.env.v_pref),
             cfg.gae_lambda,
         )
         buf["returns"] = torch.from_numpy(ret).float()

@@ -22,13 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from policy.agents.lookahead import LOOKAHEADS, ValuePolicy
 from policy.algos.online import check_online
 from policy.crowd.config import CrowdConfig
-from policy.crowd.reward import COLLISION, SUCCESS
+from policy.crowd.reward import COLLISION, SUCCESS, step_discount
 from policy.crowd.state import CrowdState, joint_state
-from policy.errors import UserError, check_count
-from policy.lookahead import LOOKAHEADS, ValuePolicy, discount
 from policy.nets import VALUE_NETS
+from policy.util.errors import UserError, check_count
 
 
 @dataclass
@@ -119,7 +119,7 @@ class ValueRL:
 
     def __init__(self, cfg: ValueRLConfig, env: CrowdConfig):
         self.cfg, self.env = cfg, env
-        self.gamma_bar = discount(env, cfg.gamma)
+        self.gamma_bar = step_discount(cfg.gamma, env.dt, env.v_pref)
         torch.manual_seed(cfg.seed)
         self.net = VALUE_NETS[cfg.algo]()
         self.target = copy.deepcopy(self.net)

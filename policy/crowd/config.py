@@ -7,7 +7,7 @@ import json
 import math
 from dataclasses import dataclass
 
-from policy.errors import UserError
+from policy.util.errors import UserError
 
 SCENARIOS = {"simple": 6, "complex": 9}  # scenario -> default number of humans (paper, Sec. IV-A)
 PERCEPTIONS = ("truth", "tracker")  # what the robot perceives of the humans (policy.crowd.sensor)
@@ -20,7 +20,7 @@ class CrowdConfig:
     dt: float = 0.25
     time_limit: float = 50.0  # longer than CrowdNav's 25 s; see docs/deviations.md
     radius: float = 0.3  # robot and humans
-    v_pref: float = 1.0
+    v_pref: float = 1.0  # the preferred speed of the robot and of every human alike (CrowdNav: 1 m/s for both)
     circle_radius: float = 4.0
     square_width: float = 10.0
     discomfort_dist: float = 0.2

@@ -25,7 +25,7 @@ class Crowd:
         self.cfg = cfg
         n = cfg.human_num
         self.radius = [cfg.radius] * n
-        self.v_pref = [cfg.v_pref] * n
+        self.v_pref = [cfg.v_pref] * n  # the humans walk at the robot's v_pref (`CrowdConfig.v_pref`)
         self.orca = HumanORCA(cfg, self.radius, self.v_pref, robot_radius=cfg.radius if cfg.robot_visible else None)
         self.pos, self.vel, self.goal, self.kind = [], [], [], []
 

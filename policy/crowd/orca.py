@@ -12,7 +12,7 @@ from __future__ import annotations
 import pyrvo
 
 from policy.crowd.config import CrowdConfig
-from policy.errors import UserError
+from policy.util.errors import UserError
 
 
 def preferred_velocity(pos, goal, v_pref: float):

@@ -72,7 +72,15 @@ def crowdnav_reward(event: str, d_min: float, dt: float, discomfort_dist: float 
     return 0.0
 
 
+def step_discount(gamma: float, dt: float, v_pref: float) -> float:
+    """The discount of one step for a gamma per second of travel at v_pref: gamma^(dt * v_pref).
+
+    CrowdNav's rule, and the one meaning of every gamma here: each `--gamma`, each config's default
+    and the metrics' REWARD_GAMMA are per second (at the robot's v_pref, per metre of travel)."""
+    return gamma ** (dt * v_pref)
+
+
 def discounted_return(rewards, gamma: float, dt: float, v_pref: float) -> float:
-    """CrowdNav's return: sum_t gamma^(t * dt * v_pref) * r_t, t counted from 0."""
+    """CrowdNav's return: sum_t gamma^(t * dt * v_pref) * r_t (t from 0; gamma per second, as `step_discount`)."""
     r = np.asarray(rewards, dtype=float)
     return float(np.sum(gamma ** (np.arange(len(r)) * dt * v_pref) * r))

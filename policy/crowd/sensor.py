@@ -21,7 +21,7 @@ import numpy as np
 
 from policy.crowd.config import PERCEPTIONS
 from policy.crowd.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
-from policy.errors import UserError
+from policy.util.errors import UserError
 
 PERCEPTION_STREAM = 1
 

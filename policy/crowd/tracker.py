@@ -50,7 +50,7 @@ import numpy as np
 from filterpy.kalman import IMMEstimator, KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
-from policy.errors import UserError
+from policy.util.errors import UserError
 
 
 def _check(cls: str, name: str, value, ok: bool, allowed: str) -> None:

@@ -72,8 +72,13 @@ class CrowdWorld:
     """Robot state as plain floats, crowd state in `Crowd`; `state()` assembles the CrowdState.
 
     The humans in the state are the truth, or with a `sensor` what it perceives (`policy.crowd.sensor`);
-    events and rewards always come from the true crowd.
+    events and rewards always come from the true crowd. A world with another robot body (the unicycle
+    rungs, PyBullet) overrides `place_robot` and `move_robot`, and where its body senses and touches,
+    `sensed`, `perceive` and `contact`.
     """
+
+    yaw = 0.0  # the robot's heading: a holonomic disc has none
+    contact: bool | None = None  # None: collision is the discs overlapping; a world with bodies tests contact
 
     def __init__(self, cfg: CrowdConfig | None = None, crowd_cls=Crowd, sensor: SensorConfig | None = None):
         self.cfg = cfg or CrowdConfig()
@@ -96,9 +101,25 @@ class CrowdWorld:
         self.robot_vel = (0.0, 0.0)
         self.crowd.reset(np.random.default_rng(self.seed), self.robot_pos, self.robot_goal)
         self.steps = 0
-        if self.sensor is not None:
-            self.humans = self.sensor.reset(seed, self.crowd.observable(), self.robot_pos, self.robot_goal)
+        self.place_robot()
+        self.perceive(reset=True)
         return self.state()
+
+    def place_robot(self) -> None:
+        """The robot's body at its start (a holonomic disc has nothing to place; a body with a heading
+        faces the goal)."""
+
+    def sensed(self) -> np.ndarray:
+        """(H, 5) what the sensor looks at: the crowd's rows (PyBullet: its pedestrian bodies')."""
+        return self.crowd.observable()
+
+    def perceive(self, reset: bool = False) -> None:
+        """The sensor's view of the crowd after a reset or a step (nothing to do for the truth)."""
+        if self.sensor is not None:
+            rows, pos, goal = self.sensed(), self.robot_pos, self.robot_goal
+            self.humans = (
+                self.sensor.reset(self.seed, rows, pos, goal) if reset else self.sensor.observe(rows, pos, goal)
+            )
 
     @property
     def time(self) -> float:
@@ -109,7 +130,7 @@ class CrowdWorld:
 
     def state(self) -> CrowdState:
         cfg = self.cfg
-        robot = np.array([*self.robot_pos, *self.robot_vel, cfg.radius, *self.robot_goal, cfg.v_pref, 0.0])
+        robot = np.array([*self.robot_pos, *self.robot_vel, cfg.radius, *self.robot_goal, cfg.v_pref, self.yaw])
         if self.sensor is None:
             return CrowdState(robot, self.crowd.observable())
         return CrowdState(robot, self.humans.copy(), self.sensor.seen)
@@ -121,19 +142,22 @@ class CrowdWorld:
         return np.concatenate([pos, vel], axis=1)
 
     def step(self, action) -> StepResult:
-        """The one world step: the crowd moves, the robot's body moves (`move_robot`), then `score_step`."""
-        cfg, crowd = self.cfg, self.crowd
-        ax, ay = clip_action(action, cfg.v_pref)
-        start = crowd.pos  # the crowd's step replaces the list
-        human_vel = crowd.step(self.robot_pos, self.robot_vel)
+        """The one world step: the crowd moves (`move_crowd`), the robot's body moves (`move_robot`),
+        the sensor looks (`perceive`), then `score_step`. Each world supplies only its body."""
+        ax, ay = clip_action(action, self.cfg.v_pref)
+        start = self.crowd.pos  # the crowd's step replaces the list
+        human_vel = self.move_crowd()
         dg_prev = self.goal_distance()
         d_min = self.move_robot(ax, ay, start, human_vel)
         self.steps += 1
-        if self.sensor is not None:
-            self.humans = self.sensor.observe(self.crowd.observable(), self.robot_pos, self.robot_goal)
+        self.perceive()
         return score_step(
-            cfg, d_min, dg_prev, self.goal_distance(), self.steps, discomfort_scale=self._discomfort_scale
+            self.cfg, d_min, dg_prev, self.goal_distance(), self.steps, self.contact, self._discomfort_scale
         )
+
+    def move_crowd(self) -> list:
+        """One ORCA step of the humans, who react to the robot's state before its move; their velocities."""
+        return self.crowd.step(self.robot_pos, self.robot_vel)
 
     def move_robot(self, ax: float, ay: float, start: list, human_vel: list) -> float:
         """Move the robot for one step at the clipped command; the closest surface distance to the

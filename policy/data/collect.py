@@ -27,17 +27,17 @@ import numpy as np
 from tqdm import tqdm
 
 from policy import __version__
-from policy.agents import NoisyPolicy, OrcaPolicy
+from policy.agents.orca import NoisyPolicy, OrcaPolicy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.sensor import SensorConfig, perceive
 from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
-from policy.errors import UserError
-from policy.interrupt import CtrlC
-from policy.io import atomic_write, check_output, output_lock
-from policy.executor import LOCAL, Executor
-from policy.rollout import run_episodes
+from policy.util.errors import UserError
+from policy.util.interrupt import CtrlC
+from policy.util.io import atomic_write, check_output, output_lock
+from policy.util.executor import LOCAL, Executor
+from policy.runner.rollout import run_episodes
 
 NOISE_STD, SAFETY_SPACE = 0.1, 0.2  # the paper's Algorithm 1 and "Creating Datasets"
 EPISODES_PER_PART = 200

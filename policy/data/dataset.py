@@ -34,7 +34,7 @@ import numpy as np
 from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT
 from policy.crowd.state import FRAMES, JOINT_DIM
 from policy.crowd.config import CrowdConfig
-from policy.errors import DatasetError, UserError
+from policy.util.errors import DatasetError, UserError
 
 SCHEMA_VERSION = 1
 EVENT_CODES = {RUNNING: 0, SUCCESS: 1, COLLISION: 2, TIMEOUT: 3}
@@ -149,7 +149,7 @@ class OfflineDataset:
 
     def sample(self, batch_size: int, rng: np.random.Generator):
         """A uniform random batch as torch tensors: (s, a, r, s', done)."""
-        import torch
+        import torch  # lazy: the stats, the loader's checks and the Minari export run without torch
 
         idx = rng.integers(0, len(self), batch_size)
         return tuple(

@@ -13,7 +13,7 @@ import numpy as np
 from policy.crowd.config import SCENARIOS
 from policy.crowd.reward import TIMEOUT
 from policy.data.dataset import EVENT_CODES, OfflineDataset
-from policy.errors import UserError
+from policy.util.errors import UserError
 
 
 def episode_buffers(ds: OfflineDataset) -> list[dict]:
@@ -47,9 +47,9 @@ def check_minari_id(dataset_id: str, scenario: str) -> str:
 
 def export_minari(ds: OfflineDataset, dataset_id: str, root: str | None = None, path="dataset"):
     """The Minari dataset and the folder it was written to."""
-    try:
+    try:  # minari: an optional extra
         import minari
-        from minari.data_collector import EpisodeBuffer
+        from minari.data_collector import EpisodeBuffer  # minari, as above
     except ImportError:
         raise UserError("export-minari needs minari; install it with `pip install minari`") from None
     episodes = episode_buffers(ds)
@@ -57,7 +57,7 @@ def export_minari(ds: OfflineDataset, dataset_id: str, root: str | None = None, 
         raise UserError(f"{path}: no complete episode to export; collect more transitions")
     if root:
         os.environ["MINARI_DATASETS_PATH"] = str(Path(root).resolve())  # Minari resolves it against its cwd
-    from minari.storage import get_dataset_path
+    from minari.storage import get_dataset_path  # after MINARI_DATASETS_PATH is set: Minari reads it
     try:
         folder = get_dataset_path(dataset_id)
     except OSError as e:

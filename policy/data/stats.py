@@ -5,9 +5,9 @@ import numpy as np
 
 from policy.crowd.config import CrowdConfig
 from policy.data.dataset import EVENT_NAMES, OfflineDataset
-from policy.metrics import REWARD, Episode, summarize
+from policy.runner.metrics import REWARD, Episode, summarize
 from policy.crowd.reward import crowdnav_reward
-from policy.errors import UserError
+from policy.util.errors import UserError
 
 # Table 1 of the paper: Success, Collision, Time (s), Reward, Capacity.
 PAPER_TABLE1 = {"simple": (0.927, 0.073, 14.0, 0.779, 500_000),

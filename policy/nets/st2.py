@@ -130,7 +130,7 @@ class ST2Encoder(nn.Module):
     paper's FNN maps to a higher-dimensional space and 4d costs ~17% more.
 
     `mask_col` (not in the paper, which sees every human): the input column that is 1 on a row the
-    sensor does not see (`policy.features.ObsSpec.mask_unseen`). Such a token is no key of either
+    sensor does not see (`policy.agents.features.ObsSpec.mask_unseen`). Such a token is no key of either
     attention and no part of the mean, so its content changes nothing; with no human seen at all
     the pooled part is 0.
     """

@@ -17,21 +17,21 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from policy.agents.checkpoint import file_digest, save_checkpoint
+from policy.agents.features import ObsSpec, dataset_robot_history, norm_stats, robot_part, select
+from policy.agents.learned import LearnedPolicy
 from policy.algos.bc import BC, BCConfig
 from policy.algos.iql import IQL, IQLConfig, lerp_params
-from policy.checkpoint import file_digest, save_checkpoint
 from policy.crowd.config import SEED_CAPACITY, CrowdConfig
 from policy.crowd.sensor import SensorConfig
 from policy.crowd.state import HUMAN_RADIUS_COL, to_goal_frame
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import OfflineDataset, load_dataset
-from policy.errors import UserError
-from policy.features import ObsSpec, dataset_robot_history, norm_stats, robot_part, select
-from policy.learned import LearnedPolicy
 from policy.nets import keep_freed_memory
-from policy.rollout import evaluate
-from policy.threads import DEFAULT_THREADS, check_threads, usable_cores, use_threads
+from policy.runner.rollout import evaluate
 from policy.training.run import Run
+from policy.util.errors import UserError
+from policy.util.threads import DEFAULT_THREADS, check_threads, usable_cores, use_threads
 
 ALGOS = ("st2orl", "iql", "bc")
 RESUME_VERSION = 3  # 3: the Run's state (counters, log, a cut-short validation); 2: one Adam, the threads
@@ -70,18 +70,18 @@ class TrainConfig:
             raise UserError(f"--eval-cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
 
 
-def make_learner(cfg: TrainConfig, human_num: int):
+def make_learner(cfg: TrainConfig, env: CrowdConfig):
     """ST2-ORL = IQL + ST2 encoders; IQL = IQL + the flattened current frame; BC = BC + ST2.
     On perceived stacks (`mask_unseen`) the ST2 encoders ignore the rows not seen."""
     spec = ObsSpec(**cfg.obs)
     if cfg.algo == "iql":
-        encoder = {"kind": "mlp", "n_humans": human_num, "robot_dim": 0}
+        encoder = {"kind": "mlp", "n_humans": env.human_num, "robot_dim": 0}
     else:
         encoder = {"kind": "st2", "frames": spec.frames}
     learner = {"encoder": encoder, **cfg.learner}
     if spec.mask_unseen and learner["encoder"]["kind"] == "st2":
         learner["encoder"] = {**learner["encoder"], "mask_col": HUMAN_RADIUS_COL}
-    return BC(BCConfig(**learner)) if cfg.algo == "bc" else IQL(IQLConfig(**learner))
+    return BC(BCConfig(**learner)) if cfg.algo == "bc" else IQL(IQLConfig(**learner), env)
 
 
 class Batches:
@@ -177,7 +177,7 @@ def _train(
     env = CrowdConfig.from_dict(ds.env_config)
     keep_freed_memory()  # ST2 steps allocate MiB-sized buffers: 15-20% faster when glibc keeps them
     torch.manual_seed(cfg.seed)
-    learner = make_learner(cfg, env.human_num).to(device)  # before any optimiser state is loaded
+    learner = make_learner(cfg, env).to(device)  # before any optimiser state is loaded
     ema = ActorEMA(learner.actor, cfg.actor_ema) if cfg.actor_ema else None
     rng = np.random.default_rng(cfg.seed)
     if run.saved:

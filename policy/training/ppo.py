@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
+from policy.agents.checkpoint import save_checkpoint
 from policy.algos.ppo import PPO, PPOConfig
-from policy.checkpoint import save_checkpoint
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import COLLISION, SUCCESS
-from policy.rollout import evaluate
+from policy.runner.rollout import evaluate
 from policy.training.run import Run, online_run
 
 RESUME_VERSION = 1  # its state may lack "pending" (a cut-short validation): the Run reads that as none

@@ -1,6 +1,6 @@
 """One training run in its folder, the same for the offline, value-RL and PPO trainers.
 
-A `Run` owns what every trainer does around its updates: the folder and its lock (`policy.io.run_folder`),
+A `Run` owns what every trainer does around its updates: the folder and its lock (`policy.util.io.run_folder`),
 the resume file (refused, naming the flag and both values, when the run it holds differs), the log,
 validation with keep-the-best, autosave, and SIGINT / SIGTERM taken between steps and inside a
 validation. A fix to any of these is made here once.
@@ -22,10 +22,10 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from policy.errors import UserError
-from policy.interrupt import CtrlC
-from policy.io import atomic_write, run_folder, torch_save
-from policy.metrics import REWARD
+from policy.runner.metrics import REWARD
+from policy.util.errors import UserError
+from policy.util.interrupt import CtrlC
+from policy.util.io import atomic_write, run_folder, torch_save
 
 
 def validation_row(m: dict) -> dict:

@@ -28,12 +28,12 @@ from dataclasses import dataclass
 from itertools import product
 from pathlib import Path
 
-from policy.errors import UserError
-from policy.executor import LOCAL
-from policy.interrupt import CtrlC
-from policy.io import atomic_write, write_json
-from policy.methods import METHODS
-from policy.pool import die_with
+from policy.agents.methods import METHODS
+from policy.util.errors import UserError
+from policy.util.executor import LOCAL
+from policy.util.interrupt import CtrlC
+from policy.util.io import atomic_write, write_json
+from policy.util.pool import die_with
 
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 COLUMNS = (  # a row's key, its label, its format, its scale

@@ -10,13 +10,13 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from policy.agents import OrcaPolicy
+from policy.agents.checkpoint import save_checkpoint
+from policy.agents.orca import OrcaPolicy
 from policy.algos.value_rl import ValueRL, ValueRLConfig
-from policy.checkpoint import save_checkpoint
 from policy.crowd.config import CrowdConfig, train_seed
 from policy.crowd.reward import COLLISION, SUCCESS
 from policy.crowd.world import CrowdWorld
-from policy.rollout import evaluate, run_episodes
+from policy.runner.rollout import evaluate, run_episodes
 from policy.training.run import Run, online_run
 
 RESUME_VERSION = 1  # its state may lack "pending" (a cut-short validation): the Run reads that as none

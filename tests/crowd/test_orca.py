@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from policy.agents import OrcaPolicy
+from policy.agents.orca import OrcaPolicy
 from policy.crowd.config import CrowdConfig
 from policy.crowd.crowd import PrivateSimCrowd
 from policy.crowd.orca import HumanORCA, RobotORCA, preferred_velocity, private_orca_step
 from policy.crowd.world import CrowdWorld
-from policy.rollout import run_episode
+from policy.runner.rollout import run_episode
 
 
 def random_scene(rng, n):

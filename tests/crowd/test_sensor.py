@@ -7,7 +7,7 @@ from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.sensor import SensorConfig, perceive
 from policy.crowd.tracker import DetectorConfig
 from policy.crowd.world import CrowdWorld
-from policy.errors import UserError
+from policy.util.errors import UserError
 
 CFG = CrowdConfig(scenario="complex", time_limit=10.0)
 LDS = SensorConfig("tracker", DetectorConfig(miss_prob=0.1, max_range=3.5))

@@ -2,12 +2,12 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from policy.agents import OrcaPolicy
+from policy.agents.orca import OrcaPolicy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.crowd import CIRCLE, SQUARE
 from policy.crowd.env import CrowdNavEnv
 from policy.crowd.world import CrowdWorld
-from policy.rollout import run_episode
+from policy.runner.rollout import run_episode
 
 
 def test_check_env_passes():

@@ -182,7 +182,7 @@ def test_a_run_that_fails_its_checks_leaves_nothing(tmp_path):
 
 def test_a_dead_worker_is_reported_not_waited_on(tmp_path, monkeypatch):
     import policy.data.collect as collect_module
-    from policy.errors import UserError
+    from policy.util.errors import UserError
 
     monkeypatch.setattr(collect_module, "collect_episodes", lambda *args: os._exit(3))  # as the OOM killer would
     t0 = time.time()
@@ -229,7 +229,7 @@ def test_a_damaged_part_is_one_line_on_resume(tmp_path, monkeypatch, damage):
 def test_a_sensor_adds_its_stacks_and_leaves_the_true_ones(reference, tmp_path):
     from policy.crowd.sensor import SensorConfig
     from policy.crowd.tracker import DetectorConfig
-    from policy.errors import DatasetError
+    from policy.util.errors import DatasetError
 
     lds = SensorConfig("tracker", DetectorConfig(miss_prob=0.1, max_range=3.5))
     path = tmp_path / "lds.h5"

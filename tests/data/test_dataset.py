@@ -6,7 +6,7 @@ import torch
 from policy.crowd.config import CrowdConfig
 from policy.data.collect import collect
 from policy.data.dataset import DatasetError, load_dataset
-from policy.cli import main
+from policy.cli.main import main
 
 
 @pytest.fixture(scope="module")

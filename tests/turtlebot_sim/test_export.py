@@ -10,14 +10,14 @@ pytest.importorskip("onnx", reason="the onnx extra is not installed (pip install
 pytest.importorskip("onnxruntime", reason="the onnx extra is not installed (pip install 'st2orl[onnx]')")
 pytest.importorskip("onnxscript", reason="the onnx extra is not installed (pip install 'st2orl[onnx]')")
 
-from policy.agents import make_policy  # noqa: E402
-from policy.checkpoint import read_checkpoint  # noqa: E402
-from policy.cli import main  # noqa: E402
+from policy.agents.checkpoint import read_checkpoint  # noqa: E402
+from policy.agents.features import ego_frames  # noqa: E402
+from policy.agents.make import make_policy  # noqa: E402
+from policy.cli.main import main  # noqa: E402
 from policy.crowd.config import CrowdConfig  # noqa: E402
 from policy.crowd.state import CrowdState, FrameStack, joint_state  # noqa: E402
-from policy.errors import UserError  # noqa: E402
-from policy.features import ego_frames  # noqa: E402
-from policy.rollout import evaluate  # noqa: E402
+from policy.runner.rollout import evaluate  # noqa: E402
+from policy.util.errors import UserError  # noqa: E402
 from turtlebot_sim import adapter  # noqa: E402
 from turtlebot_sim.export import ego_rows, export_onnx, joint_rows, unicycle  # noqa: E402
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED  # noqa: E402

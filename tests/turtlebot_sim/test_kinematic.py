@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from policy.base import Policy
+from policy.agents.base import Policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.world import CrowdWorld
-from policy.rollout import run_episode
+from policy.runner.rollout import run_episode
 from turtlebot_sim import adapter
 from turtlebot_sim.adapter import AdapterConfig
 from turtlebot_sim.bodies import WHEEL_ACCEL_LIMIT

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from policy.cli import main
+from policy.cli.main import main
 from turtlebot_sim.ladder import LADDER, flip_lines, flips, rows_table
 
 SHORT = ["--scenario", "simple", "--time-limit", "4", "--episodes", "3", "--phase", "val"]

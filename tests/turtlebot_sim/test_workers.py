@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from policy.agents import make_policy
+from policy.agents.make import make_policy
 from policy.crowd.config import CrowdConfig
 from policy.crowd.tracker import DetectorConfig
 from turtlebot_sim.workers import deploy_jobs, evaluate_deploy, run_jobs

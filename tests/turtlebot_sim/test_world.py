@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from policy.agents import make_policy
-from policy.base import Policy
+from policy.agents.base import Policy
+from policy.agents.make import make_policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.crowd import Crowd
 from policy.crowd.reward import COLLISION, swept_surface_distance
-from policy.rollout import batch_states
+from policy.runner.rollout import batch_states
 from turtlebot_sim import bodies
 from turtlebot_sim.episode import run_episode
 from turtlebot_sim.world import ROBOT_REACH, BulletWorld, DeployConfig, _swept_distance, control_timing

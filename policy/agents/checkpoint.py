@@ -1,0 +1,205 @@
+"""Checkpoints: one `.pt` file of plain dicts and tensors, loaded with `weights_only=True`.
+
+A checkpoint holds what acting needs and what a reader needs to trust it:
+
+    schema_version, algo, network {"class", "kwargs", "state_dict"}, obs_spec (ObsSpec dict plus
+    frames/H/13 and the feature version), norm {"mean", "scale"}, env_config (CrowdConfig dict),
+    train_transitions (for Efficiency), dataset {"attrs", "sha256"} when trained offline,
+    value_rl (the trainer's config) when trained online, package_version, command, threads
+
+Optimiser state and RNG states live in the trainer's separate resume file. Loading rebuilds the
+acting network from `policy.nets` by class name; no trainer is imported and no code is run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shlex
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from policy import __version__, nets
+from policy.agents.features import ObsSpec
+from policy.agents.learned import LearnedPolicy, RecurrentPolicy
+from policy.agents.lookahead import ValuePolicy
+from policy.agents.methods import ACTOR, METHODS, RECURRENT, SENSOR_SUFFIX, VALUE
+from policy.crowd.config import CrowdConfig
+from policy.crowd.state import FRAMES, JOINT_DIM
+from policy.util.errors import UserError
+from policy.util.io import torch_save
+
+SCHEMA_VERSION = 1
+REQUIRED = ("algo", "obs_spec", "norm", "env_config", "train_transitions")
+FEATURE_VERSION = 1  # bump when policy.crowd.state or policy.agents.features change what a row means
+MATCHING_FIELDS = ("scenario", "dt", "radius", "v_pref")  # what a policy cannot act without
+
+
+def file_digest(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def command_line() -> str:
+    """This run's command as a user types it (`python -m policy` is the `st2orl` entry point)."""
+    prog = Path(sys.argv[0]).name
+    head = "st2orl" if prog in ("__main__.py", "st2orl") else prog
+    return shlex.join([head, *sys.argv[1:]])
+
+
+def save_checkpoint(
+    path,
+    *,
+    algo: str,
+    actor: torch.nn.Module,
+    cfg: CrowdConfig,
+    train_transitions: int | None,
+    spec: ObsSpec | None = None,
+    mean: np.ndarray | None = None,
+    scale: np.ndarray | None = None,
+    dataset: dict | None = None,
+    extra: dict | None = None,
+) -> Path:
+    """`spec`, `mean` and `scale` describe an actor's inputs; a value network reads raw joint rows
+    (spec None: obs_spec keeps only the shape, norm is None)."""
+    ckpt = {
+        "schema_version": SCHEMA_VERSION,
+        "algo": algo,
+        "network": {
+            **nets.spec(actor),
+            "state_dict": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()},
+        },
+        "obs_spec": {
+            **(spec.to_dict() if spec else {}),
+            "stack": FRAMES if spec else 1,
+            "human_num": cfg.human_num,
+            "joint_dim": JOINT_DIM,
+            "feature_version": FEATURE_VERSION,
+        },
+        "norm": None
+        if spec is None
+        else {"mean": torch.as_tensor(mean).clone(), "scale": torch.as_tensor(scale).clone()},
+        "env_config": cfg.to_dict(),
+        "train_transitions": None if train_transitions is None else int(train_transitions),
+        "dataset": dataset,
+        "package_version": __version__,
+        "command": command_line(),
+        "threads": torch.get_num_threads(),  # the trainer's: results depend on it in the last bits
+        **(extra or {}),
+    }
+    return torch_save(ckpt, path)
+
+
+def read_checkpoint(path) -> dict:
+    """The checkpoint's dict, or a one-line UserError for anything that is not one of ours."""
+    path = Path(path)
+    if not path.is_file():
+        if path.is_dir():
+            inside = " (e.g. DIR/policy.pt, the run's best)" if (path / "policy.pt").is_file() else ""
+            raise UserError(f"{path}: is a folder; give the checkpoint file{inside}")
+        raise UserError(f"{path}: no such checkpoint")
+    if not zipfile.is_zipfile(path):
+        raise UserError(f"{path}: not a PyTorch checkpoint (corrupt or truncated?)")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many types for a damaged or foreign file
+        raise UserError(f"{path}: cannot be read as a checkpoint ({str(e).splitlines()[0][:120]})") from None
+    if not isinstance(ckpt, dict) or "schema_version" not in ckpt or "network" not in ckpt:
+        raise UserError(
+            f"{path}: not an st2orl policy checkpoint (a training resume file is DIR/resume.pt; give DIR/policy.pt)"
+        )
+    missing = [k for k in REQUIRED if k not in ckpt]
+    if missing:
+        raise UserError(f"{path}: checkpoint lacks {', '.join(missing)}; re-save it with `st2orl train`")
+    if ckpt["schema_version"] != SCHEMA_VERSION:
+        raise UserError(f"{path}: checkpoint schema {ckpt['schema_version']}, this st2orl reads {SCHEMA_VERSION}")
+    if ckpt["obs_spec"].get("feature_version") != FEATURE_VERSION:
+        raise UserError(
+            f"{path}: made with feature version {ckpt['obs_spec'].get('feature_version')}, "
+            f"this st2orl computes version {FEATURE_VERSION}; retrain it"
+        )
+    tensors = {**ckpt["network"].get("state_dict", {}), **{f"norm {k}": v for k, v in (ckpt["norm"] or {}).items()}}
+    bad = [
+        k for k, v in tensors.items() if torch.is_tensor(v) and v.is_floating_point() and not torch.isfinite(v).all()
+    ]
+    if bad:
+        raise UserError(
+            f"{path}: damaged checkpoint (NaN or infinite values in {bad[0]}"
+            + (f" and {len(bad) - 1} more" if len(bad) > 1 else "")
+            + "); retrain it"
+        )
+    return ckpt
+
+
+def check_matches(ckpt: dict, cfg: CrowdConfig, path, reads_humans: int | None = None) -> None:
+    """The world must be the one the policy was trained for. Time limit, visibility and the number of
+    humans may differ, unless `reads_humans` says the network reads exactly that many."""
+    trained = ckpt["env_config"]
+    for name in MATCHING_FIELDS:
+        if trained.get(name) != getattr(cfg, name):
+            raise UserError(
+                f"--policy {path}: trained with {name} {trained.get(name)!r}, but this run has "
+                f"{getattr(cfg, name)!r}; pick the matching --scenario or checkpoint"
+            )
+    if reads_humans is not None and reads_humans != cfg.human_num:
+        raise UserError(
+            f"--policy {path}: reads exactly {reads_humans} humans, but this run has {cfg.human_num}; "
+            f"give --humans {reads_humans} (a set-based policy, such as st2orl or sarl, reads any number)"
+        )
+
+
+def mlp_humans(ckpt: dict) -> int | None:
+    """The humans an MLP encoder reads (their rows side by side in one input); None for the set-based
+    networks (ST2, the value networks, DS-RNN), whose weights are shared over the humans."""
+    kwargs = ckpt["network"].get("kwargs")
+    encoder = kwargs.get("encoder") if isinstance(kwargs, dict) else None
+    return encoder.get("n_humans") if isinstance(encoder, dict) and encoder.get("kind") == "mlp" else None
+
+
+def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "cv"):
+    """The checkpoint's policy: an actor (offline methods), a value lookahead (CADRL, LSTM-RL, SARL)
+    or a recurrent actor (DS-RNN)."""
+    ckpt = read_checkpoint(path)
+    net, method = ckpt["network"], METHODS.get(ckpt["algo"])
+    if method is None or net.get("class") != method.network:
+        want = f"{method.network} for {method.name}" if method else f"one of the methods {', '.join(METHODS)}"
+        raise UserError(f"{path}: holds a {net.get('class')!r} for {ckpt['algo']!r}, not an acting network ({want})")
+    try:
+        actor = nets.build(net)
+        actor.load_state_dict(net["state_dict"])
+        if method.acting == ACTOR:
+            spec = ObsSpec.from_dict(ckpt["obs_spec"])
+            mean, scale = ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy()
+            if mean.shape != (JOINT_DIM,) or scale.shape != (JOINT_DIM,):
+                raise ValueError(f"normalisation of shape {mean.shape}, expected ({JOINT_DIM},)")
+        elif method.acting == VALUE:
+            gamma = float(ckpt["value_rl"]["gamma"])
+    except (TypeError, RuntimeError, KeyError, ValueError) as e:
+        raise UserError(f"{path}: damaged checkpoint ({str(e).splitlines()[0][:120]}); retrain it") from None
+    check_matches(ckpt, cfg, path, mlp_humans(ckpt))  # a sound network, then: does it fit this world?
+    if method.acting == RECURRENT:
+        actor.human_num = cfg.human_num  # weights shared over the humans: only the hidden state counts them
+        policy = RecurrentPolicy(actor, name=ckpt["algo"], train_transitions=ckpt["train_transitions"])
+    elif method.acting == VALUE:
+        policy = ValuePolicy(
+            actor, cfg, lookahead, name=ckpt["algo"], train_transitions=ckpt["train_transitions"], gamma=gamma
+        )
+    else:
+        policy = LearnedPolicy(
+            actor,
+            spec,
+            mean,
+            scale,
+            name=ckpt["algo"] + (SENSOR_SUFFIX if ckpt.get("sensor") else ""),  # trained on what a sensor showed
+            train_transitions=ckpt["train_transitions"],
+            device=device,
+        )
+    policy.trained_humans = ckpt["env_config"].get("human_num")
+    policy.trained_sensor = ckpt.get("sensor")
+    return policy

@@ -1,0 +1,67 @@
+"""`make_policy`: the one way a command turns `--policy` (orca, a shipped name, a checkpoint or an
+ONNX export) into a batched `Policy` (`policy.agents.base`), checked against the world it acts in."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from policy.agents.base import Policy
+from policy.agents.methods import SENSOR_SUFFIX, SHIPPED
+from policy.agents.orca import OrcaPolicy
+from policy.crowd.config import CrowdConfig
+from policy.util.errors import UserError
+
+SHIPPED_DIR = Path(__file__).resolve().parents[1] / "checkpoints"  # policy/checkpoints
+
+
+def policy_scenario(spec: str) -> str | None:
+    """The scenario a checkpoint path was trained on (None for ORCA and shipped names), so that
+    `--scenario` can default to it."""
+    if spec == "orca" or spec in SHIPPED or not Path(spec).is_file():
+        return None  # make_policy names the problem
+    if Path(spec).suffix == ".onnx":
+        from policy.agents.onnx import onnx_scenario  # onnxruntime: an optional extra
+
+        return onnx_scenario(Path(spec))
+    from policy.agents.checkpoint import read_checkpoint  # torch: ORCA's users (collect) never load it
+
+    return read_checkpoint(spec)["env_config"]["scenario"]
+
+
+def make_policy(
+    spec: str, cfg: CrowdConfig, safety_space: float = 0.2, device: str = "cpu", lookahead: str = "cv"
+) -> Policy:
+    """`orca`, a shipped name (policy/checkpoints/NAME_SCENARIO.pt) or a checkpoint path, checked
+    against the world it will act in. `lookahead` is how a value network (CADRL, LSTM-RL, SARL)
+    predicts the humans."""
+    if spec == "orca":
+        return OrcaPolicy(cfg, safety_space)
+    if Path(spec).suffix == ".onnx":
+        from policy.agents.onnx import load_onnx_policy  # onnxruntime: an optional extra
+
+        return load_onnx_policy(Path(spec), cfg, lookahead)
+    from policy.agents.checkpoint import load_policy  # torch: ORCA's users (collect) never load it
+
+    return load_policy(checkpoint_path(spec, cfg.scenario), cfg, device, lookahead)
+
+
+def checkpoint_path(spec: str, scenario: str) -> Path:
+    """The checkpoint file of a shipped name (for `scenario`) or of a path."""
+    if spec in SHIPPED:
+        path = SHIPPED_DIR / f"{spec}_{scenario}.pt"
+        if not path.is_file():
+            algo = spec.removesuffix(SENSOR_SUFFIX)
+            raise UserError(
+                f"--policy {spec}: no shipped checkpoint for scenario {scenario} ({path}); "
+                f"train one with `st2orl train --algo {algo}{' --perceived' if algo != spec else ''}` "
+                "and pass its path"
+            )
+        return path
+    if Path(spec).suffix == ".pt" or Path(spec).exists():
+        if not Path(spec).exists():
+            raise UserError(f"--policy {spec}: no such checkpoint file")
+        return Path(spec)  # read_checkpoint names a folder or a foreign file
+    raise UserError(
+        f"--policy: unknown {spec!r}; give orca, one of {', '.join(SHIPPED)}, "
+        "a checkpoint path (.pt) or an exported policy (.onnx)"
+    )

@@ -1,0 +1,143 @@
+"""An exported policy (`st2orl export`) run by ONNX Runtime behind the same `Policy` interface.
+
+`st2orl evaluate --policy FILE.onnx` then runs it through the one runner, so an export is measured
+on the same cases as its checkpoint. It feeds the graph exactly what a robot would: its own last
+three world-frame states and the humans at the same steps (eq. 14's padding at the start), or, for
+DS-RNN, the state now and its hidden state. A value network's graph returns V; the one-step
+lookahead around it is `policy.agents.lookahead`'s, as for a checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from policy.agents.base import Policy
+from policy.agents.checkpoint import check_matches
+from policy.agents.lookahead import ValuePolicy
+from policy.agents.methods import ACTOR, RECURRENT, SENSOR_SUFFIX
+from policy.crowd.config import CrowdConfig
+from policy.crowd.state import FRAMES, CrowdState, seen_radius
+from policy.util.errors import UserError
+
+METADATA = "st2orl"  # the metadata key that turtlebot_sim.export writes
+
+
+def open_session(path: Path, threads: int = 1):
+    """(ONNX Runtime session, the export's description) of an exported policy, or one line saying why not."""
+    try:
+        import onnxruntime as ort  # optional extra: pip install st2orl[onnx]
+    except ImportError:
+        raise UserError(
+            f"--policy {path}: running an ONNX policy needs onnxruntime; pip install 'st2orl[onnx]'"
+        ) from None
+    if not path.is_file():
+        raise UserError(f"--policy {path}: no such ONNX file")
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads, opts.inter_op_num_threads = threads, 1  # the --threads rule
+    opts.log_severity_level = 3
+    try:
+        session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    except Exception as e:  # ORT raises its own types for a damaged or foreign file
+        raise UserError(f"{path}: not a readable ONNX model ({str(e).splitlines()[0][:120]})") from None
+    meta = session.get_modelmeta().custom_metadata_map.get(METADATA)
+    if meta is None:
+        raise UserError(f"{path}: not exported by `st2orl export` (no {METADATA!r} metadata)")
+    return session, json.loads(meta)
+
+
+class OnnxActor(Policy):
+    """An exported offline actor: histories of world-frame states in, the world-frame action out."""
+
+    uses_obs = False
+
+    def __init__(self, session, info: dict):
+        self.session, self.train_transitions = session, info["train_transitions"]
+        self.name = info["algo"] + (SENSOR_SUFFIX if info.get("mask_unseen") else "")
+        self.trained_sensor = info.get("sensor")
+        self.robot = self.humans = None
+
+    def reset(self, n: int) -> None:
+        self.robot = self.humans = None
+
+    def keep(self, mask: np.ndarray) -> None:
+        self.robot, self.humans = self.robot[mask], self.humans[mask]
+
+    def act(self, state: CrowdState, obs=None) -> np.ndarray:
+        robot, humans = np.asarray(state.robot, np.float32), np.array(state.humans, np.float32)
+        humans[..., 4] = seen_radius(humans, state.seen)
+        if self.robot is None:  # eq. 14: the first state fills every frame
+            self.robot = np.repeat(robot[:, None], FRAMES, axis=1)
+            self.humans = np.repeat(humans[:, None], FRAMES, axis=1)
+        else:
+            self.robot = np.concatenate([self.robot[:, 1:], robot[:, None]], axis=1)
+            self.humans = np.concatenate([self.humans[:, 1:], humans[:, None]], axis=1)
+        (action,) = self.session.run(["action"], {"robot": self.robot, "humans": self.humans})
+        return action.astype(float)
+
+
+class OnnxRecurrent(Policy):
+    """An exported DS-RNN: the state now and one hidden state per row."""
+
+    uses_obs = False
+
+    def __init__(self, session, info: dict):
+        self.session, self.name, self.train_transitions = session, info["algo"], info["train_transitions"]
+        self.size = int(next(i.shape[1] for i in session.get_inputs() if i.name == "hidden"))
+        self.hidden = None
+
+    def reset(self, n: int) -> None:
+        self.hidden = np.zeros((n, self.size), np.float32)
+
+    def keep(self, mask: np.ndarray) -> None:
+        self.hidden = self.hidden[np.asarray(mask, bool)]
+
+    def act(self, state: CrowdState, obs=None) -> np.ndarray:
+        feed = {
+            "robot": np.asarray(state.robot, np.float32),
+            "humans": np.asarray(state.humans, np.float32),
+            "hidden": self.hidden,
+        }
+        action, self.hidden = self.session.run(["action", "hidden_out"], feed)
+        return action.astype(float)
+
+
+class OnnxValueNet:
+    """An exported V(joint rows) with the call signature the lookahead uses."""
+
+    def __init__(self, session):
+        self.session = session
+
+    def eval(self):
+        return self
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        (v,) = self.session.run(["value"], {"joint": x.numpy()})
+        return torch.from_numpy(v)
+
+
+def onnx_scenario(path: Path) -> str | None:
+    try:
+        return open_session(path)[1]["env_config"]["scenario"]
+    except UserError:
+        return None  # load_onnx_policy names the problem
+
+
+def load_onnx_policy(path: Path, cfg: CrowdConfig, lookahead: str = "cv", threads: int | None = None) -> Policy:
+    session, info = open_session(path, threads or torch.get_num_threads())
+    check_matches(info, cfg, path, int(info["env_config"]["human_num"]))  # its graph's shapes fix the humans
+    if info["acting"] == ACTOR:
+        return OnnxActor(session, info)
+    if info["acting"] == RECURRENT:
+        return OnnxRecurrent(session, info)
+    return ValuePolicy(
+        OnnxValueNet(session),
+        cfg,
+        lookahead,
+        name=info["algo"],
+        train_transitions=info["train_transitions"],
+        gamma=info["gamma"],
+    )

@@ -1,0 +1,380 @@
+"""`st2orl deploy`, `st2orl sim2sim` and `st2orl export`: the PyBullet harness's commands.
+
+Every input is checked before the first episode (URDF, video and JSON paths, camera, policy), so a
+mistake costs milliseconds and one line on stderr, not a rollout. Its imports are lazy, as every
+command's (`policy.cli`): no module-level import of pybullet (via turtlebot_sim.world).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+from policy.cli.args import (
+    add_backend_args,
+    add_case_args,
+    add_detector_args,
+    add_perception_arg,
+    add_threads_arg,
+    add_world_args,
+    count,
+    detector_config,
+    detector_flags,
+    executor,
+    make_run_policy,
+    scenario_config,
+    sensor_config,
+)
+from policy.crowd.config import SCENARIOS, SEED_CAPACITY
+from policy.util.errors import UserError, check_count
+from policy.util.threads import usable_cores
+from turtlebot_sim.options import (
+    CAMERA_NAMES,
+    DEFAULT_OFFSET,
+    DEFAULT_PHYSICS_HZ,
+    DEFAULT_ROBOT_VELOCITY,
+    DEFAULT_SOLVER_ITERATIONS,
+    DEFAULT_SPEED_FRACTION,
+    DEFAULT_TURN_FIRST,
+    ROBOT_VELOCITIES,
+    SPEED_MODES,
+)
+from turtlebot_sim.quiet import import_pybullet_quietly
+
+
+def _add_deploy_args(p):
+    add_world_args(p, query_env=False)
+    add_threads_arg(p)  # each worker process runs one thread
+    add_case_args(p, "tuning the harness")
+    p.add_argument(
+        "--workers",
+        type=count,
+        default=1,
+        help="processes for the PyBullet cases, one PyBullet client each (the episodes are the same for any number)",
+    )
+    add_backend_args(p)
+    p.add_argument(
+        "--speed-mode",
+        choices=SPEED_MODES,
+        default="similarity",
+        help="similarity: crowd slowed by k = speed fraction x 0.26 / v_pref; real: 1 m/s humans",
+    )
+    add_detector_args(p)
+    p.add_argument("--urdf", default=None, help="robot URDF (default: the packaged turtlebot3_waffle.urdf)")
+    g = p.add_argument_group("the robot's control (defaults: docs/deviations.md)")
+    g.add_argument("--physics-hz", type=count, default=DEFAULT_PHYSICS_HZ, help="PyBullet steps per real second")
+    g.add_argument(
+        "--solver-iterations",
+        type=count,
+        default=DEFAULT_SOLVER_ITERATIONS,
+        help="PyBullet constraint-solver iterations per step",
+    )
+    g.add_argument(
+        "--robot-velocity",
+        choices=ROBOT_VELOCITIES,
+        default=DEFAULT_ROBOT_VELOCITY,
+        help="the robot's own velocity in the policy's state: odometry's mean over the last step, "
+        "or the holonomic command (as in the 2D world)",
+    )
+    g.add_argument(
+        "--speed-fraction",
+        type=float,
+        default=DEFAULT_SPEED_FRACTION,
+        help="similarity: v_pref maps to this share of the Waffle's 0.26 m/s, leaving the wheels "
+        "headroom to turn at speed",
+    )
+    g.add_argument(
+        "--adapter-offset",
+        type=float,
+        default=DEFAULT_OFFSET,
+        help="m, distance of the adapter's tracked point ahead of the axle (its only gain: "
+        "omega = lateral speed / offset)",
+    )
+    g.add_argument(
+        "--turn-first",
+        type=float,
+        default=DEFAULT_TURN_FIRST,
+        help="rad: turn in place while the heading error to the command exceeds this (default: never)",
+    )
+
+
+def _check_control_args(args) -> None:
+    if not (math.isfinite(args.adapter_offset) and args.adapter_offset > 0):
+        raise UserError(f"--adapter-offset: must be a finite number > 0, got {args.adapter_offset}")
+    if not (math.isfinite(args.speed_fraction) and 0 < args.speed_fraction <= 1):
+        raise UserError(f"--speed-fraction: must be in (0, 1], got {args.speed_fraction}")
+    if args.turn_first is not None and not 0 < args.turn_first <= math.pi:
+        raise UserError(f"--turn-first: must be in (0, pi] rad, got {args.turn_first}")
+    check_count("--physics-hz", args.physics_hz, 1)
+    check_count("--solver-iterations", args.solver_iterations, 1)
+    check_count("--workers", args.workers, 1, usable_cores())  # more processes than cores only share them
+    if 1 <= args.episodes < args.workers:
+        print(
+            f"st2orl {args.command}: --workers {args.workers}: {args.episodes} case(s), so {args.episodes} worker(s)",
+            file=sys.stderr,
+        )
+
+
+def _deploy_config(
+    args,
+    perception: str,
+    camera: str = "topdown",
+    width: int = 640,
+    height: int = 480,
+    frames_per_step: int = 3,
+    overlay: bool = True,
+):
+    from turtlebot_sim.adapter import AdapterConfig
+    from turtlebot_sim.camera import CameraConfig
+    from turtlebot_sim.world import DeployConfig
+
+    _check_control_args(args)
+    adapter = AdapterConfig(offset=args.adapter_offset, turn_first=args.turn_first)
+    return DeployConfig(
+        perception=perception,
+        speed_mode=args.speed_mode,
+        physics_hz=args.physics_hz,
+        solver_iterations=args.solver_iterations,
+        robot_velocity=args.robot_velocity,
+        speed_fraction=args.speed_fraction,
+        adapter=adapter,
+        detector=detector_config(args),
+        camera=CameraConfig(name=camera, width=width, height=height),
+        frames_per_step=frames_per_step,
+        overlay=overlay,
+        urdf_path=args.urdf,
+    )
+
+
+def _setup(args):
+    """Validate everything common to both commands; returns (cfg, policy, extra config)."""
+    from policy.util.io import check_output
+    from turtlebot_sim.bodies import WAFFLE_URDF, check_urdf
+
+    check_count("--episodes", args.episodes, 1, SEED_CAPACITY[args.phase])
+    if args.json:
+        check_output(args.json, (".json",))
+    check_urdf(WAFFLE_URDF if args.urdf is None else args.urdf)
+    cfg = scenario_config(args)
+    return (cfg, *make_run_policy(args, cfg))
+
+
+def _deploy_line(d: dict) -> str:
+    rmse = (
+        "-"
+        if d["tracker_rmse_pos_m"] is None
+        else f"{d['tracker_rmse_pos_m']:.3f} m / {d['tracker_rmse_vel_mps']:.3f} m/s"
+    )
+    split = ", ".join(f"{name} {frac:.0%}" for name, frac in d["time_split"].items() if (frac or 0) >= 0.005)
+    return (
+        f"pybullet+{d['perception']} ({d['speed_mode']}, k={d['k']:.4f}): path {d['path_length_all_m']:.2f} m, "
+        f"tracker RMSE {rmse}, {d['real_time_factor']:.1f}x real time ({split})"
+    )
+
+
+def cmd_deploy(args):
+    import_pybullet_quietly()
+    from policy.runner.metrics import table_header, table_row
+    from policy.util.io import replacing, write_json
+    from policy.util.video import check_writable
+    from turtlebot_sim.workers import evaluate_deploy
+
+    if args.video:
+        if args.backend != "local":
+            raise UserError("--video: a video is recorded on this machine; drop --backend ray")
+        check_writable(args.video)
+    notes = replacing(args.video), replacing(args.json)
+    if args.h264 and (args.width % 2 or args.height % 2):
+        raise UserError(f"--h264 needs an even --width and --height, got {args.width}x{args.height}")
+    deploy = _deploy_config(
+        args,
+        sensor_config(args).perception,
+        args.camera,
+        args.width,
+        args.height,
+        args.frames_per_step,
+        not args.no_overlay,
+    )
+    cfg, policy, extra = _setup(args)
+    m = evaluate_deploy(
+        policy,
+        cfg,
+        deploy,
+        args.episodes,
+        video=args.video,
+        h264=args.h264,
+        extra_config=extra,
+        phase=args.phase,
+        workers=args.workers,
+        executor=executor(args),
+    )
+    print(table_header())
+    print(table_row(m))
+    print(_deploy_line(m["deploy"]))
+    if args.video:
+        v = m["deploy"]["video"]
+        print(f"{v['frames']} frames of case 0 at {v['fps']:g} fps (model time) -> {args.video}{notes[0]}")
+    if args.json:
+        write_json(args.json, m)
+        print(f"metrics -> {args.json}{notes[1]}")
+
+
+SIM2SIM_ROWS = (("2D", None), ("PyBullet + truth", "truth"), ("PyBullet + tracker", "tracker"))
+
+
+def sim2sim_table(results: dict, first: str = "world") -> str:
+    """Markdown table, one row per world (see `turtlebot_sim.ladder.rows_table`)."""
+    from turtlebot_sim.ladder import rows_table
+
+    return rows_table(results, first)
+
+
+def _check_ladder_args(args) -> None:
+    if not args.ladder:
+        return
+    if given := detector_flags(args):
+        raise UserError(
+            f"{given[0]}: --ladder fixes its tracker rungs (5: no misses, unlimited range; 6: 10% "
+            f"missed, 3.5 m); drop {given[0]} or drop --ladder"
+        )
+
+
+def cmd_sim2sim(args):
+    import_pybullet_quietly()
+    from policy.util.io import replacing, write_json
+    from turtlebot_sim.ladder import LADDER, Rung, flip_lines, flips, run_rows
+
+    _check_ladder_args(args)
+    base = _deploy_config(args, "truth")
+    cfg, policy, extra = _setup(args)
+    note = replacing(args.json)
+    rows = (
+        LADDER
+        if args.ladder
+        else [
+            Rung(label, "2d") if perception is None else Rung(label, "pybullet", perception)
+            for label, perception in SIM2SIM_ROWS
+        ]
+    )
+    t0 = time.perf_counter()
+    results = run_rows(rows, policy, cfg, base, args.episodes, args.phase, args.workers, extra, executor=executor(args))
+    elapsed = time.perf_counter() - t0
+    table = sim2sim_table(results, "rung" if args.ladder else "world")
+    print(
+        f"{policy.name}, {cfg.scenario}, {args.phase} cases 0..{args.episodes - 1}, speed mode {args.speed_mode}, "
+        f"{args.workers} worker(s), {elapsed / 60:.1f} min"
+    )
+    print(table)
+    for label, m in results.items():
+        if "perception" in m.get("deploy", {}):
+            print(f"{label}: {_deploy_line(m['deploy'])}")
+    changed = flip_lines(results)
+    if args.ladder:
+        print("\n".join(changed))
+    if args.json:
+        write_json(
+            args.json,
+            {
+                "policy": policy.name,
+                "scenario": cfg.scenario,
+                "phase": args.phase,
+                "episodes": args.episodes,
+                "speed_mode": args.speed_mode,
+                "workers": args.workers,
+                "elapsed_s": elapsed,
+                "deploy": base.to_dict(),
+                "table": table,
+                "rows": [{"label": r.label, "world": r.world, "perception": r.perception} for r in rows],
+                "results": results,
+                "flips": flips(results),
+            },
+        )
+        print(f"metrics -> {args.json}{note}")
+
+
+def cmd_export(args):
+    from policy.agents.checkpoint import read_checkpoint
+    from policy.agents.make import checkpoint_path
+    from policy.util.io import check_output, replacing
+
+    if args.policy == "orca" or args.policy.endswith(".onnx"):
+        raise UserError(
+            f"--policy {args.policy}: not a learned policy's checkpoint; give a shipped learned policy or a .pt file"
+        )
+    check_output(args.out, (".onnx",))
+    if (args.speed_scale is not None or args.offset != DEFAULT_OFFSET) and not args.unicycle:
+        raise UserError("--speed-scale, --offset: shape the unicycle output; add --unicycle")
+    from turtlebot_sim.export import export_onnx  # torch: only this command pays for it
+
+    path = checkpoint_path(args.policy, args.scenario or "simple")
+    note = replacing(args.out)
+    speed = (1.0 if args.speed_scale is None else args.speed_scale) if args.unicycle else None
+    info = export_onnx(read_checkpoint(path), args.out, speed, args.offset)
+    shapes = ", ".join(f"{name} {tuple(info['shapes'][name])}" for name in info["inputs"])
+    print(
+        f"{info['algo']} ({info['env_config']['scenario']}, {path}) -> {args.out}{note}: inputs {shapes}; "
+        f"outputs {', '.join(info['outputs'])} (docs/robot_interface.md)"
+    )
+
+
+def add_commands(sub):
+    """Register the harness's subcommands on the `st2orl` subparsers."""
+    p = sub.add_parser("deploy", help="run a policy on the PyBullet TurtleBot3 Waffle (headless)")
+    _add_deploy_args(p)
+    add_perception_arg(p)
+    p.add_argument("--video", help="MP4 of the first episode (test case 0)")
+    p.add_argument("--camera", choices=CAMERA_NAMES, default="topdown", help="video viewpoint")
+    p.add_argument("--width", type=int, default=640, help="video width, pixels")
+    p.add_argument("--height", type=int, default=480, help="video height, pixels")
+    p.add_argument(
+        "--frames-per-step",
+        type=int,
+        default=3,
+        help="video frames per model step (the video plays in model time: fps = this / dt)",
+    )
+    p.add_argument("--no-overlay", action="store_true", help="no time/event/distance text on the video")
+    p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
+    p.set_defaults(func=cmd_deploy)
+
+    p = sub.add_parser(
+        "export",
+        help="a learned policy as one ONNX graph for a robot: world-frame states in, "
+        "velocity out (docs/robot_interface.md; needs pip install 'st2orl[onnx]')",
+    )
+    p.add_argument("--policy", required=True, help="a shipped learned policy or a checkpoint path (.pt)")
+    p.add_argument(
+        "--scenario",
+        choices=sorted(SCENARIOS),
+        default=None,
+        help="the shipped policy's scenario (default simple; a path carries its own)",
+    )
+    p.add_argument("--format", choices=("onnx",), default="onnx")
+    p.add_argument("--out", required=True, help="FILE.onnx")
+    p.add_argument(
+        "--unicycle",
+        action="store_true",
+        help="also output the differential-drive (v, omega) through the harness's adapter law and the Waffle's limits",
+    )
+    p.add_argument(
+        "--speed-scale",
+        type=float,
+        default=None,
+        help="with --unicycle: real m/s per model m/s (default 1; the harness's dynamic similarity is k = 0.1948)",
+    )
+    p.add_argument("--offset", type=float, default=DEFAULT_OFFSET, help="with --unicycle: the adapter's offset (m)")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser(
+        "sim2sim",
+        help="the same test cases in 2D, PyBullet + truth and PyBullet + tracker "
+        "(--ladder: six rungs that each add one thing)",
+    )
+    _add_deploy_args(p)
+    p.add_argument(
+        "--ladder",
+        action="store_true",
+        help="six rungs: 2D holonomic, 2D unicycle, + wheels and control period, PyBullet + truth, "
+        "+ tracker, + 3.5 m range and 10%% missed detections; lists the cases that flip",
+    )
+    p.set_defaults(func=cmd_sim2sim)

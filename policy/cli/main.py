@@ -1,0 +1,88 @@
+"""The `st2orl` command line: collect, train, evaluate and deploy crowd-navigation policies.
+
+One parser per command family: `policy.cli.evaluate`, `data`, `train` and `deploy` (PyBullet).
+
+User mistakes end in one line on stderr and exit code 2; set ST2ORL_DEBUG=1 to see the full
+traceback instead.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from policy.cli import data, deploy, evaluate, train
+from policy.cli.args import Parser
+from policy.util.errors import UserError
+from policy.util.interrupt import signals_as_ctrl_c
+from policy.util.threads import use_threads
+
+# Config classes name their fields; a user typed the flag. Messages that start with a field say the flag.
+FIELD_FLAGS = {
+    "time_limit": "--time-limit",
+    "human_num": "--humans",
+    "safety_space": "--safety-space",
+    "DetectorConfig.miss_prob": "--miss-prob",
+    "DetectorConfig.max_range": "--max-range",
+    "CameraConfig.width": "--width",
+    "CameraConfig.height": "--height",
+    "DeployConfig.frames_per_step": "--frames-per-step",
+}
+
+
+def user_message(e: UserError) -> str:
+    msg = str(e)
+    for field, flag in FIELD_FLAGS.items():
+        if msg.startswith(field):
+            return flag + msg[len(field) :]
+    return msg
+
+
+def build_parser() -> Parser:
+    parser = Parser(prog="st2orl", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for family in (evaluate, data, train, deploy):
+        family.add_commands(sub)
+    return parser
+
+
+def _name(args) -> str:
+    return f"st2orl {args.command}" if args else "st2orl"  # None: stopped while parsing
+
+
+def main(argv=None) -> int:
+    with signals_as_ctrl_c():
+        return _main(argv)
+
+
+def _main(argv) -> int:
+    args = None
+    try:
+        args = build_parser().parse_args(argv)
+        if "threads" in args:  # the commands that run torch
+            use_threads(args.threads)
+        args.func(args)
+    except UserError as e:
+        if os.environ.get("ST2ORL_DEBUG"):
+            raise
+        print(f"{_name(args)}: error: {user_message(e)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as e:
+        print(f"{_name(args)}: interrupted" + (f"; {e}" if str(e) else ""), file=sys.stderr)
+        return 130
+    return 0
+
+
+def entry() -> None:
+    """The `st2orl` program: `main`, and after a stop an exit without the interpreter's finalization
+    (a second or more with torch and PyBullet loaded); every clean-up ran on the way out of main."""
+    code = main()
+    if code == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    entry()

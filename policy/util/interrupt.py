@@ -1,0 +1,99 @@
+"""Ctrl-C (and SIGTERM, the signal `kill` and job schedulers send) taken at a point of the loop's choosing.
+
+Python raises KeyboardInterrupt wherever the main thread happens to be; inside a finalizer or an
+at-fork callback (h5py, torch and logging run many) it is printed as "Exception ignored" and lost,
+and the run goes on. Long loops therefore hold `CtrlC`, whose handler only records the signal, and
+call `check()` where stopping leaves whole work behind. SIGTERM is taken the same way, so that a
+stopped training saves as it does on Ctrl-C. Worker processes forked inside it restore both
+signals' defaults.
+
+The command line itself (`signals_as_ctrl_c`) raises KeyboardInterrupt at once, outside
+imports, and also records the signal, so that a KeyboardInterrupt lost in a finalizer still stops
+the command at its next check: `CtrlC.hit` and the runner read `signalled()`.
+"""
+
+from __future__ import annotations
+
+import signal
+from contextlib import contextmanager
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_signalled = [False]
+
+
+def signalled() -> bool:
+    """SIGINT or SIGTERM has reached the command line's handler."""
+    return _signalled[0]
+
+
+class CtrlC:
+    def __init__(self):
+        self._hit = False
+
+    @property
+    def hit(self) -> bool:
+        return self._hit or _signalled[0]
+
+    def __enter__(self) -> CtrlC:
+        self._previous = [signal.signal(s, self._on_signal) for s in SIGNALS]
+        return self
+
+    def _on_signal(self, *_):
+        self._hit = True
+
+    def __exit__(self, *exc) -> None:
+        for s, previous in zip(SIGNALS, self._previous):
+            signal.signal(s, previous)
+
+    def check(self, message: str = "") -> None:
+        if self.hit:
+            raise KeyboardInterrupt(message)
+
+
+def _interrupt_outside_imports(signum, frame) -> None:
+    """The command line's SIGINT / SIGTERM handler: KeyboardInterrupt, but never inside an import,
+    where it would leave a module half-imported (the next import of it fails with an unrelated
+    error) or PyBullet's C-output capture open, and never inside a finalizer, where it would be lost;
+    there the signal is taken again 20 ms later (SIGALRM), unless a `CtrlC` has taken over
+    meanwhile, whose next check then stops."""
+    _signalled[0] = True
+    if signum == signal.SIGALRM and signal.getsignal(signal.SIGINT) is not _interrupt_outside_imports:
+        return
+    if _in_finalizer(frame) or _in_import(frame):
+        signal.setitimer(signal.ITIMER_REAL, 0.02)
+        return
+    raise KeyboardInterrupt
+
+
+def _in_import(frame) -> bool:
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _in_finalizer(frame) -> bool:
+    """A `__del__` or a weakref callback, which the garbage collector runs wherever the main thread
+    is: an exception raised there is printed as "Exception ignored" and lost."""
+    code = frame.f_code if frame is not None else None
+    return code is not None and (
+        code.co_name == "__del__" or code.co_filename.endswith(("weakref.py", "_weakrefset.py"))
+    )
+
+
+@contextmanager
+def signals_as_ctrl_c():
+    """Within it, SIGINT and SIGTERM raise KeyboardInterrupt, from a command's first line on. A shell
+    starts background jobs with SIGINT ignored (Python then never raises KeyboardInterrupt), and
+    SIGTERM would otherwise end the process without its clean-up: temp files, locks, workers. The
+    previous handlers come back after it (a test that calls the CLI in-process keeps its own)."""
+    _signalled[0] = False
+    previous = {s: signal.signal(s, _interrupt_outside_imports) for s in (*SIGNALS, signal.SIGALRM)}
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        _signalled[0] = False

@@ -1,0 +1,132 @@
+"""--backend ray: the same files and episodes as the local pool, failures named, Ctrl-C within a second."""
+
+import json
+import os
+import signal
+import sys
+import threading
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from policy.cli.main import main
+from policy.crowd.config import CrowdConfig
+from policy.data.collect import collect
+from policy.util.executor import Executor
+from policy.util.interrupt import CtrlC
+
+ray = pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'st2orl[ray]'")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def local_ray():
+    """One Ray for the module (its start-up takes seconds); the pools join it and leave it running."""
+    os.environ.setdefault("RAY_worker_niceness", "0")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    yield
+    ray.shutdown()
+
+
+def _arrays(path) -> dict:
+    with h5py.File(path) as f:
+        out = {}
+        f.visititems(lambda k, v: out.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)
+        return out
+
+
+def test_collect_on_ray_writes_the_local_pools_file(tmp_path):
+    cfg = CrowdConfig(scenario="complex")
+    collect(cfg, 1200, tmp_path / "local.h5", workers=2, progress=False)
+    collect(cfg, 1200, tmp_path / "ray.h5", workers=2, progress=False, executor=Executor("ray"))
+    a, b = _arrays(tmp_path / "local.h5"), _arrays(tmp_path / "ray.h5")
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_deploy_on_ray_runs_the_same_episodes(tmp_path):
+    argv = ["deploy", "--policy", "st2orl", "--episodes", "3", "--workers", "2", "--time-limit", "12"]
+    assert main([*argv, "--json", str(tmp_path / "l.json")]) == 0
+    assert main([*argv, "--backend", "ray", "--json", str(tmp_path / "r.json")]) == 0
+    local, remote = (json.loads((tmp_path / f).read_text()) for f in ("l.json", "r.json"))
+    assert local["cases"] == remote["cases"]
+
+
+def _boom(job):
+    raise ZeroDivisionError(f"job {job}")
+
+
+def _slow(job):
+    time.sleep(job)
+    return job
+
+
+def _pid_after(job):
+    time.sleep(job)
+    return os.getpid()
+
+
+def test_a_free_actor_takes_the_next_job_while_another_runs_a_long_one():
+    """Jobs wait in the driver, not in an actor's queue: while one actor sleeps 3 s, the other runs all
+    the short jobs but the one queued behind the long job (round-robin would have left it half)."""
+    ex = Executor("ray")
+    with CtrlC() as ctrl_c:
+        pool = ex.pool(2, lambda: _pid_after, "test worker", "advice")
+        try:
+            pids = list(pool.in_order([3.0] + [0.01] * 12, ctrl_c))
+        finally:
+            pool.close()
+    assert pids.count(pids[0]) <= 2  # the long job and at most the one its actor held next
+
+
+def test_a_run_that_asks_for_a_gpu_waits_for_one(tmp_path):
+    """The sweep's `--axis device=cuda` runs declare a GPU: on this CPU-only Ray one stays unscheduled
+    (and can be cancelled), while the same command without it runs."""
+    argv = [sys.executable, "-c", "print('ran')"]
+    ex = Executor("ray")
+    cpu = ex.remote_command(argv, tmp_path / "cpu.out", {}, 1)
+    gpu = ex.remote_command(argv, tmp_path / "gpu.out", {}, 1, gpus=1)
+    assert cpu.wait() == 0 and "ran" in (tmp_path / "cpu.out").read_text()
+    time.sleep(1.0)
+    assert gpu.poll() is None
+    gpu.send_signal(signal.SIGINT)
+    assert gpu.wait() == 130 and not (tmp_path / "gpu.out").exists()
+
+
+def test_a_failing_job_shows_its_error_and_ctrl_c_stops_within_a_second():
+    ex = Executor("ray")
+    with CtrlC() as ctrl_c:
+        pool = ex.pool(1, lambda: _boom, "test worker", "advice")
+        try:
+            pool.submit(0, 7)
+            with pytest.raises(RuntimeError, match="a test worker failed:(.|\n)*ZeroDivisionError: job 7"):
+                pool.get(0, ctrl_c)
+        finally:
+            pool.close()
+        pool = ex.pool(2, lambda: _slow, "test worker", "advice")
+        try:
+            results = pool.in_order([0.1, 60.0], ctrl_c)
+            assert next(results) == 0.1
+            threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+            t0 = time.monotonic()
+            with pytest.raises(KeyboardInterrupt):
+                next(results)
+            assert time.monotonic() - t0 < 2.0
+        finally:
+            pool.close()
+
+
+def test_a_sweep_on_ray_trains_the_runs_a_local_sweep_does(tmp_path):
+    collect(CrowdConfig(), 400, tmp_path / "simple.h5", progress=False)
+    argv = ["sweep", "--algo", "bc", "--scenarios", "simple", "--seeds", "0", "--data", str(tmp_path)]
+    argv += ["--axis", "updates=30", "--axis", "eval-every=30", "--axis", "eval-cases=2", "--episodes", "2"]
+    assert main([*argv, "--out", str(tmp_path / "local")]) == 0
+    assert main([*argv, "--out", str(tmp_path / "ray"), "--backend", "ray"]) == 0
+    run = "bc_updates30_evalevery30_evalcases2_simple_s0"
+    local, remote = (json.loads((tmp_path / w / run / "test.json").read_text()) for w in ("local", "ray"))
+    assert local["cases"] == remote["cases"]
+    logs = [
+        [{k: v for k, v in json.loads(x).items() if k != "wall_s"} for x in (tmp_path / w / run / "log.jsonl").open()]
+        for w in ("local", "ray")
+    ]
+    assert logs[0] == logs[1] and len(logs[0]) == 1  # the same losses: the same training
