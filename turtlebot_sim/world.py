@@ -397,5 +397,3 @@ def swept_distance(start, disp, samples, radii_sum) -> float:
         best = min(best, min(swept_surface_distance(rel_pos, rel_disp, 1.0, radii_sum)))
     return best
 
-
-_swept_distance = swept_distance  # the name the world's tests know

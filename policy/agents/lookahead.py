@@ -116,7 +116,7 @@ class ValuePolicy(Policy):
         self.worlds = []
 
     def attach(self, worlds) -> None:
-        if self.mode == "query_env" and not all(hasattr(w, "peek_humans") for w in worlds):
+        if self.mode == "query_env" and not all(callable(getattr(w, "peek_humans", None)) for w in worlds):
             raise UserError(
                 "--lookahead query_env asks the 2D world's crowd for its next step; "
                 "this world has none: use --lookahead cv"

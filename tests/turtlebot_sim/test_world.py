@@ -7,14 +7,19 @@ import pytest
 import yourdfpy
 
 from policy.agents.base import Policy
+from policy.agents.lookahead import ValuePolicy
 from policy.agents.make import make_policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.crowd import Crowd
 from policy.crowd.reward import COLLISION, swept_surface_distance
+from policy.crowd.world import CrowdWorld
+from policy.nets.value import VALUE_NETS
 from policy.runner.rollout import batch_states
+from policy.util.errors import UserError
 from turtlebot_sim import bodies
 from turtlebot_sim.episode import run_episode
-from turtlebot_sim.world import ROBOT_REACH, BulletWorld, DeployConfig, _swept_distance, control_timing
+from turtlebot_sim.kinematic import UnicycleWorld
+from turtlebot_sim.world import ROBOT_REACH, BulletWorld, DeployConfig, control_timing, swept_distance
 
 SHORT = CrowdConfig(scenario="simple", time_limit=2.0)  # 8 model steps
 
@@ -114,12 +119,12 @@ def test_swept_distance_single_segment_is_the_2d_formula():
     samples = [(0.0, 0.0, 0.0), (1.0, 0.05, 0.2)]
     rel_pos = [(sx, sy) for sx, sy in start]
     rel_disp = [(dx - 0.05, dy - 0.2) for dx, dy in disp]
-    assert _swept_distance(start, disp, samples, radii) == pytest.approx(
+    assert swept_distance(start, disp, samples, radii) == pytest.approx(
         min(swept_surface_distance(rel_pos, rel_disp, 1.0, radii))
     )
     # Splitting a straight robot path into pieces changes nothing.
     split = [(0.0, 0.0, 0.0), (0.5, 0.025, 0.1), (1.0, 0.05, 0.2)]
-    assert _swept_distance(start, disp, split, radii) == pytest.approx(_swept_distance(start, disp, samples, radii))
+    assert swept_distance(start, disp, split, radii) == pytest.approx(swept_distance(start, disp, samples, radii))
 
 
 def test_score_step_follows_contact():
@@ -227,3 +232,15 @@ def test_contact_ends_episode_with_collision():
         world._reach = [1e9] * cfg.human_num
         ungated, _ = run_episode(world, Chaser(), 0)
         assert ungated.steps == ep.steps and ungated.robot_xy == ep.robot_xy
+
+
+def test_every_world_takes_the_one_step():
+    """The 2D world, the unicycle rungs and PyBullet differ only in the robot's body."""
+    assert UnicycleWorld.step is CrowdWorld.step and BulletWorld.step is CrowdWorld.step
+    assert BulletWorld.reset is not CrowdWorld.reset  # its own physics set-up, then CrowdWorld.reset
+
+
+def test_a_deployed_robot_cannot_query_the_crowd():
+    policy = ValuePolicy(VALUE_NETS["cadrl"](), CrowdConfig(), "query_env")
+    with BulletWorld(CrowdConfig()) as world, pytest.raises(UserError, match="lookahead cv"):
+        policy.attach([world])
