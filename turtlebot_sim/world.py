@@ -396,4 +396,3 @@ def swept_distance(start, disp, samples, radii_sum) -> float:
         rel_disp = [((f1 - f0) * dx - (x1 - x0), (f1 - f0) * dy - (y1 - y0)) for dx, dy in disp]
         best = min(best, min(swept_surface_distance(rel_pos, rel_disp, 1.0, radii_sum)))
     return best
-
