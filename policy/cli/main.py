@@ -51,8 +51,12 @@ def _name(args) -> str:
 
 
 def main(argv=None) -> int:
-    with signals_as_ctrl_c():
-        return _main(argv)
+    try:
+        with signals_as_ctrl_c():
+            return _main(argv)
+    except KeyboardInterrupt:  # a signal in the instant the handlers are put in place or taken away
+        print(f"{_name(None)}: interrupted", file=sys.stderr)
+        return 130
 
 
 def _main(argv) -> int:

@@ -181,3 +181,20 @@ def test_taking_over_a_killed_runs_lock_removes_its_temp_files(tmp_path):
     (run / ".resume.pt.ef56.tmp").write_text("half")
     with run_folder(run, resume=False, force=True):
         assert not list(run.glob(".*.tmp"))
+
+
+def test_a_signal_while_the_handlers_are_put_in_place_is_an_interrupt(monkeypatch, capsys):
+    """SIGINT landing between installing the SIGINT and the SIGTERM handler (seen under load in the
+    signal table) ends in exit 130 and one line, not a traceback."""
+    from contextlib import contextmanager
+
+    import policy.cli.main as cli_main
+
+    @contextmanager
+    def signalled_on_entry():
+        raise KeyboardInterrupt
+        yield
+
+    monkeypatch.setattr(cli_main, "signals_as_ctrl_c", signalled_on_entry)
+    assert cli_main.main(["stats", "missing.h5"]) == 130
+    assert capsys.readouterr().err == "st2orl: interrupted\n"
