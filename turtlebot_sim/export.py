@@ -34,7 +34,7 @@ from policy import nets
 from policy.agents.features import ObsSpec
 from policy.agents.methods import ACTOR, METHODS, RECURRENT
 from policy.agents.onnx import METADATA
-from policy.crowd.state import FRAMES, JOINT_DIM, ROBOT_DIM
+from policy.crowd.state import FRAMES, GOAL, JOINT_DIM, POS, ROBOT_DIM
 from policy.util.errors import UserError
 from policy.util.io import atomic_write
 from turtlebot_sim.options import DEFAULT_OFFSET
@@ -51,7 +51,8 @@ def _hypot(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
 def goal_axes(robot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """cos, sin of the goal direction of (..., 9) robot states (float64), without atan2 (ONNX Runtime has
     no float64 Atan); at the goal itself the direction is (1, 0), as arctan2(0, 0) = 0 gives."""
-    dx, dy = robot[..., 5] - robot[..., 0], robot[..., 6] - robot[..., 1]
+    to_goal = robot[..., GOAL] - robot[..., POS]
+    dx, dy = to_goal[..., 0], to_goal[..., 1]
     d = _hypot(dx, dy)
     safe = torch.where(d > 0, d, torch.ones_like(d))
     return torch.where(d > 0, dx / safe, torch.ones_like(d)), dy / safe

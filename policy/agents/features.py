@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from policy.crowd.state import FRAMES, HUMAN_RADIUS_COL, JOINT_DIM, ROBOT_DIM, goal_axes
+from policy.crowd.state import FRAMES, HUMAN_RADIUS_COL, JOINT_DIM, POS, ROBOT_DIM, goal_axes
 from policy.util.errors import DatasetError
 
 ROBOT_VEL_COLS = (4, 5)
@@ -69,7 +69,7 @@ def ego_frames(obs: np.ndarray, robot_hist: np.ndarray) -> np.ndarray:
     px, py, vx, vy = (obs[..., k] for k in (6, 7, 8, 9))
     wx, wy = px * c - py * s, px * s + py * c
     wvx, wvy = vx * c - vy * s, vx * s + vy * c
-    shift = robot_hist[:, :, None, :2] - robot_hist[:, -1:, None, :2]  # (N, 3, 1, 2)
+    shift = robot_hist[:, :, None, POS] - robot_hist[:, -1:, None, POS]  # (N, 3, 1, 2)
     wx, wy = wx + shift[..., 0], wy + shift[..., 1]
     out[..., 6] = wx * cn + wy * sn
     out[..., 7] = wy * cn - wx * sn

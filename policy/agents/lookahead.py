@@ -22,7 +22,7 @@ import torch
 from policy.agents.base import Policy
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import COLLISION_PENALTY, SUCCESS_REWARD, step_discount
-from policy.crowd.state import CrowdState, from_goal_frame, joint_state
+from policy.crowd.state import GOAL, POS, VEL, CrowdState, from_goal_frame, joint_state
 from policy.util.errors import UserError
 
 LOOKAHEADS = ("query_env", "cv")
@@ -53,16 +53,16 @@ def lookahead(state: CrowdState, humans_next: np.ndarray, actions: np.ndarray, c
     robot, humans = np.asarray(state.robot, float), np.asarray(state.humans, float)
     dt, r = cfg.dt, cfg.radius
     a = from_goal_frame(actions[None], robot[:, None])  # (N, A, 2)
-    p = robot[:, None, :2]
+    p = robot[:, None, POS]
     p2 = p + a * dt
     # The world's swept test: closest approach over the step of each human to the moving robot.
-    rel = (humans[:, :, :2] - robot[:, None, :2])[:, None]  # (N, 1, H, 2)
+    rel = (humans[:, :, :2] - robot[:, None, POS])[:, None]  # (N, 1, H, 2)
     sweep = (humans_next[:, None, :, 2:4] - a[:, :, None]) * dt  # (N, A, H, 2)
     ss = (sweep**2).sum(-1)
     u = np.clip(-(rel * sweep).sum(-1) / np.where(ss > 0, ss, 1.0), 0.0, 1.0) * (ss > 0)
     closest = rel + u[..., None] * sweep
     d_min = (np.hypot(closest[..., 0], closest[..., 1]) - (humans[:, None, :, 4] + r)).min(-1)
-    goal = robot[:, None, 5:7]
+    goal = robot[:, None, GOAL]
     dg_prev = np.hypot(*(goal - p).transpose(2, 0, 1))
     dg = np.hypot(*(goal - p2).transpose(2, 0, 1))
     scale = 0.5 * dt if cfg.crowdnav_discomfort else 1.0
@@ -74,7 +74,7 @@ def lookahead(state: CrowdState, humans_next: np.ndarray, actions: np.ndarray, c
     done = (d_min <= 0) | (dg <= r)
     n, A = a.shape[:2]
     robot2 = np.broadcast_to(robot[:, None], (n, A, 9)).copy()
-    robot2[..., 0:2], robot2[..., 2:4] = p2, a
+    robot2[..., POS], robot2[..., VEL] = p2, a
     humans2 = np.broadcast_to(np.concatenate([humans_next, humans[..., 4:5]], -1)[:, None], (n, A) + humans.shape[1:])
     return reward, done, joint_state(CrowdState(robot2, humans2)), a
 

@@ -7,7 +7,7 @@ import numpy as np
 from policy.agents.base import Policy
 from policy.crowd.config import CrowdConfig
 from policy.crowd.orca import RobotORCA
-from policy.crowd.state import CrowdState
+from policy.crowd.state import GOAL, POS, VEL, CrowdState
 from policy.util.errors import UserError
 
 
@@ -26,7 +26,7 @@ class OrcaPolicy(Policy):
     def act(self, state: CrowdState, obs=None) -> np.ndarray:
         out = np.empty((len(state.robot), 2))
         for i, (r, h) in enumerate(zip(state.robot.tolist(), state.humans.tolist())):
-            out[i] = self._orca.act(r[0:2], r[2:4], r[5:7], [q[0:2] for q in h], [q[2:4] for q in h])
+            out[i] = self._orca.act(r[POS], r[VEL], r[GOAL], [q[0:2] for q in h], [q[2:4] for q in h])
         return out
 
 

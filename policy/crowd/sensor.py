@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from policy.crowd.config import PERCEPTIONS
+from policy.crowd.state import GOAL, POS
 from policy.crowd.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
 from policy.util.errors import UserError
 
@@ -119,10 +120,10 @@ def perceive(config: SensorConfig, seed: int, robot: np.ndarray, humans: np.ndar
     The detector draws from the case's own stream, so this equals the online perception of the same
     episode step for step (the behaviour policy acted on the truth, so the trajectory is the same).
     """
-    sensor, goal = Sensor(config, humans.shape[1], radius, dt), robot[0, 5:7]
-    rows = [sensor.reset(seed, humans[0], robot[0, :2], goal)]
+    sensor, goal = Sensor(config, humans.shape[1], radius, dt), robot[0, GOAL]
+    rows = [sensor.reset(seed, humans[0], robot[0, POS], goal)]
     seen = [sensor.seen]
     for t in range(1, len(robot)):
-        rows.append(sensor.observe(humans[t], robot[t, :2], goal))
+        rows.append(sensor.observe(humans[t], robot[t, POS], goal))
         seen.append(sensor.seen)
     return np.stack(rows), np.stack(seen)

@@ -14,6 +14,8 @@ ROBOT_DIM, HUMAN_DIM = 6, 7
 JOINT_DIM = ROBOT_DIM + HUMAN_DIM  # 13
 FRAMES = 3
 HUMAN_RADIUS_COL, RADIUS_SUM_COL = 10, 12  # joint-row columns; a human not seen has radius 0 there
+# The columns of CrowdState.robot, so that no module indexes the robot's state by number.
+POS, VEL, RADIUS, GOAL, V_PREF, THETA = slice(0, 2), slice(2, 4), 4, slice(5, 7), 7, 8
 
 
 class CrowdState(NamedTuple):
@@ -122,5 +124,6 @@ def from_goal_frame(uv: np.ndarray, robot: np.ndarray) -> np.ndarray:
 def goal_axes(robot: np.ndarray):
     """cos and sin of the goal direction of each (..., 9) robot state: `joint_state`'s rotation."""
     robot = np.asarray(robot, float)
-    rot = np.arctan2(robot[..., 6] - robot[..., 1], robot[..., 5] - robot[..., 0])
+    to_goal = robot[..., GOAL] - robot[..., POS]
+    rot = np.arctan2(to_goal[..., 1], to_goal[..., 0])
     return np.cos(rot), np.sin(rot)

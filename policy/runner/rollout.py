@@ -16,7 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.state import CrowdState, FrameStack, joint_state
+from policy.crowd.state import POS, VEL, CrowdState, FrameStack, joint_state
 from policy.crowd.world import CrowdWorld, StepResult
 from policy.runner.metrics import Episode, summarize
 from policy.util.errors import UserError
@@ -67,7 +67,7 @@ def run_episodes(
     n = len(worlds)
     cases = list(range(n)) if cases is None else list(cases)
     states = [w.reset(s) for w, s in zip(worlds, seeds)]
-    eps = [Episode(c, int(s), robot_xy=[st.robot[:2].tolist()]) for c, s, st in zip(cases, seeds, states)]
+    eps = [Episode(c, int(s), robot_xy=[st.robot[POS].tolist()]) for c, s, st in zip(cases, seeds, states)]
     t0 = time.perf_counter()
     policy.reset(n)
     policy.attach(worlds)
@@ -106,11 +106,11 @@ def run_episodes(
             ep.rewards.append(res.reward)
             ep.rewards_crowdnav.append(res.reward_crowdnav)
             ep.d_min.append(res.d_min)
-            ep.robot_xy.append(states[i].robot[:2].tolist())
+            ep.robot_xy.append(states[i].robot[POS].tolist())
             if record:
                 ep.robot_states.append(state.robot[j])
                 ep.human_states.append(state.humans[j])
-                ep.actions.append(tuple(states[i].robot[2:4]))
+                ep.actions.append(tuple(states[i].robot[VEL]))
             for o in observers:
                 o.on_step(i, w, ep, res)
             running.append(not res.done)
