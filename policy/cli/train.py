@@ -12,7 +12,7 @@ from policy.cli.args import Parser, add_backend_args, add_threads_arg, count, ex
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.util.errors import UserError, check_count
 
-OFFLINE, ONLINE, PPO_ALGOS = trained("offline"), trained("value"), trained("ppo")
+ONLINE, PPO_ALGOS = trained("value"), trained("ppo")
 
 
 def cmd_train(args):

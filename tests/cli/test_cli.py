@@ -1,9 +1,11 @@
 import json
 import subprocess
 import sys
+from contextlib import contextmanager
 
 import pytest
 
+import policy.cli.main as cli_main
 from policy.cli.main import main
 
 
@@ -186,9 +188,6 @@ def test_taking_over_a_killed_runs_lock_removes_its_temp_files(tmp_path):
 def test_a_signal_while_the_handlers_are_put_in_place_is_an_interrupt(monkeypatch, capsys):
     """SIGINT landing between installing the SIGINT and the SIGTERM handler (seen under load in the
     signal table) ends in exit 130 and one line, not a traceback."""
-    from contextlib import contextmanager
-
-    import policy.cli.main as cli_main
 
     @contextmanager
     def signalled_on_entry():
@@ -196,5 +195,5 @@ def test_a_signal_while_the_handlers_are_put_in_place_is_an_interrupt(monkeypatc
         yield
 
     monkeypatch.setattr(cli_main, "signals_as_ctrl_c", signalled_on_entry)
-    assert cli_main.main(["stats", "missing.h5"]) == 130
+    assert main(["stats", "missing.h5"]) == 130
     assert capsys.readouterr().err == "st2orl: interrupted\n"
