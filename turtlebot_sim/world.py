@@ -1,7 +1,7 @@
 """The PyBullet deployment world: a TurtleBot3 Waffle among the 2D world's crowd.
 
-One PyBullet DIRECT client per world; every call passes its ``physicsClientId``. The crowd is
-`policy.crowd.world.CrowdWorld`'s own: `reset(seed)` resets a CrowdWorld with the same seed, so
+One PyBullet DIRECT client per world; every call passes its ``physicsClientId``. `BulletWorld` is a
+`policy.crowd.world.CrowdWorld` with the Waffle as its robot body: the same crowd, reset and step, so
 test case i here is test case i in 2D (same spawns, same goals, same ORCA steps). The pedestrian
 bodies only replay that model; the robot is the only thing PyBullet really simulates.
 
