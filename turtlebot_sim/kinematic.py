@@ -84,8 +84,7 @@ class UnicycleWorld(CrowdWorld):
         self.period = cfg.dt / self.k  # real seconds per model step
 
     def place_robot(self) -> None:
-        gx, gy = self.robot_goal
-        self.yaw = math.atan2(gy - self.robot_pos[1], gx - self.robot_pos[0])  # start facing the goal, as PyBullet
+        self.yaw = self.goal_heading()  # as PyBullet's Waffle
         self.wheels = (0.0, 0.0)
 
     def _unicycle(self, cmd_x: float, cmd_y: float, yaw: float) -> tuple[float, float]:

@@ -278,8 +278,7 @@ class BulletWorld(CrowdWorld):
     def place_robot(self) -> None:
         """The Waffle facing the goal and a body per human, at the crowd's spawn."""
         t0, c = time.perf_counter(), self.client
-        gx, gy = self.robot_goal
-        self.yaw = math.atan2(gy - self.robot_pos[1], gx - self.robot_pos[0])  # start facing the goal
+        self.yaw = self.goal_heading()
         self.robot = bodies.load_waffle(c, self.robot_pos, self.yaw, urdf_path=self.urdf)
         self.peds = [
             bodies.add_pedestrian(c, xy, radius=r, height=self.deploy.pedestrian_height)

@@ -125,6 +125,10 @@ class CrowdWorld:
     def time(self) -> float:
         return self.steps * self.cfg.dt
 
+    def goal_heading(self) -> float:
+        """The direction from the robot to its goal: where a body with a heading starts facing."""
+        return math.atan2(self.robot_goal[1] - self.robot_pos[1], self.robot_goal[0] - self.robot_pos[0])
+
     def goal_distance(self) -> float:
         return math.hypot(self.robot_goal[0] - self.robot_pos[0], self.robot_goal[1] - self.robot_pos[1])
 
