@@ -19,6 +19,7 @@ from contextlib import contextmanager
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _signalled = [False]
+_held = [0]  # how many `uninterrupted()` blocks the main thread is in
 
 
 def signalled() -> bool:
@@ -36,6 +37,8 @@ class CtrlC:
 
     def __enter__(self) -> CtrlC:
         self._previous = [signal.signal(s, self._on_signal) for s in SIGNALS]
+        if _signalled[0]:  # the command line's retry is ours now (`hit` reads the signal); left armed,
+            signal.setitimer(signal.ITIMER_REAL, 0)  # it would raise again after this block, mid clean-up
         return self
 
     def _on_signal(self, *_):
@@ -53,13 +56,13 @@ class CtrlC:
 def _interrupt_outside_imports(signum, frame) -> None:
     """The command line's SIGINT / SIGTERM handler: KeyboardInterrupt, but never inside an import,
     where it would leave a module half-imported (the next import of it fails with an unrelated
-    error) or PyBullet's C-output capture open, and never inside a finalizer, where it would be lost;
-    there the signal is taken again 20 ms later (SIGALRM), unless a `CtrlC` has taken over
-    meanwhile, whose next check then stops."""
+    error) or PyBullet's C-output capture open, never inside a finalizer, where it would be lost, and
+    never inside an `uninterrupted()` block; there the signal is taken again 20 ms later (SIGALRM),
+    unless a `CtrlC` has taken over meanwhile, whose next check then stops."""
     _signalled[0] = True
     if signum == signal.SIGALRM and signal.getsignal(signal.SIGINT) is not _interrupt_outside_imports:
         return
-    if _in_finalizer(frame) or _in_import(frame):
+    if _held[0] or _in_finalizer(frame) or _in_import(frame):
         signal.setitimer(signal.ITIMER_REAL, 0.02)
         return
     raise KeyboardInterrupt
@@ -80,6 +83,17 @@ def _in_finalizer(frame) -> bool:
     return code is not None and (
         code.co_name == "__del__" or code.co_filename.endswith(("weakref.py", "_weakrefset.py"))
     )
+
+
+@contextmanager
+def uninterrupted():
+    """The command line's KeyboardInterrupt waits until the block ends: for the few lines that must not
+    be cut in two, such as a lock file created but not yet inside the `try` that removes it."""
+    _held[0] += 1
+    try:
+        yield
+    finally:
+        _held[0] -= 1
 
 
 @contextmanager

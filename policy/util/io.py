@@ -12,6 +12,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from policy.util.errors import UserError
+from policy.util.interrupt import uninterrupted
 
 USER_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EROFS, errno.ENOENT}
 
@@ -35,9 +36,10 @@ def atomic_write(path, write) -> Path:
     """Call write(tmp_path) on a temp file beside `path`, then rename it over `path`."""
     path, tmp = Path(path), None
     try:
-        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")  # the folder may
-        os.close(fd)  # have vanished
-        tmp = Path(name)
+        with uninterrupted():  # from the temp file's creation to `tmp`: a Ctrl-C between them would leave it
+            fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")  # the folder
+            os.close(fd)  # may have vanished
+            tmp = Path(name)
         write(tmp)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
@@ -120,6 +122,17 @@ def output_lock(path, what: str = "run", lock=None):
     """Hold `lock` (default PATH.lock; it holds our pid) while a run writes `path`; a second run is
     refused while the holder lives, and the lock of a killed run is taken over."""
     lock = Path(lock or f"{path}.lock")
+    owned = False
+    try:
+        with uninterrupted():  # from the lock's creation to `owned`: a Ctrl-C between them would leave it
+            owned = _take_lock(lock, path, what)
+        yield
+    finally:
+        if owned:
+            lock.unlink(missing_ok=True)
+
+
+def _take_lock(lock: Path, path, what: str) -> bool:
     for _ in range(3):
         try:
             fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
@@ -138,13 +151,8 @@ def output_lock(path, what: str = "run", lock=None):
             raise UserError(f"{lock}: cannot create the lock ({e.strerror}); pick another output path") from None
         with os.fdopen(fd, "w") as f:
             f.write(str(os.getpid()))
-        break
-    else:
-        raise UserError(f"{path}: could not take the lock {lock}; another run keeps taking it")
-    try:
-        yield
-    finally:
-        lock.unlink(missing_ok=True)
+        return True
+    raise UserError(f"{path}: could not take the lock {lock}; another run keeps taking it")
 
 
 RUN_FILES = ("policy.pt", "resume.pt", "log.jsonl")  # what a training run writes in its folder
@@ -183,8 +191,9 @@ def run_folder(out, resume: bool, force: bool):
         raise UserError(f"{out} is not empty; pass {hint}--force to start over")
     try:
         out.mkdir(parents=True, exist_ok=True)
-        (out / ".write-test").touch()
-        (out / ".write-test").unlink()
+        with uninterrupted():  # a probe left behind would make the folder "not empty"
+            (out / ".write-test").touch()
+            (out / ".write-test").unlink()
     except OSError as e:
         raise UserError(f"{out}: not writable ({e.strerror}); pick another --out") from None
     with output_lock(out, "training run", lock=out / "run.lock"):

@@ -1,11 +1,15 @@
 """The command line's signal rule: a signal is never raised inside an import or a finalizer."""
 
 import gc
+import os
 import signal
 import sys
+import time
 import weakref
 
-from policy.util import interrupt
+import pytest
+
+from policy.util import interrupt, io
 
 
 def test_a_finalizer_and_a_weakref_callback_are_found():
@@ -40,3 +44,50 @@ def test_the_handler_raises_outside_and_defers_inside_a_finalizer():
         interrupt._interrupt_outside_imports(signal.SIGINT, __del__())  # deferred: no raise
         assert interrupt.signalled()
         signal.setitimer(signal.ITIMER_REAL, 0)  # the retry it armed is not needed here
+
+
+def _ctrl_c_now():
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(0.05)  # the handler runs at the next bytecode of this sleep's caller
+
+
+def test_an_uninterrupted_block_takes_the_signal_after_it():
+    reached = []
+    with interrupt.signals_as_ctrl_c(), pytest.raises(KeyboardInterrupt):
+        with interrupt.uninterrupted():
+            _ctrl_c_now()
+            reached.append("the block's end")
+        time.sleep(2)
+        reached.append("past the retry")
+    assert reached == ["the block's end"]
+
+
+def test_a_ctrl_c_block_takes_over_a_pending_retry():
+    """A signal deferred by the command line, then read by a `CtrlC`, is not raised a second time
+    after the `CtrlC` ends (there the command is cleaning up: its lock, its temp files)."""
+    with interrupt.signals_as_ctrl_c():
+
+        def __del__():
+            return sys._getframe()
+
+        interrupt._interrupt_outside_imports(signal.SIGINT, __del__())  # deferred, retry armed
+        with interrupt.CtrlC() as ctrl_c:
+            assert ctrl_c.hit
+        try:
+            time.sleep(0.1)
+        except KeyboardInterrupt:
+            pytest.fail("the retry raised a second KeyboardInterrupt after the CtrlC block")
+
+
+def test_ctrl_c_while_a_lock_is_taken_leaves_no_lock(tmp_path, monkeypatch):
+    real_fdopen = os.fdopen
+
+    def fdopen_then_ctrl_c(*args, **kwargs):  # the signal lands between the lock's creation and its `try`
+        _ctrl_c_now()
+        return real_fdopen(*args, **kwargs)
+
+    monkeypatch.setattr(io.os, "fdopen", fdopen_then_ctrl_c)
+    with interrupt.signals_as_ctrl_c(), pytest.raises(KeyboardInterrupt):
+        with io.output_lock(tmp_path / "out.h5"):
+            time.sleep(2)
+    assert not (tmp_path / "out.h5.lock").exists()
