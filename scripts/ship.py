@@ -8,6 +8,7 @@ NAME_SCENARIO.cv.eval.json with cv; for a perception-trained one, NAME_SCENARIO.
 its sensor in 2D) and NAME_SCENARIO.cmd (the commands that made them).
 """
 
+import json
 import shutil
 import subprocess
 import sys
@@ -16,6 +17,7 @@ from pathlib import Path
 from policy.agents.checkpoint import read_checkpoint
 from policy.agents.make import SHIPPED_DIR
 from policy.cli.args import sensor_flags
+from policy.crowd.config import SCENARIOS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -49,22 +51,26 @@ def main():
             f"{command[: -len(' --resume')]}\n# (the run was started with a smaller --updates and "
             "continued with this command plus --resume; a resumed run equals an uninterrupted one)"
         )
-    data = ck.get("dataset")
-    collect = (
-        ""
-        if not data
-        else (
-            f"# its dataset (sha256 {data['sha256'][:12]}...):\nst2orl collect --scenario {data['attrs']['scenario']} "
-            f"--transitions {data['attrs']['transitions']} --seed {data['attrs']['seed']}"
-            + "".join(f" {f}" for f in sensor_flags(data["attrs"].get("sensor")))
-            + f" --out {data['path']}\n"
-        )
+    data = ck.get("dataset") or []
+    collect = "".join(  # a run on several datasets (crowd sizes) lists each
+        f"# its dataset (sha256 {d['sha256'][:12]}...):\nst2orl collect --scenario {d['attrs']['scenario']} "
+        f"--transitions {d['attrs']['transitions']} --seed {d['attrs']['seed']}"
+        + _humans_flag(d["attrs"])
+        + "".join(f" {f}" for f in sensor_flags(d["attrs"].get("sensor")))
+        + f" --out {d['path']}\n"
+        for d in ([data] if isinstance(data, dict) else data)
     )
     Path(f"{stem}.cmd").write_text(
         collect + f"# trained ({at}, validation success {ck['val_success']:.3f}, {threads} torch thread"
         f"{'s' * (threads > 1)}):\n{command}\n"
         f"# evaluated on test cases 0-499:\n" + "".join(" ".join(c) + "\n" for c in runs)
     )
+
+
+def _humans_flag(attrs: dict) -> str:
+    """`--humans N` where the dataset's crowd is not its scenario's paper size."""
+    humans = json.loads(attrs["env_config"])["human_num"]
+    return "" if humans == SCENARIOS[attrs["scenario"]] else f" --humans {humans}"
 
 
 if __name__ == "__main__":

@@ -231,7 +231,12 @@ def _add_train(sub) -> None:
     g.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     g.add_argument("--force", action="store_true", help="start over in a non-empty --out")
     g = p.add_argument_group("offline methods")
-    g.add_argument("--dataset", help="FILE.h5 from `st2orl collect`")
+    g.add_argument(
+        "--dataset",
+        nargs="+",
+        help="FILE.h5 from `st2orl collect`; several of one scenario among different crowd sizes train one "
+        "policy on all of them (validated among the first one's crowd)",
+    )
     g.add_argument("--updates", type=count, help="gradient updates (batch 128; default 20000)")
     g.add_argument(
         "--eval-cases",

@@ -85,28 +85,49 @@ def make_learner(cfg: TrainConfig, env: CrowdConfig):
 
 
 class Batches:
-    """The dataset as normalised tensors in the policy's frame, sampled uniformly."""
+    """The datasets as normalised tensors in the policy's frame, sampled uniformly over all their
+    transitions. Several datasets (crowds of different sizes, `--dataset A.h5 B.h5`) share one
+    normalisation; a batch holds one crowd size, so each batch comes from one dataset, drawn in
+    proportion to its size."""
 
-    def __init__(self, ds: OfflineDataset, env: CrowdConfig, spec: ObsSpec, device: str):
-        info = ds.infos
-        hist, hist2 = dataset_robot_history(info["robot_state"], info["step"], info["episode_id"], ds.actions, env.dt)
-        x, x2 = select(ds.observations, hist, spec), select(ds.next_observations, hist2, spec)
-        self.mean, self.scale = norm_stats(x, spec)
+    def __init__(self, datasets: list[OfflineDataset], env: CrowdConfig, spec: ObsSpec, device: str):
         t = lambda a: torch.from_numpy(np.ascontiguousarray(a, np.float32)).to(device)  # noqa: E731
-        self.x, self.x2 = t((x - self.mean) * self.scale), t((x2 - self.mean) * self.scale)
-        self.a = t(to_goal_frame(ds.actions, info["robot_state"]))  # the observation's frame
-        self.rew, self.done = t(ds.rewards), t(ds.terminals)
-        self.n, self.device = len(ds), device
+        stacks = []
+        for ds in datasets:
+            info = ds.infos
+            hist, hist2 = dataset_robot_history(
+                info["robot_state"], info["step"], info["episode_id"], ds.actions, env.dt
+            )
+            stacks.append((select(ds.observations, hist, spec), select(ds.next_observations, hist2, spec)))
+        rows = stacks[0][0] if len(stacks) == 1 else np.concatenate([x.reshape(-1, x.shape[-1]) for x, _ in stacks])
+        self.mean, self.scale = norm_stats(rows, spec)
+        del rows
+        self.parts = []
+        for ds in datasets:
+            x, x2 = stacks.pop(0)  # each raw stack freed once normalised: two crowds' stacks are GiBs
+            self.parts.append(
+                {
+                    "x": t((x - self.mean) * self.scale),
+                    "x2": t((x2 - self.mean) * self.scale),
+                    "a": t(to_goal_frame(ds.actions, ds.infos["robot_state"])),  # the observation's frame
+                    "rew": t(ds.rewards),
+                    "done": t(ds.terminals),
+                }
+            )
+        sizes = np.array([len(ds) for ds in datasets], np.float64)
+        self.n, self.p, self.device = int(sizes.sum()), sizes / sizes.sum(), device
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict:
-        idx = torch.from_numpy(rng.integers(0, self.n, batch_size)).to(self.device)
-        x, x2 = self.x[idx], self.x2[idx]
+        # one dataset: no draw, so that its runs stay those of the single-dataset trainer
+        part = self.parts[0 if len(self.parts) == 1 else int(rng.choice(len(self.parts), p=self.p))]
+        idx = torch.from_numpy(rng.integers(0, len(part["rew"]), batch_size)).to(self.device)
+        x, x2 = part["x"][idx], part["x2"][idx]
         return {
             "x": x,
             "r": robot_part(x),
-            "a": self.a[idx],
-            "rew": self.rew[idx],
-            "done": self.done[idx],
+            "a": part["a"][idx],
+            "rew": part["rew"][idx],
+            "done": part["done"][idx],
             "x2": x2,
             "r2": robot_part(x2),
         }
@@ -137,23 +158,30 @@ class ActorEMA:
 
 def train(
     cfg: TrainConfig,
-    dataset: str,
+    dataset,
     out: str,
     resume: bool = False,
     force: bool = False,
     device: str = "cpu",
     progress: bool = True,
 ) -> Path:
+    """`dataset`: one path, or several of one scenario among different crowd sizes; validation runs
+    among the first one's crowd."""
     if device == "cuda" and not torch.cuda.is_available():
         raise UserError("--device cuda: no CUDA device here; use --device cpu")
     if resume and not (Path(out) / "resume.pt").is_file():
         raise UserError(f"--resume: no checkpoint in {out} (resume.pt missing); start without --resume")
+    paths = [dataset] if isinstance(dataset, (str, Path)) else list(dataset)
     # before anything is created: a bad dataset leaves nothing behind
     stacks = ("both" if cfg.also_true else "perceived") if cfg.obs.get("mask_unseen") else "true"
-    ds = load_dataset(dataset, observations=stacks)
-    digest = file_digest(dataset)
+    datasets = [load_dataset(p, observations=stacks) for p in paths]
+    check_mixable(paths, datasets, cfg.algo)
+    digests = [file_digest(p) for p in paths]
     # What a resumed run must share; --updates may grow, so a flattening curve can be extended.
-    identity = {"train": {k: v for k, v in asdict(cfg).items() if k != "updates"}, "dataset_sha256": digest}
+    identity = {
+        "train": {k: v for k, v in asdict(cfg).items() if k != "updates"},
+        "dataset_sha256": digests[0] if len(paths) == 1 else digests,
+    }
     run = Run(
         out,
         resume=resume,
@@ -167,14 +195,41 @@ def train(
         map_location=device,
     )
     with run:
-        return _train(cfg, ds, dataset, digest, run, device, progress)
+        return _train(cfg, datasets, paths, digests, run, device, progress)
+
+
+def check_mixable(paths: list, datasets: list[OfflineDataset], algo: str) -> None:
+    """Several datasets train one policy only where they differ in nothing but the crowd's size."""
+    first = {k: v for k, v in datasets[0].env_config.items() if k != "human_num"}
+    for path, ds in zip(paths[1:], datasets[1:]):
+        other = {k: v for k, v in ds.env_config.items() if k != "human_num"}
+        if other != first:
+            diff = sorted(k for k in first.keys() | other.keys() if first.get(k) != other.get(k))
+            raise UserError(
+                f"--dataset {path}: its world differs from {paths[0]}'s in {', '.join(diff)}; "
+                "datasets trained together may differ only in their number of humans"
+            )
+        if ds.attrs.get("sensor") != datasets[0].attrs.get("sensor"):
+            raise UserError(f"--dataset {path}: collected with another sensor than {paths[0]}")
+    sizes = {ds.env_config["human_num"] for ds in datasets}
+    if algo == "iql" and len(sizes) > 1:  # its MLP reads a fixed number of rows
+        raise UserError(
+            f"--dataset: --algo iql reads a fixed number of humans, these datasets have {sorted(sizes)}; "
+            "give one dataset, or use st2orl or bc"
+        )
 
 
 def _train(
-    cfg: TrainConfig, ds: OfflineDataset, dataset: str, digest: str, run: Run, device: str, progress: bool
+    cfg: TrainConfig,
+    datasets: list[OfflineDataset],
+    paths: list,
+    digests: list[str],
+    run: Run,
+    device: str,
+    progress: bool,
 ) -> Path:
     policy_file = run.out / "policy.pt"
-    env = CrowdConfig.from_dict(ds.env_config)
+    env = CrowdConfig.from_dict(datasets[0].env_config)
     keep_freed_memory()  # ST2 steps allocate MiB-sized buffers: 15-20% faster when glibc keeps them
     torch.manual_seed(cfg.seed)
     learner = make_learner(cfg, env).to(device)  # before any optimiser state is loaded
@@ -192,15 +247,19 @@ def _train(
             f"train {cfg.algo}: {threads} torch thread(s) (--threads; at most {usable_cores()} here)", file=sys.stderr
         )
     spec = ObsSpec(**cfg.obs)
-    sensor = SensorConfig.from_dict(ds.attrs["sensor"]) if spec.mask_unseen else None
-    batches = Batches(ds, env, spec, device)
-    transitions = len(ds) // (2 if cfg.also_true else 1)  # the Efficiency's count: both views are one transition
-    dataset_info = {
-        "path": str(dataset),
-        "sha256": digest,
-        "attrs": {k: (v.item() if hasattr(v, "item") else v) for k, v in ds.attrs.items()},
-    }
-    del ds
+    sensor = SensorConfig.from_dict(datasets[0].attrs["sensor"]) if spec.mask_unseen else None
+    batches = Batches(datasets, env, spec, device)
+    transitions = batches.n // (2 if cfg.also_true else 1)  # the Efficiency's count: both views are one transition
+    dataset_info = [
+        {
+            "path": str(path),
+            "sha256": digest,
+            "attrs": {k: (v.item() if hasattr(v, "item") else v) for k, v in ds.attrs.items()},
+        }
+        for path, digest, ds in zip(paths, digests, datasets)
+    ]
+    dataset_info = dataset_info[0] if len(dataset_info) == 1 else dataset_info  # one: the checkpoints as before
+    del datasets
     acting = ema.actor if ema else learner.actor
     s = run.state
 
