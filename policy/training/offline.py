@@ -158,7 +158,7 @@ class ActorEMA:
 
 def train(
     cfg: TrainConfig,
-    dataset,
+    dataset: str | Path | list[str | Path],
     out: str,
     resume: bool = False,
     force: bool = False,
@@ -198,7 +198,7 @@ def train(
         return _train(cfg, datasets, paths, digests, run, device, progress)
 
 
-def check_mixable(paths: list, datasets: list[OfflineDataset], algo: str) -> None:
+def check_mixable(paths: list[str | Path], datasets: list[OfflineDataset], algo: str) -> None:
     """Several datasets train one policy only where they differ in nothing but the crowd's size."""
     first = {k: v for k, v in datasets[0].env_config.items() if k != "human_num"}
     for path, ds in zip(paths[1:], datasets[1:]):
@@ -222,7 +222,7 @@ def check_mixable(paths: list, datasets: list[OfflineDataset], algo: str) -> Non
 def _train(
     cfg: TrainConfig,
     datasets: list[OfflineDataset],
-    paths: list,
+    paths: list[str | Path],
     digests: list[str],
     run: Run,
     device: str,
