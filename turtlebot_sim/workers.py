@@ -17,12 +17,11 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from tqdm import tqdm
-
 from policy.agents.base import Policy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.util.executor import LOCAL, Executor
 from policy.util.interrupt import CtrlC
+from policy.util.progress import progress_bar
 from policy.util.video import VideoRecorder, discard_temp_videos
 from turtlebot_sim.episode import deploy_summary, run_episode
 from turtlebot_sim.world import BulletWorld, DeployConfig
@@ -102,7 +101,7 @@ def run_jobs(
                 )
             results = pool.in_order(jobs, ctrl_c) if pool is not None else None  # the workers start here
             side = meanwhile(lambda: ctrl_c.hit) if meanwhile is not None else None
-            bar = tqdm(total=len(jobs), desc=desc, unit="ep", disable=not progress, leave=False)
+            bar = progress_bar(total=len(jobs), desc=desc, unit="ep", disable=not progress, leave=False)
             if pool is None:
                 runner = CaseRunner(policy, cfg)
                 try:

@@ -24,7 +24,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+from policy.util.progress import progress_bar
 
 from policy import __version__
 from policy.agents.orca import NoisyPolicy, OrcaPolicy
@@ -281,7 +281,7 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
                             "it to collect those episodes again with --resume, or pass --force to start over") from None
         publish(first, episodes)
 
-    bar = tqdm(total=transitions, initial=min(writer.n, transitions), unit="tr", unit_scale=True,
+    bar = progress_bar(total=transitions, initial=min(writer.n, transitions), unit="tr", unit_scale=True,
                desc=f"collect {cfg.scenario}", disable=not progress, smoothing=0.05)
     pool = None
     # Batches of episodes are handed out a window ahead, so workers keep going while this process

@@ -13,7 +13,6 @@ from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import numpy as np
-from tqdm import tqdm
 
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.state import POS, VEL, CrowdState, FrameStack, joint_state
@@ -21,6 +20,7 @@ from policy.crowd.world import CrowdWorld, StepResult
 from policy.runner.metrics import Episode, summarize
 from policy.util.errors import UserError
 from policy.util.interrupt import signalled
+from policy.util.progress import progress_bar
 
 
 class World(Protocol):
@@ -163,7 +163,7 @@ def evaluate(
     seeds = [case_seed(phase, i) for i in range(episodes)]  # checks the range before any work
     worlds = [(world or (lambda: CrowdWorld(cfg)))() for _ in range(min(batch or policy.lockstep, episodes))]
     eps = []
-    with tqdm(
+    with progress_bar(
         total=episodes, desc=f"{policy.name} {cfg.scenario}", unit="ep", disable=not progress, leave=False
     ) as bar:
         for first in range(0, episodes, len(worlds)):

@@ -20,12 +20,12 @@ from dataclasses import asdict
 from pathlib import Path
 
 import torch
-from tqdm import tqdm
 
 from policy.runner.metrics import REWARD
 from policy.util.errors import UserError
 from policy.util.interrupt import CtrlC
 from policy.util.io import atomic_write, run_folder, torch_save
+from policy.util.progress import progress_bar
 
 
 def validation_row(m: dict) -> dict:
@@ -200,8 +200,10 @@ class Run:
     def log(self, row: dict) -> None:
         self.state["log"].append({**row, "wall_s": self.clock()})
 
-    def progress(self, total: int, initial: int, desc: str, unit: str, enabled: bool, **kw) -> tqdm:
-        return tqdm(total=total, initial=initial, desc=desc, unit=unit, disable=not enabled, smoothing=0.05, **kw)
+    def progress(self, total: int, initial: int, desc: str, unit: str, enabled: bool, **kw):
+        return progress_bar(
+            total=total, initial=initial, desc=desc, unit=unit, disable=not enabled, smoothing=0.05, **kw
+        )
 
 
 def online_run(out, cfg, env, *, key: str, budget: tuple[str, str, str], counters: dict, version: int, **kw) -> Run:

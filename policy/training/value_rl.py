@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from policy.agents.checkpoint import save_checkpoint
 from policy.agents.orca import OrcaPolicy
@@ -18,6 +17,7 @@ from policy.crowd.reward import COLLISION, SUCCESS
 from policy.crowd.world import CrowdWorld
 from policy.runner.rollout import evaluate, run_episodes
 from policy.training.run import Run, online_run
+from policy.util.progress import progress_bar
 
 RESUME_VERSION = 1  # its state may lack "pending" (a cut-short validation): the Run reads that as none
 
@@ -93,7 +93,7 @@ def _imitate(algo: ValueRL, cfg: ValueRLConfig, env: CrowdConfig, run: Run, seed
     worlds = [CrowdWorld(env) for _ in range(demo.lockstep)]
     s, hit = run.state, lambda: run.ctrl_c.hit
     try:
-        for first in tqdm(
+        for first in progress_bar(
             range(0, cfg.il_episodes, len(worlds)), desc=f"{cfg.algo} demos", disable=not progress, leave=False
         ):
             n = min(len(worlds), cfg.il_episodes - first)
@@ -101,7 +101,7 @@ def _imitate(algo: ValueRL, cfg: ValueRLConfig, env: CrowdConfig, run: Run, seed
             s["transitions"] += sum(ep.steps for ep in eps)
             algo.store(eps, imitation=True)
         size, bs = algo.memory.size, cfg.batch_size
-        for _ in tqdm(range(cfg.il_epochs), desc=f"{cfg.algo} imitation", disable=not progress, leave=False):
+        for _ in progress_bar(range(cfg.il_epochs), desc=f"{cfg.algo} imitation", disable=not progress, leave=False):
             run.ctrl_c.check()
             perm = torch.from_numpy(rng.permutation(size))
             losses = [algo.update(perm[i : i + bs]) for i in range(0, size, bs)]
