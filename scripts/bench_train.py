@@ -1,6 +1,9 @@
-"""Training speed (python scripts/bench_train.py [--threads 1] [--part offline|shared|online|ppo|all]).
+"""Training speed (python scripts/bench_train.py [--threads 1] [--part NAME], NAME one of the parts below or all).
 
 Profile: torch.profiler's top operators over 20 ST2-ORL updates (where the time goes).
+
+Roofline: the ST2-ORL update's GEMM FLOPs against this thread's fp32 GEMM peak, and the updates/s that
+its GEMMs alone allow (the ceiling of any speed-up that keeps the paper's networks in fp32).
 
 Shared: ST2-ORL updates/s at the thread rule's default and at a thread per core, idle and beside a
 CPU-bound process (the rule's target: >= 0.8x the idle rate with the other core busy).
@@ -315,11 +318,52 @@ def profile(updates: int = 20) -> None:
     print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=20))
 
 
+def roofline(updates: int = 20) -> None:
+    """What the ST2-ORL target asks of this CPU: the update's GEMM FLOPs (torch's flop counter), this
+    thread's fp32 GEMM peak (a 1024^3 matmul), the update's own GEMMs' time (the profiler's self time of
+    mm/addmm), and the updates/s each bound allows if everything else took no time."""
+    from torch.profiler import profile as torch_profile
+    from torch.utils.flop_counter import FlopCounterMode
+
+    big = torch.randn(1024, 1024)
+    big @ big
+    t0, n = time.perf_counter(), 0
+    while time.perf_counter() - t0 < 2.0:
+        big @ big
+        n += 1
+    peak = 2 * 1024**3 * n / (time.perf_counter() - t0)
+    print(f"fp32 GEMM peak, one thread (1024^3 matmul): {peak / 1e9:.0f} GFLOP/s")
+    for scenario, h in (("simple", 6), ("complex", 9)):
+        torch.manual_seed(0)
+        learner, b = make_learner(TrainConfig(algo="st2orl"), CrowdConfig(human_num=h)), batch(h, 3)
+        for _ in range(5):
+            learner.update(b)
+        with FlopCounterMode(display=False) as counter:
+            learner.update(b)
+        flops = counter.get_total_flops()
+        t0 = time.perf_counter()
+        for _ in range(updates):
+            learner.update(b)
+        step = (time.perf_counter() - t0) / updates
+        with torch_profile() as prof:
+            for _ in range(updates):
+                learner.update(b)
+        gemm = sum(e.self_cpu_time_total for e in prof.key_averages() if e.key in ("aten::mm", "aten::addmm"))
+        gemm = gemm / 1e6 / updates
+        print(
+            f"{scenario}: {flops / 1e9:.2f} GFLOP of GEMMs per update; update {1e3 * step:.1f} ms "
+            f"({1 / step:.1f}/s), of which GEMMs {1e3 * gemm:.1f} ms ({flops / gemm / 1e9:.0f} GFLOP/s); "
+            f"GEMMs alone allow {1 / gemm:.0f} updates/s, GEMMs at the peak {peak / flops:.0f}/s"
+        )
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seconds", type=float, default=8.0)
-    ap.add_argument("--part", choices=("offline", "shared", "profile", "online", "ppo", "all"), default="all")
+    ap.add_argument(
+        "--part", choices=("offline", "shared", "profile", "roofline", "online", "ppo", "all"), default="all"
+    )
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     keep_freed_memory()
@@ -333,6 +377,8 @@ def main():
         online(args.seconds)
     if args.part == "profile":
         return profile()
+    if args.part == "roofline":
+        return roofline()
     if args.part in ("shared", "all"):
         shared(args.seconds)
     if args.part in ("online", "ppo", "shared"):

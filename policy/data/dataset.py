@@ -186,6 +186,73 @@ def _check_episodes(path, arrays: dict) -> None:
         _fail(path, "terminals/timeouts disagree with infos/event", "re-collect it")
 
 
+def _open_checks(path: Path, observations: str) -> None:
+    if observations not in OBSERVATIONS:
+        raise UserError(f"observations: {observations!r}; choose one of {', '.join(OBSERVATIONS)}")
+    if path.is_dir():
+        _fail(path, "is a folder, not a dataset file", "give the .h5 file `st2orl collect --out` wrote")
+    if not path.is_file():
+        _fail(path, "no such file", "collect one with `st2orl collect`")
+    if not h5py.is_hdf5(path):
+        _fail(path, "not an HDF5 file (or truncated before its header)")
+
+
+def _header(f: h5py.File, path: Path, perceived: bool) -> dict:
+    """The file's validated attributes (schema, world, scenario; the sensor when `perceived`)."""
+    attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    missing = [k for k in REQUIRED_ATTRS if k not in attrs]
+    if missing:
+        _fail(path, f"missing attribute(s) {missing}", "not an st2orl dataset")
+    if int(attrs["schema_version"]) != SCHEMA_VERSION:
+        _fail(
+            path,
+            f"schema version {attrs['schema_version']}, this st2orl reads {SCHEMA_VERSION}",
+            "re-collect it with this version",
+        )
+    try:
+        cfg = json.loads(attrs["env_config"])
+    except (json.JSONDecodeError, TypeError):
+        _fail(path, "env_config attribute is not valid JSON", "not an st2orl dataset")
+    if not isinstance(cfg, dict):
+        _fail(path, f"env_config attribute is a JSON {type(cfg).__name__}, not an object", "not an st2orl dataset")
+    try:
+        world = CrowdConfig.from_dict(cfg)
+    except (UserError, TypeError) as e:
+        _fail(path, f"env_config attribute is not a valid world config ({e})", "re-collect it")
+    if world.scenario != attrs["scenario"]:  # stats, train and export would each trust another
+        _fail(
+            path,
+            f"env_config is for scenario '{world.scenario}' but the scenario attribute says '{attrs['scenario']}'",
+            "re-collect it",
+        )
+    if perceived and not all(k in f for k in PERCEIVED):
+        _fail(
+            path,
+            "holds no perceived observations",
+            "collect it with a sensor (`st2orl collect --perception tracker ...`)",
+        )
+    if perceived:
+        try:
+            attrs["sensor"] = json.loads(attrs["sensor"])
+        except (KeyError, json.JSONDecodeError, TypeError):
+            _fail(path, "perceived observations without a valid sensor attribute", "re-collect it")
+    return attrs
+
+
+def dataset_header(path, observations: str = "true") -> dict:
+    """A dataset's validated attributes without reading its arrays: what a command can check in a
+    moment before it loads GiBs (`load_dataset` checks the same and the rest)."""
+    path = Path(path)
+    _open_checks(path, observations)
+    try:
+        with h5py.File(path, "r") as f:
+            return _header(f, path, observations != "true")
+    except DatasetError:
+        raise
+    except (OSError, KeyError, RuntimeError) as e:
+        _fail(path, f"corrupt or truncated HDF5 ({str(e).splitlines()[0]})", "re-collect it")
+
+
 def load_dataset(
     path, scenario: str | None = None, human_num: int | None = None, observations: str = "true"
 ) -> OfflineDataset:
@@ -196,58 +263,12 @@ def load_dataset(
     (and not the true ones, which would double the memory); "both" gives every transition twice,
     first as the sensor showed it, then as it was (2N rows, whole episodes in order in each half)."""
     path = Path(path)
-    if observations not in OBSERVATIONS:
-        raise UserError(f"observations: {observations!r}; choose one of {', '.join(OBSERVATIONS)}")
-    if path.is_dir():
-        _fail(path, "is a folder, not a dataset file", "give the .h5 file `st2orl collect --out` wrote")
-    if not path.is_file():
-        _fail(path, "no such file", "collect one with `st2orl collect`")
-    if not h5py.is_hdf5(path):
-        _fail(path, "not an HDF5 file (or truncated before its header)")
+    _open_checks(path, observations)
     try:
         with h5py.File(path, "r") as f:
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-            missing = [k for k in REQUIRED_ATTRS if k not in attrs]
-            if missing:
-                _fail(path, f"missing attribute(s) {missing}", "not an st2orl dataset")
-            if int(attrs["schema_version"]) != SCHEMA_VERSION:
-                _fail(
-                    path,
-                    f"schema version {attrs['schema_version']}, this st2orl reads {SCHEMA_VERSION}",
-                    "re-collect it with this version",
-                )
-            try:
-                cfg = json.loads(attrs["env_config"])
-            except (json.JSONDecodeError, TypeError):
-                _fail(path, "env_config attribute is not valid JSON", "not an st2orl dataset")
-            if not isinstance(cfg, dict):
-                _fail(
-                    path, f"env_config attribute is a JSON {type(cfg).__name__}, not an object", "not an st2orl dataset"
-                )
-            try:
-                world = CrowdConfig.from_dict(cfg)
-            except (UserError, TypeError) as e:
-                _fail(path, f"env_config attribute is not a valid world config ({e})", "re-collect it")
-            if world.scenario != attrs["scenario"]:  # stats, train and export would each trust another
-                _fail(
-                    path,
-                    f"env_config is for scenario '{world.scenario}' but the scenario attribute says "
-                    f"'{attrs['scenario']}'",
-                    "re-collect it",
-                )
-            h = int(cfg.get("human_num") or -1)
             perceived = observations != "true"
-            if perceived and not all(k in f for k in PERCEIVED):
-                _fail(
-                    path,
-                    "holds no perceived observations",
-                    "collect it with a sensor (`st2orl collect --perception tracker ...`)",
-                )
-            if perceived:
-                try:
-                    attrs["sensor"] = json.loads(attrs["sensor"])
-                except (KeyError, json.JSONDecodeError, TypeError):
-                    _fail(path, "perceived observations without a valid sensor attribute", "re-collect it")
+            attrs = _header(f, path, perceived)
+            h = int(json.loads(attrs["env_config"]).get("human_num") or -1)
             arrays = {}
             skip = ("observations", "next_observations") if observations == "perceived" else ()
             for key, (row_shape, dtype) in _keys(h, perceived).items():

@@ -10,6 +10,7 @@ an uninterrupted run.
 from __future__ import annotations
 
 import copy
+import json
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -26,7 +27,7 @@ from policy.crowd.config import SEED_CAPACITY, CrowdConfig
 from policy.crowd.sensor import SensorConfig
 from policy.crowd.state import HUMAN_RADIUS_COL, to_goal_frame
 from policy.crowd.world import CrowdWorld
-from policy.data.dataset import OfflineDataset, load_dataset
+from policy.data.dataset import OfflineDataset, dataset_header, load_dataset
 from policy.nets import keep_freed_memory
 from policy.runner.rollout import evaluate
 from policy.training.run import Run
@@ -174,8 +175,8 @@ def train(
     paths = [dataset] if isinstance(dataset, (str, Path)) else list(dataset)
     # before anything is created: a bad dataset leaves nothing behind
     stacks = ("both" if cfg.also_true else "perceived") if cfg.obs.get("mask_unseen") else "true"
+    check_mixable(paths, [dataset_header(p, observations=stacks) for p in paths], cfg.algo)  # before GiBs load
     datasets = [load_dataset(p, observations=stacks) for p in paths]
-    check_mixable(paths, datasets, cfg.algo)
     digests = [file_digest(p) for p in paths]
     # What a resumed run must share; --updates may grow, so a flattening curve can be extended.
     identity = {
@@ -198,20 +199,22 @@ def train(
         return _train(cfg, datasets, paths, digests, run, device, progress)
 
 
-def check_mixable(paths: list[str | Path], datasets: list[OfflineDataset], algo: str) -> None:
-    """Several datasets train one policy only where they differ in nothing but the crowd's size."""
-    first = {k: v for k, v in datasets[0].env_config.items() if k != "human_num"}
-    for path, ds in zip(paths[1:], datasets[1:]):
-        other = {k: v for k, v in ds.env_config.items() if k != "human_num"}
+def check_mixable(paths: list[str | Path], headers: list[dict], algo: str) -> None:
+    """Several datasets train one policy only where they differ in nothing but the crowd's size.
+    `headers`: their attributes (`dataset_header`)."""
+    worlds = [json.loads(h["env_config"]) for h in headers]
+    first = {k: v for k, v in worlds[0].items() if k != "human_num"}
+    for path, world, header in zip(paths[1:], worlds[1:], headers[1:]):
+        other = {k: v for k, v in world.items() if k != "human_num"}
         if other != first:
             diff = sorted(k for k in first.keys() | other.keys() if first.get(k) != other.get(k))
             raise UserError(
                 f"--dataset {path}: its world differs from {paths[0]}'s in {', '.join(diff)}; "
                 "datasets trained together may differ only in their number of humans"
             )
-        if ds.attrs.get("sensor") != datasets[0].attrs.get("sensor"):
+        if header.get("sensor") != headers[0].get("sensor"):
             raise UserError(f"--dataset {path}: collected with another sensor than {paths[0]}")
-    sizes = {ds.env_config["human_num"] for ds in datasets}
+    sizes = {world["human_num"] for world in worlds}
     if algo == "iql" and len(sizes) > 1:  # its MLP reads a fixed number of rows
         raise UserError(
             f"--dataset: --algo iql reads a fixed number of humans, these datasets have {sorted(sizes)}; "

@@ -9,7 +9,7 @@ from policy.agents.make import make_policy
 from policy.cli.main import main
 from policy.crowd.config import CrowdConfig
 from policy.data.collect import collect
-from policy.data.dataset import load_dataset
+from policy.data.dataset import dataset_header, load_dataset
 from policy.runner.rollout import evaluate
 from policy.training.offline import Batches, TrainConfig, train
 from policy.util.errors import UserError
@@ -87,6 +87,19 @@ def test_datasets_that_cannot_train_together_are_refused_in_one_line(crowds, tmp
 def test_check_mixable_names_what_differs(crowds):
     from policy.training.offline import check_mixable
 
-    datasets = [load_dataset(crowds[k]) for k in ("h3", "complex")]
+    headers = [dataset_header(crowds[k]) for k in ("h3", "complex")]
     with pytest.raises(UserError, match="scenario"):
-        check_mixable([crowds["h3"], crowds["complex"]], datasets, "bc")
+        check_mixable([crowds["h3"], crowds["complex"]], headers, "bc")
+
+
+def test_datasets_are_refused_before_any_is_loaded(crowds, tmp_path, monkeypatch, capsys):
+    """A mix that cannot train fails on the files' attributes: no array of either file is read."""
+    import policy.training.offline as offline
+
+    def no_loading(*args, **kwargs):
+        raise AssertionError("a dataset was loaded before the mix was checked")
+
+    monkeypatch.setattr(offline, "load_dataset", no_loading)
+    argv = ["train", "--algo", "iql", "--dataset", str(crowds["h3"]), str(crowds["h5"]), "--out", str(tmp_path / "r")]
+    assert main(argv) == 2
+    assert "reads a fixed number of humans" in capsys.readouterr().err
