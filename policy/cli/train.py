@@ -59,6 +59,10 @@ def cmd_train(args):
     }
     if learner and args.algo == "bc":  # --actor-ema applies to BC too
         raise UserError(f"--{next(iter(learner)).replace('_', '-')}: an IQL setting; --algo bc has none")
+    if args.temporal_pos:
+        if args.algo == "iql":
+            raise UserError("--temporal-pos: a setting of the ST2 encoder; --algo iql reads one frame with an MLP")
+        learner["encoder"] = {"kind": "st2", "frames": frames, "temporal_pos": True}
     given = {
         k: v
         for k, v in (
@@ -103,6 +107,7 @@ def _train_online(args):
             ("--robot-velocity", args.robot_velocity),
             ("--raw-history", args.raw_history),
             ("--actor-lr-decay", args.actor_lr_decay),
+            ("--temporal-pos", args.temporal_pos),
             ("--perceived", args.perceived),
             ("--also-true", args.also_true),
         )
@@ -257,6 +262,12 @@ def _add_train(sub) -> None:
         "--raw-history",
         action="store_true",
         help="past frames relative to the past robot positions (the paper's stack) instead of the current one",
+    )
+    g.add_argument(
+        "--temporal-pos",
+        action="store_true",
+        help="ST2: add a learned embedding of each frame's place in the stack (not in the paper, whose "
+        "temporal attention and mean cannot tell the frames' order)",
     )
     g.add_argument(
         "--perceived",

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from policy.agents.make import make_policy
 from policy.algos.iql import IQL, IQLConfig, expectile_loss
 from policy.algos.ppo import PPOConfig
 from policy.algos.value_rl import ValueRLConfig
@@ -299,6 +300,19 @@ def test_actor_ema_is_what_is_validated_and_shipped(tiny, tmp_path):
     for k, v in shipped.items():
         assert torch.equal(v, saved["ema"][k]), k
     assert any(not torch.equal(v, saved["learner"]["actor"][k]) for k, v in shipped.items())
+
+
+def test_temporal_pos_trains_an_encoder_that_knows_the_frames_order(tiny, tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["train", "--algo", "bc", "--temporal-pos", "--dataset", str(tiny), "--out", str(out)]
+    assert main([*argv, "--updates", "3", "--eval-every", "3", "--eval-cases", "1", "--threads", "1"]) == 0
+    enc = make_policy(str(out / "policy.pt"), CrowdConfig()).actor.encoder
+    assert enc.config["temporal_pos"] and enc.pos.abs().sum() > 0  # trained away from its zero start
+    x, r = torch.randn(2, 3, 6, 13), torch.randn(2, 6)
+    assert not torch.allclose(enc(x, r), enc(x.flip(1), r))  # the frames' order now changes the state
+    capsys.readouterr()
+    assert main(["train", "--algo", "iql", "--temporal-pos", "--dataset", str(tiny), "--out", str(tmp_path / "i")]) == 2
+    assert "--temporal-pos: a setting of the ST2 encoder" in capsys.readouterr().err
 
 
 def test_force_leaves_no_file_of_the_previous_run(tmp_path):
