@@ -34,8 +34,9 @@ SCENARIOS = ("simple", "complex")
 GRID = {
     # complex: first run to 15,000, then resumed (exactly) to 20,000, its validation curve still rising
     "st2orl": (["--algo", "st2orl"], {"simple": 15_000, "complex": 20_000}),
-    # the critic's expectile 0.7, chosen on validation (docs/learning_notes.md sections 9 and 10)
-    "st2orl_tau07": (["--algo", "st2orl", "--tau", "0.7"], {"simple": 15_000, "complex": 20_000}),
+    # the critic's expectile 0.7, chosen on validation (docs/learning_notes.md sections 9 and 10); complex to
+    # 30,000 updates, its curves still rising at 20,000 (section 14)
+    "st2orl_tau07": (["--algo", "st2orl", "--tau", "0.7"], {"simple": 15_000, "complex": 30_000}),
     "bc": (["--algo", "bc"], {"simple": 20_000, "complex": 20_000}),
     "iql": (["--algo", "iql"], {"simple": 20_000, "complex": 20_000}),  # the paper's beta = 100
     # beta = 3: tuned on validation (docs/learning_notes.md section 2)
