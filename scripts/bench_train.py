@@ -303,14 +303,20 @@ def shared(seconds: float) -> None:
         )
 
 
+def warm_st2orl(humans: int):
+    """An ST2-ORL learner at `humans` humans and a random batch of its shapes, 5 updates in."""
+    torch.manual_seed(0)
+    learner, b = make_learner(TrainConfig(algo="st2orl"), CrowdConfig(human_num=humans)), batch(humans, 3)
+    for _ in range(5):
+        learner.update(b)
+    return learner, b
+
+
 def profile(updates: int = 20) -> None:
     """Where an ST2-ORL update's time goes (simple's shapes): torch.profiler's top operators."""
     from torch.profiler import profile as torch_profile
 
-    torch.manual_seed(0)
-    learner, b = make_learner(TrainConfig(algo="st2orl"), CrowdConfig(human_num=6)), batch(6, 3)
-    for _ in range(5):
-        learner.update(b)
+    learner, b = warm_st2orl(6)
     with torch_profile() as prof:
         for _ in range(updates):
             learner.update(b)
@@ -334,10 +340,7 @@ def roofline(updates: int = 20) -> None:
     peak = 2 * 1024**3 * n / (time.perf_counter() - t0)
     print(f"fp32 GEMM peak, one thread (1024^3 matmul): {peak / 1e9:.0f} GFLOP/s")
     for scenario, h in (("simple", 6), ("complex", 9)):
-        torch.manual_seed(0)
-        learner, b = make_learner(TrainConfig(algo="st2orl"), CrowdConfig(human_num=h)), batch(h, 3)
-        for _ in range(5):
-            learner.update(b)
+        learner, b = warm_st2orl(h)
         with FlopCounterMode(display=False) as counter:
             learner.update(b)
         flops = counter.get_total_flops()

@@ -24,7 +24,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
-from policy.util.progress import progress_bar
 
 from policy import __version__
 from policy.agents.orca import NoisyPolicy, OrcaPolicy
@@ -36,6 +35,7 @@ from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
 from policy.util.errors import UserError
 from policy.util.interrupt import CtrlC
 from policy.util.io import atomic_write, check_output, output_lock
+from policy.util.progress import progress_bar
 from policy.util.executor import LOCAL, Executor
 from policy.runner.rollout import run_episodes
 

@@ -197,8 +197,9 @@ def _open_checks(path: Path, observations: str) -> None:
         _fail(path, "not an HDF5 file (or truncated before its header)")
 
 
-def _header(f: h5py.File, path: Path, perceived: bool) -> dict:
-    """The file's validated attributes (schema, world, scenario; the sensor when `perceived`)."""
+def _header(f: h5py.File, path: Path, perceived: bool) -> tuple[dict, dict]:
+    """The file's validated attributes (schema, world, scenario; the sensor when `perceived`) and its
+    world config, parsed."""
     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
     missing = [k for k in REQUIRED_ATTRS if k not in attrs]
     if missing:
@@ -236,7 +237,7 @@ def _header(f: h5py.File, path: Path, perceived: bool) -> dict:
             attrs["sensor"] = json.loads(attrs["sensor"])
         except (KeyError, json.JSONDecodeError, TypeError):
             _fail(path, "perceived observations without a valid sensor attribute", "re-collect it")
-    return attrs
+    return attrs, cfg
 
 
 def dataset_header(path, observations: str = "true") -> dict:
@@ -246,7 +247,7 @@ def dataset_header(path, observations: str = "true") -> dict:
     _open_checks(path, observations)
     try:
         with h5py.File(path, "r") as f:
-            return _header(f, path, observations != "true")
+            return _header(f, path, observations != "true")[0]
     except DatasetError:
         raise
     except (OSError, KeyError, RuntimeError) as e:
@@ -267,8 +268,8 @@ def load_dataset(
     try:
         with h5py.File(path, "r") as f:
             perceived = observations != "true"
-            attrs = _header(f, path, perceived)
-            h = int(json.loads(attrs["env_config"]).get("human_num") or -1)
+            attrs, cfg = _header(f, path, perceived)
+            h = int(cfg.get("human_num") or -1)
             arrays = {}
             skip = ("observations", "next_observations") if observations == "perceived" else ()
             for key, (row_shape, dtype) in _keys(h, perceived).items():
