@@ -4,11 +4,15 @@
                                   [--policies ...] [--scenarios ...]   # a part, e.g. one per process
     python scripts/crowd_sizes.py --figure docs/figures/crowd_sizes.png   # from the JSON, no rollouts
     python scripts/crowd_sizes.py --table                                 # the markdown table of the JSON
+    python scripts/crowd_sizes.py --nearest --json docs/results/crowd_sizes_nearest.json   # `--nearest K`
 
 Test cases 0..N-1 of the 2D world, each scenario with its own trained policies, the value methods with
 the deployable constant-velocity lookahead; IQL's MLP reads exactly its trained count, so it has that
-cell only. The JSON is written after every cell and a cell already in it is skipped: the script can be
-stopped and started again. One torch thread.
+cell only. With `--nearest` every policy perceives only as many humans, the nearest, as it was trained
+among (`st2orl evaluate --nearest K`; ORCA: the scenario's count), and the MLP runs at every larger crowd
+too; DS-RNN, which `--nearest` refuses, is left out. `--phase val` runs validation cases instead. The
+JSON is written after every cell and a cell already in it is skipped: the script can be stopped and
+started again. One torch thread.
 """
 
 from __future__ import annotations
@@ -30,12 +34,14 @@ from policy.util.io import write_json
 POLICIES = ("orca", *LEARNED)
 
 
-def cells(results: dict, sizes, policies, scenarios):
+def cells(results: dict, sizes, policies, scenarios, nearest: bool):
     for scenario in scenarios:
         for name in policies:
             for n in sizes:
-                if name == "iql" and n != SCENARIOS[scenario]:
+                if name == "iql" and n != SCENARIOS[scenario] and not (nearest and n > SCENARIOS[scenario]):
                     continue  # an MLP over the trained count's rows side by side
+                if name == "dsrnn" and nearest:
+                    continue  # its edge RNNs remember rows, which the nearest set reorders: refused
                 if str(n) not in results.get(scenario, {}).get(name, {}):
                     yield scenario, name, n
 
@@ -53,10 +59,11 @@ def figure(data: dict, out: str) -> None:
             if len(sizes) > 1:
                 ax.plot(sizes, [row[str(n)]["success"] for n in sizes], marker="o", label=name)
         ax.axvline(SCENARIOS[scenario], color="grey", lw=0.8, ls=":")
-        ax.set_title(f"{scenario} (trained with {SCENARIOS[scenario]} humans)")
+        shown = f", shown the {SCENARIOS[scenario]} nearest" if data.get("nearest") else ""
+        ax.set_title(f"{scenario} (trained with {SCENARIOS[scenario]} humans{shown})")
         ax.set_xlabel("humans")
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel(f"success, test cases 0-{data['episodes'] - 1}")
+    axes[0].set_ylabel(f"success, {data.get('phase', 'test')} cases 0-{data['episodes'] - 1}")
     axes[1].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
@@ -84,6 +91,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", nargs="+", type=int, default=[3, 6, 9, 12, 18])
     ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--phase", choices=("test", "val"), default="test")
+    ap.add_argument("--nearest", action="store_true", help="each policy perceives its trained count of nearest humans")
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
     ap.add_argument("--scenarios", nargs="+", default=sorted(SCENARIOS), choices=sorted(SCENARIOS))
     ap.add_argument("--json", default="docs/results/crowd_sizes.json")
@@ -91,17 +100,21 @@ def main(argv=None) -> int:
     ap.add_argument("--table", action="store_true", help="print the table of --json and stop")
     args = ap.parse_args(argv)
     path = Path(args.json)
-    data = json.loads(path.read_text()) if path.exists() else {"episodes": args.episodes, "results": {}}
+    run = {"episodes": args.episodes, "phase": args.phase, "nearest": args.nearest}
+    data = json.loads(path.read_text()) if path.exists() else {**run, "results": {}}
     if args.figure or args.table:
         figure(data, args.figure) if args.figure else table(data)
         return 0
-    if data["episodes"] != args.episodes:
-        sys.exit(f"{path} holds {data['episodes']} cases a cell; give --episodes {data['episodes']} or another --json")
+    held = {k: data.get(k, default) for k, default in (("episodes", None), ("phase", "test"), ("nearest", False))}
+    if held != run:
+        sys.exit(f"{path} holds cells of {held}, not {run}: give those flags or another --json")
     torch.set_num_threads(1)
-    for scenario, name, n in list(cells(data["results"], args.sizes, args.policies, args.scenarios)):
+    for scenario, name, n in list(cells(data["results"], args.sizes, args.policies, args.scenarios, args.nearest)):
         cfg = CrowdConfig(scenario=scenario, human_num=n)
+        nearest = SCENARIOS[scenario] if args.nearest else None  # every shipped policy's trained count
         t0 = time.perf_counter()
-        m = evaluate(make_policy(name, cfg, lookahead="cv"), cfg, args.episodes, progress=False)
+        policy = make_policy(name, cfg, lookahead="cv", nearest=nearest)
+        m = evaluate(policy, cfg, args.episodes, phase=args.phase, progress=False)
         data["results"].setdefault(scenario, {}).setdefault(name, {})[str(n)] = {
             "success": m["success_rate"],
             "collision": m["collision_rate"],

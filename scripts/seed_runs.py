@@ -5,6 +5,7 @@
     python scripts/seed_runs.py table               # docs/results/seeds.json and the mean / 95% interval table
     python scripts/seed_runs.py curves              # validation success of every run at every validation
     python scripts/seed_runs.py print               # the exact commands, one a line
+    ... --methods bc iql                            # any verb on some rows of GRID only
 
 Each run is a plain `st2orl train` in runs/seeds/NAME_SCENARIO_sS with its own lock, log and resume.pt:
 a run that was stopped continues with --resume, a finished one is skipped, so `train` can be started
@@ -91,8 +92,11 @@ def eval_cmd(name: str, scenario: str, seed: int) -> list[str]:
     ]
 
 
+METHODS = ORDER  # `--methods` narrows every verb to some of GRID
+
+
 def jobs() -> list[tuple[str, str, int]]:
-    return [(n, sc, s) for n in ORDER for s in SEEDS for sc in reversed(SCENARIOS)]
+    return [(n, sc, s) for n in ORDER if n in METHODS for s in SEEDS for sc in reversed(SCENARIOS)]
 
 
 def finished(name: str, scenario: str, seed: int) -> bool:
@@ -205,7 +209,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("what", choices=("train", "eval", "table", "curves", "print"))
     ap.add_argument("--slots", type=int, default=2, help="trainings (or evaluations) at once, one torch thread each")
+    ap.add_argument("--methods", nargs="+", choices=ORDER, default=ORDER, help="only these rows of GRID")
     args = ap.parse_args()
+    global METHODS
+    METHODS = tuple(args.methods)
     if args.what == "train":
         train(args.slots)
     elif args.what == "eval":

@@ -24,6 +24,7 @@ class Policy:
     trained_humans = None  # the crowd size a learned policy was trained among (None for ORCA)
     trained_sensor = None  # the SensorConfig dict whose perceived states it was trained on (None: the truth)
     lockstep = 500  # episodes evaluated together: one network forward serves them all
+    remembers_rows = ""  # how it keeps state per human row across steps, if it does (row i stays one human)
 
     def reset(self, n: int) -> None:
         pass

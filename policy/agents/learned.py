@@ -66,6 +66,7 @@ class RecurrentPolicy(Policy):
     """
 
     uses_obs = False
+    remembers_rows = "one edge RNN per human row"  # policy.agents.nearest refuses it
 
     def __init__(self, net: torch.nn.Module, name: str = "dsrnn", train_transitions: int | None = None):
         self.net, self.name, self.train_transitions = net.eval(), name, train_transitions

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from policy.agents.base import Policy
 from policy.agents.methods import SENSOR_SUFFIX, SHIPPED
+from policy.agents.nearest import NearestHumans
 from policy.agents.orca import OrcaPolicy
 from policy.crowd.config import CrowdConfig
 from policy.util.errors import UserError
@@ -29,20 +30,30 @@ def policy_scenario(spec: str) -> str | None:
 
 
 def make_policy(
-    spec: str, cfg: CrowdConfig, safety_space: float = 0.2, device: str = "cpu", lookahead: str = "cv"
+    spec: str,
+    cfg: CrowdConfig,
+    safety_space: float = 0.2,
+    device: str = "cpu",
+    lookahead: str = "cv",
+    nearest: int | None = None,
 ) -> Policy:
     """`orca`, a shipped name (policy/checkpoints/NAME_SCENARIO.pt) or a checkpoint path, checked
     against the world it will act in. `lookahead` is how a value network (CADRL, LSTM-RL, SARL)
-    predicts the humans."""
+    predicts the humans; `nearest` K shows it only the K humans nearest the robot."""
+    if nearest is not None and nearest < 1:
+        raise UserError(f"--nearest: at least 1 human, got {nearest}")
     if spec == "orca":
-        return OrcaPolicy(cfg, safety_space)
-    if Path(spec).suffix == ".onnx":
+        seen = cfg if nearest is None else cfg.replace(human_num=min(cfg.human_num, nearest))
+        policy = OrcaPolicy(seen, safety_space)  # its RVO2 simulator holds one agent per human it sees
+    elif Path(spec).suffix == ".onnx":
         from policy.agents.onnx import load_onnx_policy  # onnxruntime: an optional extra
 
-        return load_onnx_policy(Path(spec), cfg, lookahead)
-    from policy.agents.checkpoint import load_policy  # torch: ORCA's users (collect) never load it
+        policy = load_onnx_policy(Path(spec), cfg, lookahead, nearest=nearest)
+    else:
+        from policy.agents.checkpoint import load_policy  # torch: ORCA's users (collect) never load it
 
-    return load_policy(checkpoint_path(spec, cfg.scenario), cfg, device, lookahead)
+        policy = load_policy(checkpoint_path(spec, cfg.scenario), cfg, device, lookahead, nearest)
+    return policy if nearest is None else NearestHumans(policy, nearest)
 
 
 def checkpoint_path(spec: str, scenario: str) -> Path:

@@ -53,6 +53,7 @@ class OnnxActor(Policy):
     """An exported offline actor: histories of world-frame states in, the world-frame action out."""
 
     uses_obs = False
+    remembers_rows = "its own frame stack, row by row; its checkpoint (.pt) takes --nearest"
 
     def __init__(self, session, info: dict):
         self.session, self.train_transitions = session, info["train_transitions"]
@@ -83,6 +84,7 @@ class OnnxRecurrent(Policy):
     """An exported DS-RNN: the state now and one hidden state per row."""
 
     uses_obs = False
+    remembers_rows = "one edge RNN per human row"
 
     def __init__(self, session, info: dict):
         self.session, self.name, self.train_transitions = session, info["algo"], info["train_transitions"]
@@ -126,9 +128,11 @@ def onnx_scenario(path: Path) -> str | None:
         return None  # load_onnx_policy names the problem
 
 
-def load_onnx_policy(path: Path, cfg: CrowdConfig, lookahead: str = "cv", threads: int | None = None) -> Policy:
+def load_onnx_policy(
+    path: Path, cfg: CrowdConfig, lookahead: str = "cv", threads: int | None = None, nearest: int | None = None
+) -> Policy:
     session, info = open_session(path, threads or torch.get_num_threads())
-    check_matches(info, cfg, path, int(info["env_config"]["human_num"]))  # its graph's shapes fix the humans
+    check_matches(info, cfg, path, int(info["env_config"]["human_num"]), nearest)  # its graph's shapes fix the humans
     if info["acting"] == ACTOR:
         return OnnxActor(session, info)
     if info["acting"] == RECURRENT:

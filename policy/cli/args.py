@@ -69,6 +69,14 @@ def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
         help="default: the checkpoint's own scenario, else simple",
     )
     add_humans_arg(p)
+    p.add_argument(
+        "--nearest",
+        type=count,
+        default=None,
+        metavar="K",
+        help="the policy perceives only the K humans nearest the robot (default: all); among more humans "
+        "than it was trained with, K = that count shows it a crowd of the size it knows",
+    )
     p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
     p.add_argument("--robot-visible", action="store_true", help="humans react to the robot")
     p.add_argument("--safety-space", type=float, default=0.2, help="ORCA robot's safety space (m)")
@@ -100,18 +108,21 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
     from policy.agents.make import make_policy  # lazy: torch
 
     spec = args.policy if spec is None else spec
-    policy = make_policy(spec, cfg, args.safety_space, lookahead=args.lookahead or args.default_lookahead)
+    lookahead = args.lookahead or args.default_lookahead
+    policy = make_policy(spec, cfg, args.safety_space, lookahead=lookahead, nearest=args.nearest)
     if args.lookahead and not hasattr(policy, "mode") and not isinstance(args.policy, list):  # render: its own check
         raise UserError(
             f"--lookahead: only the value methods (cadrl, lstm_rl, sarl) look ahead; --policy {spec} does not"
         )
     extra = {"safety_space": args.safety_space} if spec == "orca" else {"checkpoint": spec}
+    if args.nearest is not None:
+        extra["nearest"] = args.nearest
     if policy.trained_humans not in (None, cfg.human_num):
-        extra["trained_humans"] = policy.trained_humans
-        print(
-            f"note: --policy {spec} was trained among {policy.trained_humans} humans; this run has {cfg.human_num}",
-            file=sys.stderr,
-        )
+        extra["trained_humans"] = n = policy.trained_humans
+        takes_it = cfg.human_num > n and not args.nearest and not policy.remembers_rows
+        hint = f" (--nearest {n} shows it the {n} nearest)" if takes_it else ""
+        note = f"note: --policy {spec} was trained among {n} humans; this run has {cfg.human_num}{hint}"
+        print(note, file=sys.stderr)
     trained = policy.trained_sensor
     if trained is not None:
         from policy.crowd.sensor import SensorConfig  # lazy: as detector_config

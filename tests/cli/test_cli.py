@@ -85,6 +85,10 @@ def test_cli_typo_is_one_line_exit_2():
         (["evaluate", "--miss-prob", "0.1", "--episodes", "1"], "--miss-prob: a setting of the tracker's sensor"),
         (["evaluate", "--humans", "0", "--episodes", "1"], "--humans: must be an integer >= 1"),
         (["evaluate", "--policy", "iql", "--humans", "12", "--episodes", "1"], "reads exactly 6 humans"),
+        (["evaluate", "--policy", "iql", "--humans", "12", "--nearest", "5", "--episodes", "1"], "shows it 5"),
+        (["evaluate", "--nearest", "0", "--episodes", "1"], "--nearest: at least 1 human"),
+        (["deploy", "--policy", "dsrnn", "--nearest", "4", "--episodes", "1"], "--nearest: dsrnn remembers"),
+        (["evaluate", "--policy", "sarl", "--nearest", "4", "--episodes", "1"], "--nearest: --lookahead query_env"),
         (["deploy", "--max-range", "3.5", "--episodes", "1"], "--max-range: a setting of the tracker's sensor"),
         (["collect", "--max-range", "3.5", "--out", "c.h5"], "--max-range: a setting of the tracker's sensor"),
         (["train", "--algo", "cadrl", "--out", "r", "--perceived"], "--perceived: a setting of the offline"),
@@ -119,7 +123,9 @@ def test_set_based_policies_read_other_crowd_sizes(name, tmp_path, capsys):
     assert main(["evaluate", "--policy", name, "--humans", "13", "--episodes", "2", "--json", str(out)]) == 0
     config = json.loads(out.read_text())["config"]
     assert (config["human_num"], config["trained_humans"]) == (13, 6)
-    assert "was trained among 6 humans; this run has 13" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "was trained among 6 humans; this run has 13" in err
+    assert ("--nearest 6 shows it the 6 nearest" in err) == (name != "dsrnn")  # DS-RNN cannot take it
 
 
 def test_render_png_and_video(tmp_path):
