@@ -54,7 +54,8 @@ def figure(data: dict, out: str) -> None:
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
     for ax, scenario in zip(axes, sorted(SCENARIOS)):
-        for name, row in data["results"].get(scenario, {}).items():
+        for name in POLICIES:  # one colour per policy, whatever order the cells were run in
+            row = data["results"].get(scenario, {}).get(name, {})
             sizes = sorted(int(n) for n in row)
             if len(sizes) > 1:
                 ax.plot(sizes, [row[str(n)]["success"] for n in sizes], marker="o", label=name)

@@ -1,6 +1,6 @@
-# its dataset (sha256 fa133789e958...):
+# its dataset (sha256 a5218d03c8a9...):
 st2orl collect --scenario simple --transitions 500000 --seed 0 --out data/simple.h5
-# trained (update 17500, validation success 0.820, 1 torch thread):
-st2orl train --algo iql --dataset data/simple.h5 --out runs/seeds/iql_simple_s2 --seed 2 --updates 20000 --threads 1
+# trained (update 20000, validation success 0.814, 1 torch thread):
+st2orl train --algo iql --dataset data/simple.h5 --out runs/seeds/iql_simple_s0 --seed 0 --updates 20000 --threads 1
 # evaluated on test cases 0-499:
 st2orl evaluate --policy iql --scenario simple --episodes 500 --json policy/checkpoints/iql_simple.eval.json
