@@ -29,19 +29,16 @@ from policy.agents.make import make_policy
 from policy.agents.methods import LEARNED
 from policy.crowd.config import SCENARIOS, CrowdConfig
 from policy.runner.rollout import evaluate
+from policy.util.errors import UserError
 from policy.util.io import write_json
 
 POLICIES = ("orca", *LEARNED)
 
 
-def cells(results: dict, sizes, policies, scenarios, nearest: bool):
+def cells(results: dict, sizes, policies, scenarios):
     for scenario in scenarios:
         for name in policies:
             for n in sizes:
-                if name == "iql" and n != SCENARIOS[scenario] and not (nearest and n > SCENARIOS[scenario]):
-                    continue  # an MLP over the trained count's rows side by side
-                if name == "dsrnn" and nearest:
-                    continue  # its edge RNNs remember rows, which the nearest set reorders: refused
                 if str(n) not in results.get(scenario, {}).get(name, {}):
                     yield scenario, name, n
 
@@ -110,11 +107,15 @@ def main(argv=None) -> int:
     if held != run:
         sys.exit(f"{path} holds cells of {held}, not {run}: give those flags or another --json")
     torch.set_num_threads(1)
-    for scenario, name, n in list(cells(data["results"], args.sizes, args.policies, args.scenarios, args.nearest)):
+    for scenario, name, n in list(cells(data["results"], args.sizes, args.policies, args.scenarios)):
         cfg = CrowdConfig(scenario=scenario, human_num=n)
         nearest = SCENARIOS[scenario] if args.nearest else None  # every shipped policy's trained count
         t0 = time.perf_counter()
-        policy = make_policy(name, cfg, lookahead="cv", nearest=nearest)
+        try:
+            policy = make_policy(name, cfg, lookahead="cv", nearest=nearest)
+        except UserError as e:  # an MLP at another count, DS-RNN with --nearest: no cell
+            print(f"{scenario} {name} {n}: none ({e})", flush=True)
+            continue
         m = evaluate(policy, cfg, args.episodes, phase=args.phase, progress=False)
         data["results"].setdefault(scenario, {}).setdefault(name, {})[str(n)] = {
             "success": m["success_rate"],

@@ -92,11 +92,8 @@ def eval_cmd(name: str, scenario: str, seed: int) -> list[str]:
     ]
 
 
-METHODS = ORDER  # `--methods` narrows every verb to some of GRID
-
-
-def jobs() -> list[tuple[str, str, int]]:
-    return [(n, sc, s) for n in ORDER if n in METHODS for s in SEEDS for sc in reversed(SCENARIOS)]
+def jobs(methods=ORDER) -> list[tuple[str, str, int]]:
+    return [(n, sc, s) for n in ORDER if n in methods for s in SEEDS for sc in reversed(SCENARIOS)]
 
 
 def finished(name: str, scenario: str, seed: int) -> bool:
@@ -115,10 +112,10 @@ def py(cmd: list[str]) -> list[str]:
     return [sys.executable, "-m", "policy", *cmd[1:]]
 
 
-def train(slots: int) -> None:
+def train(slots: int, methods=ORDER) -> None:
     """Every unfinished run, `slots` at a time. A run whose training is alive elsewhere (a driver that was
     stopped leaves its trainings running) holds a slot until it ends."""
-    queue = [j for j in jobs() if not finished(*j)]
+    queue = [j for j in jobs(methods) if not finished(*j)]
     running: list[tuple[subprocess.Popen, tuple]] = []
     while True:
         queue = [j for j in queue if not finished(*j)]
@@ -149,8 +146,8 @@ def train(slots: int) -> None:
                 print(f"{time.strftime('%H:%M:%S')} done {job} exit {p.returncode}", flush=True)
 
 
-def evaluate(slots: int) -> None:
-    todo = [job for job in jobs() if finished(*job) and not (run_dir(*job) / "test.json").exists()]
+def evaluate(slots: int, methods=ORDER) -> None:
+    todo = [job for job in jobs(methods) if finished(*job) and not (run_dir(*job) / "test.json").exists()]
     for i in range(0, len(todo), slots):  # `slots` at a time, one thread each
         procs = [
             subprocess.Popen(py(eval_cmd(*job)), cwd=ROOT, stdout=subprocess.DEVNULL) for job in todo[i : i + slots]
@@ -159,12 +156,12 @@ def evaluate(slots: int) -> None:
             sys.exit("an evaluation failed")
 
 
-def table() -> None:
+def table(methods=ORDER) -> None:
     """docs/results/seeds.json, each run found here replacing its row (the others stay as they were
     measured, on whatever machine trained them), and the table of its means."""
     out = ROOT / "docs" / "results" / "seeds.json"
     per = json.loads(out.read_text()) if out.exists() else {}
-    for name, scenario, seed in jobs():
+    for name, scenario, seed in jobs(methods):
         run = run_dir(name, scenario, seed)
         if not (run / "test.json").exists():
             continue
@@ -211,18 +208,16 @@ def main() -> None:
     ap.add_argument("--slots", type=int, default=2, help="trainings (or evaluations) at once, one torch thread each")
     ap.add_argument("--methods", nargs="+", choices=ORDER, default=ORDER, help="only these rows of GRID")
     args = ap.parse_args()
-    global METHODS
-    METHODS = tuple(args.methods)
     if args.what == "train":
-        train(args.slots)
+        train(args.slots, args.methods)
     elif args.what == "eval":
-        evaluate(args.slots)
+        evaluate(args.slots, args.methods)
     elif args.what == "table":
-        table()
+        table(args.methods)
     elif args.what == "curves":
         curves()
     else:
-        for job in jobs():
+        for job in jobs(args.methods):
             print(shlex.join(train_cmd(*job)))
             print(shlex.join(eval_cmd(*job)))
 

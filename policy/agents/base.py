@@ -37,3 +37,22 @@ class Policy:
 
     def act(self, state: CrowdState, obs: np.ndarray | None) -> np.ndarray:
         raise NotImplementedError
+
+
+class Wrapper(Policy):
+    """A policy around another (`inner`): its description copied, its episode bookkeeping passed on.
+    A subclass changes `act` (and the name, if it acts otherwise)."""
+
+    def __init__(self, inner: Policy):
+        self.inner = inner
+        for name in ("name", "uses_obs", "train_transitions", "trained_humans", "trained_sensor", "lockstep"):
+            setattr(self, name, getattr(inner, name))
+
+    def reset(self, n: int) -> None:
+        self.inner.reset(n)
+
+    def attach(self, worlds) -> None:
+        self.inner.attach(worlds)
+
+    def keep(self, mask: np.ndarray) -> None:
+        self.inner.keep(mask)

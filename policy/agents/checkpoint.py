@@ -137,12 +137,9 @@ def read_checkpoint(path) -> dict:
     return ckpt
 
 
-def check_matches(
-    ckpt: dict, cfg: CrowdConfig, path, reads_humans: int | None = None, nearest: int | None = None
-) -> None:
+def check_matches(ckpt: dict, cfg: CrowdConfig, path, reads_humans: int | None = None) -> None:
     """The world must be the one the policy was trained for. Time limit, visibility and the number of
-    humans may differ, unless `reads_humans` says the network reads exactly that many (of the
-    `nearest`, when it perceives only those)."""
+    humans may differ, unless `reads_humans` says the network reads exactly that many."""
     trained = ckpt["env_config"]
     for name in MATCHING_FIELDS:
         if trained.get(name) != getattr(cfg, name):
@@ -150,12 +147,11 @@ def check_matches(
                 f"--policy {path}: trained with {name} {trained.get(name)!r}, but this run has "
                 f"{getattr(cfg, name)!r}; pick the matching --scenario or checkpoint"
             )
-    seen = cfg.human_num if nearest is None else min(cfg.human_num, nearest)
-    if reads_humans is not None and reads_humans != seen:
-        shown = f"this run shows it {seen}" + ("" if seen == cfg.human_num else f" (--nearest {nearest})")
+    if reads_humans is not None and reads_humans != cfg.human_num:
         raise UserError(
-            f"--policy {path}: reads exactly {reads_humans} humans, but {shown}; give --humans {reads_humans}, "
-            f"or --nearest {reads_humans} among more (a set-based policy, such as st2orl or sarl, reads any number)"
+            f"--policy {path}: reads exactly {reads_humans} humans, but this run shows it {cfg.human_num}; "
+            f"give --humans {reads_humans}, or --nearest {reads_humans} among more "
+            "(a set-based policy, such as st2orl or sarl, reads any number)"
         )
 
 
@@ -167,9 +163,9 @@ def mlp_humans(ckpt: dict) -> int | None:
     return encoder.get("n_humans") if isinstance(encoder, dict) and encoder.get("kind") == "mlp" else None
 
 
-def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "cv", nearest: int | None = None):
+def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "cv"):
     """The checkpoint's policy: an actor (offline methods), a value lookahead (CADRL, LSTM-RL, SARL)
-    or a recurrent actor (DS-RNN). `nearest`: the humans it will be shown (`policy.agents.nearest`)."""
+    or a recurrent actor (DS-RNN)."""
     ckpt = read_checkpoint(path)
     net, method = ckpt["network"], METHODS.get(ckpt["algo"])
     if method is None or net.get("class") != method.network:
@@ -187,7 +183,7 @@ def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "c
             gamma = float(ckpt["value_rl"]["gamma"])
     except (TypeError, RuntimeError, KeyError, ValueError) as e:
         raise UserError(f"{path}: damaged checkpoint ({str(e).splitlines()[0][:120]}); retrain it") from None
-    check_matches(ckpt, cfg, path, mlp_humans(ckpt), nearest)  # a sound network, then: does it fit this world?
+    check_matches(ckpt, cfg, path, mlp_humans(ckpt))  # a sound network, then: does it fit this world?
     if method.acting == RECURRENT:
         actor.human_num = cfg.human_num  # weights shared over the humans: only the hidden state counts them
         policy = RecurrentPolicy(actor, name=ckpt["algo"], train_transitions=ckpt["train_transitions"])

@@ -40,19 +40,20 @@ def make_policy(
     """`orca`, a shipped name (policy/checkpoints/NAME_SCENARIO.pt) or a checkpoint path, checked
     against the world it will act in. `lookahead` is how a value network (CADRL, LSTM-RL, SARL)
     predicts the humans; `nearest` K shows it only the K humans nearest the robot."""
-    if nearest is not None and nearest < 1:
-        raise UserError(f"--nearest: at least 1 human, got {nearest}")
+    if nearest is not None:
+        if nearest < 1:
+            raise UserError(f"--nearest: at least 1 human, got {nearest}")
+        cfg = cfg.replace(human_num=min(cfg.human_num, nearest))  # the crowd it perceives, checked below
     if spec == "orca":
-        seen = cfg if nearest is None else cfg.replace(human_num=min(cfg.human_num, nearest))
-        policy = OrcaPolicy(seen, safety_space)  # its RVO2 simulator holds one agent per human it sees
+        policy = OrcaPolicy(cfg, safety_space)
     elif Path(spec).suffix == ".onnx":
         from policy.agents.onnx import load_onnx_policy  # onnxruntime: an optional extra
 
-        policy = load_onnx_policy(Path(spec), cfg, lookahead, nearest=nearest)
+        policy = load_onnx_policy(Path(spec), cfg, lookahead)
     else:
         from policy.agents.checkpoint import load_policy  # torch: ORCA's users (collect) never load it
 
-        policy = load_policy(checkpoint_path(spec, cfg.scenario), cfg, device, lookahead, nearest)
+        policy = load_policy(checkpoint_path(spec, cfg.scenario), cfg, device, lookahead)
     return policy if nearest is None else NearestHumans(policy, nearest)
 
 

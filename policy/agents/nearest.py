@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from policy.agents.base import Policy
+from policy.agents.base import Policy, Wrapper
 from policy.crowd.state import CrowdState
 from policy.util.errors import UserError
 
@@ -24,7 +24,7 @@ def nearest_rows(state: CrowdState, k: int) -> np.ndarray:
     return np.sort(np.argsort(d, axis=1, kind="stable")[:, :k], axis=1)
 
 
-class NearestHumans(Policy):
+class NearestHumans(Wrapper):
     """Wraps a policy; `act` passes it the K nearest humans of the state and of the frame stack."""
 
     def __init__(self, inner: Policy, k: int):
@@ -35,20 +35,10 @@ class NearestHumans(Policy):
             )
         if getattr(inner, "mode", None) == "query_env":
             raise UserError("--nearest: --lookahead query_env asks the world for every human; use --lookahead cv")
-        self.inner, self.k = inner, k
-        for name in ("name", "uses_obs", "train_transitions", "trained_humans", "trained_sensor", "lockstep"):
-            setattr(self, name, getattr(inner, name))
+        super().__init__(inner)
+        self.k = k
         if hasattr(inner, "mode"):  # a value lookahead's, which the commands report
             self.mode = inner.mode
-
-    def reset(self, n: int) -> None:
-        self.inner.reset(n)
-
-    def attach(self, worlds) -> None:
-        self.inner.attach(worlds)
-
-    def keep(self, mask: np.ndarray) -> None:
-        self.inner.keep(mask)
 
     def act(self, state: CrowdState, obs: np.ndarray | None) -> np.ndarray:
         if np.shape(state.humans)[1] <= self.k:

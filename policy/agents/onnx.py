@@ -128,11 +128,9 @@ def onnx_scenario(path: Path) -> str | None:
         return None  # load_onnx_policy names the problem
 
 
-def load_onnx_policy(
-    path: Path, cfg: CrowdConfig, lookahead: str = "cv", threads: int | None = None, nearest: int | None = None
-) -> Policy:
+def load_onnx_policy(path: Path, cfg: CrowdConfig, lookahead: str = "cv", threads: int | None = None) -> Policy:
     session, info = open_session(path, threads or torch.get_num_threads())
-    check_matches(info, cfg, path, int(info["env_config"]["human_num"]), nearest)  # its graph's shapes fix the humans
+    check_matches(info, cfg, path, int(info["env_config"]["human_num"]))  # its graph's shapes fix the humans
     if info["acting"] == ACTOR:
         return OnnxActor(session, info)
     if info["acting"] == RECURRENT:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from policy.agents.base import Policy
+from policy.agents.base import Policy, Wrapper
 from policy.crowd.config import CrowdConfig
 from policy.crowd.orca import RobotORCA
 from policy.crowd.state import GOAL, POS, VEL, CrowdState
@@ -30,7 +30,7 @@ class OrcaPolicy(Policy):
         return out
 
 
-class NoisyPolicy(Policy):
+class NoisyPolicy(Wrapper):
     """Algorithm 1's behaviour policy: the wrapped action plus N(0, std) on each component.
 
     Each row (episode) draws from its own generator, so an episode's noise does not depend on
@@ -41,19 +41,18 @@ class NoisyPolicy(Policy):
     def __init__(self, policy: Policy, std: float, rngs: list[np.random.Generator]):
         if not (np.isfinite(std) and std >= 0):
             raise UserError(f"noise std: must be >= 0, got {std!r}")
-        self.policy, self.std, self.rngs = policy, std, list(rngs)
-        self.name, self.uses_obs = f"{policy.name}+noise", policy.uses_obs
-        self.train_transitions, self.lockstep = policy.train_transitions, policy.lockstep
+        super().__init__(policy)
+        self.name, self.std, self.rngs = f"{policy.name}+noise", std, list(rngs)
 
     def reset(self, n: int) -> None:
         if n != len(self.rngs):
             raise ValueError(f"NoisyPolicy has {len(self.rngs)} generators, reset asked for {n} episodes")
-        self.policy.reset(n)
+        super().reset(n)
 
     def keep(self, mask: np.ndarray) -> None:
         self.rngs = [g for g, k in zip(self.rngs, mask) if k]
-        self.policy.keep(mask)
+        super().keep(mask)
 
     def act(self, state: CrowdState, obs) -> np.ndarray:
-        a = self.policy.act(state, obs)
+        a = self.inner.act(state, obs)
         return a + np.array([g.normal(0.0, self.std, 2) for g in self.rngs])
