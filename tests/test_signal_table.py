@@ -108,7 +108,7 @@ COMMANDS = {
     ),
     "train-sarl": (
         "train --algo sarl --scenario simple --out {d}/run --il-episodes 10 --episodes 1000000 --eval-every 10 "
-        "--train-batches 1",
+        "--eval-cases 20 --train-batches 30",  # middle: inside a chunk's episodes, its updates or a validation
         None,
         _exists("run/log.jsonl"),
         (1,),

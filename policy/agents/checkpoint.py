@@ -26,7 +26,7 @@ from policy import __version__, nets
 from policy.agents.features import ObsSpec
 from policy.agents.learned import LearnedPolicy, RecurrentPolicy
 from policy.agents.lookahead import ValuePolicy
-from policy.agents.methods import ACTOR, METHODS, RECURRENT, SENSOR_SUFFIX, VALUE
+from policy.agents.methods import ACTOR, METHODS, RECURRENT, VALUE, sensor_name
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, JOINT_DIM
 from policy.util.errors import UserError
@@ -273,7 +273,7 @@ def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "c
             spec,
             mean,
             scale,
-            name=ckpt["algo"] + (SENSOR_SUFFIX if ckpt.get("sensor") else ""),  # trained on what a sensor showed
+            name=sensor_name(ckpt["algo"], ckpt.get("sensor")),  # trained on what a sensor showed
             train_transitions=ckpt["train_transitions"],
             device=device,
         )

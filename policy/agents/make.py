@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from policy.agents.base import Policy
-from policy.agents.methods import SENSOR_SUFFIX, SHIPPED
+from policy.agents.methods import SHIPPED, base_method
 from policy.agents.nearest import NearestHumans
 from policy.agents.orca import OrcaPolicy
 from policy.crowd.config import CrowdConfig
@@ -62,7 +62,7 @@ def checkpoint_path(spec: str, scenario: str) -> Path:
     if spec in SHIPPED:
         path = SHIPPED_DIR / f"{spec}_{scenario}.pt"
         if not path.is_file():
-            algo = spec.removesuffix(SENSOR_SUFFIX)
+            algo = base_method(spec)
             raise UserError(
                 f"--policy {spec}: no shipped checkpoint for scenario {scenario} ({path}); "
                 f"train one with `st2orl train --algo {algo}{' --perceived' if algo != spec else ''}` "

@@ -33,11 +33,28 @@ METHODS = {
     )
 }
 LEARNED = tuple(METHODS)  # shipped as policy/checkpoints/NAME_SCENARIO.pt
-SENSOR_SUFFIX = "_lds"  # NAME_lds: the offline method trained on what the LDS showed (`train --perceived`)
-PERCEPTION_TRAINED = tuple(m.name + SENSOR_SUFFIX for m in METHODS.values() if m.training == "offline")
+# NAME_lds / NAME_laser: the offline method trained on what a sensor showed (`train --perceived`): the tracker's
+# noisy centres within the LDS's range (perception "tracker"), or the laser's scan through the detector ("laser")
+SENSOR_SUFFIXES = {"tracker": "_lds", "laser": "_laser"}
+PERCEPTION_TRAINED = tuple(
+    m.name + suffix for suffix in SENSOR_SUFFIXES.values() for m in METHODS.values() if m.training == "offline"
+)
 SHIPPED = LEARNED + PERCEPTION_TRAINED  # the names `--policy` takes besides orca and paths
 
 
 def trained(how: str) -> tuple[str, ...]:
     """The methods trained `how` ("offline", "value" or "ppo")."""
     return tuple(m.name for m in METHODS.values() if m.training == how)
+
+
+def sensor_name(algo: str, sensor: dict | None) -> str:
+    """The shipped-style name of a checkpoint trained on `sensor` (a SensorConfig dict; None: the truth)."""
+    return algo + (SENSOR_SUFFIXES[sensor["perception"]] if sensor else "")
+
+
+def base_method(name: str) -> str:
+    """The method a shipped name trains with: st2orl_laser -> st2orl."""
+    for suffix in SENSOR_SUFFIXES.values():
+        if name.endswith(suffix):
+            return name.removesuffix(suffix)
+    return name

@@ -18,7 +18,7 @@ import torch
 from policy.agents.base import Policy
 from policy.agents.checkpoint import check_matches
 from policy.agents.lookahead import ValuePolicy
-from policy.agents.methods import ACTOR, RECURRENT, SENSOR_SUFFIX
+from policy.agents.methods import ACTOR, RECURRENT, sensor_name
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, CrowdState, seen_radius
 from policy.util.errors import UserError
@@ -57,7 +57,7 @@ class OnnxActor(Policy):
 
     def __init__(self, session, info: dict):
         self.session, self.train_transitions = session, info["train_transitions"]
-        self.name = info["algo"] + (SENSOR_SUFFIX if info.get("mask_unseen") else "")
+        self.name = sensor_name(info["algo"], info.get("sensor"))
         self.trained_sensor = info.get("sensor")
         self.robot = self.humans = None
 

@@ -93,7 +93,6 @@ def _train_online(args):
         for f, v in (
             ("--dataset", args.dataset),
             ("--updates", args.updates),
-            ("--eval-cases", args.eval_cases),
             ("--actor-ema", args.actor_ema),
             ("--frames", args.frames),
             ("--beta", args.beta),
@@ -140,7 +139,12 @@ def _train_online(args):
 
         given = {
             k: v
-            for k, v in (("env_steps", args.env_steps), ("eval_every", args.eval_every), ("gamma", args.gamma))
+            for k, v in (
+                ("env_steps", args.env_steps),
+                ("eval_every", args.eval_every),
+                ("eval_cases", args.eval_cases),
+                ("gamma", args.gamma),
+            )
             if v is not None
         }
         ppo = PPOConfig(seed=args.seed, **given)
@@ -163,6 +167,7 @@ def _train_online(args):
                 ("il_episodes", args.il_episodes),
                 ("train_batches", args.train_batches),
                 ("eval_every", args.eval_every),
+                ("eval_cases", args.eval_cases),
                 ("lookahead", args.lookahead),
                 ("gamma", args.gamma),
             )
@@ -234,6 +239,12 @@ def _add_train(sub) -> None:
         "(default 2500), RL episodes for the value methods (default 1000), env steps for dsrnn "
         "(default 50000)",
     )
+    p.add_argument(
+        "--eval-cases",
+        type=count,
+        help="validation cases 0..N-1 (seeds 0..N-1, never a test case or a training episode) behind each "
+        "selection (default 500 offline, 100 online)",
+    )
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     g.add_argument("--force", action="store_true", help="start over in a non-empty --out")
@@ -245,12 +256,6 @@ def _add_train(sub) -> None:
         "policy on all of them (validated among the first one's crowd)",
     )
     g.add_argument("--updates", type=count, help="gradient updates (batch 128; default 20000)")
-    g.add_argument(
-        "--eval-cases",
-        type=count,
-        help="validation cases 0..N-1 (seeds 0..N-1, never a test "
-        "case or a training episode) behind each selection (default 500)",
-    )
     g.add_argument(
         "--frames", type=int, choices=(1, 2, 3), help="frames of the stack the policy sees (default: 3, and 1 for iql)"
     )

@@ -104,7 +104,10 @@ def _imitate(algo: ValueRL, cfg: ValueRLConfig, env: CrowdConfig, run: Run, seed
         for _ in progress_bar(range(cfg.il_epochs), desc=f"{cfg.algo} imitation", disable=not progress, leave=False):
             run.ctrl_c.check()
             perm = torch.from_numpy(rng.permutation(size))
-            losses = [algo.update(perm[i : i + bs]) for i in range(0, size, bs)]
+            losses = []
+            for i in range(0, size, bs):  # an epoch of 3,000 demonstrations is 1,500 updates (30 s): check each
+                run.ctrl_c.check()
+                losses.append(algo.update(perm[i : i + bs]))
     except KeyboardInterrupt:
         raise KeyboardInterrupt(
             "stopped during imitation, before the first checkpoint: run the same command again"
@@ -121,30 +124,45 @@ def _imitate(algo: ValueRL, cfg: ValueRLConfig, env: CrowdConfig, run: Run, seed
 
 
 def _reinforce(algo: ValueRL, cfg: ValueRLConfig, env: CrowdConfig, run: Run, seeds, rng, progress: bool) -> None:
+    """Chunks of `lockstep` episodes, each followed by its `train_batches` updates per episode. A signal is
+    taken between two steps of the episodes (the chunk is then replayed whole) or between two updates
+    (the state counts those still due), so a stop never waits for a whole chunk (1,000 updates: 20 s)."""
     worlds = [CrowdWorld(env) for _ in range(cfg.lockstep)]
-    s, recent, losses = run.state, [], []  # since the last log row
+    s, hit = run.state, lambda: run.ctrl_c.hit
+    for key, empty in (("updates_due", 0), ("recent", []), ("losses", [])):  # since the last log row
+        s.setdefault(key, empty)  # a resume file of an earlier version: saved between chunks, after a log row
+    recent, losses = s["recent"], s["losses"]
     with run.progress(cfg.rl_episodes, s["episode"], f"train {cfg.algo} {env.scenario}", "ep", progress) as bar:
-        while s["episode"] < cfg.rl_episodes:  # a signal is taken between chunks: whole episodes and updates
-            run.check_stop(f"RL episode {s['episode']}")
-            ep0 = s["episode"]
-            # A chunk never crosses a target copy or a validation point.
-            n = min(
-                cfg.lockstep,
-                cfg.rl_episodes - ep0,
-                cfg.target_update - ep0 % cfg.target_update,
-                cfg.eval_every - ep0 % cfg.eval_every,
-            )
-            policy = algo.policy(cfg.lookahead, cfg.epsilon(ep0), rng)
-            eps = run_episodes(worlds[:n], policy, seeds(cfg.il_episodes + ep0, n), record=True)
-            s["transitions"] += sum(ep.steps for ep in eps)
-            algo.store(eps, imitation=False)
-            losses += [
-                algo.update(torch.from_numpy(rng.integers(0, algo.memory.size, cfg.batch_size)))
-                for _ in range(cfg.train_batches * n)
-            ]
-            recent += [e.event for e in eps]
-            s["episode"] += n
-            bar.update(n)
+        while s["episode"] < cfg.rl_episodes or s["updates_due"]:
+            if not s["updates_due"]:
+                run.check_stop(f"RL episode {s['episode']}")
+                ep0 = s["episode"]
+                # A chunk never crosses a target copy or a validation point.
+                n = min(
+                    cfg.lockstep,
+                    cfg.rl_episodes - ep0,
+                    cfg.target_update - ep0 % cfg.target_update,
+                    cfg.eval_every - ep0 % cfg.eval_every,
+                )
+                policy = algo.policy(cfg.lookahead, cfg.epsilon(ep0), rng)
+                before = rng.bit_generator.state
+                try:
+                    eps = run_episodes(worlds[:n], policy, seeds(cfg.il_episodes + ep0, n), record=True, stop=hit)
+                except KeyboardInterrupt:
+                    rng.bit_generator.state = before  # its exploration draws undone: --resume replays the chunk
+                    run.check_stop(f"RL episode {ep0}")
+                    raise
+                s["transitions"] += sum(ep.steps for ep in eps)
+                algo.store(eps, imitation=False)
+                recent += [e.event for e in eps]
+                s["episode"], s["chunk"], s["updates_due"] = ep0 + n, n, cfg.train_batches * n
+                bar.update(n)
+            while s["updates_due"]:
+                run.check_stop(f"RL episode {s['episode']}, {s['updates_due']} updates due")
+                losses.append(algo.update(torch.from_numpy(rng.integers(0, algo.memory.size, cfg.batch_size))))
+                s["updates_due"] -= 1
+            n = s["chunk"]
+            ep0 = s["episode"] - n
             if s["episode"] % cfg.target_update == 0:
                 algo.target.load_state_dict(algo.net.state_dict())
             if s["episode"] % 100 < n:
@@ -159,7 +177,8 @@ def _reinforce(algo: ValueRL, cfg: ValueRLConfig, env: CrowdConfig, run: Run, se
                         "train_collision": recent.count(COLLISION) / len(recent),
                     }
                 )
-                recent, losses = [], []
+                recent.clear()
+                losses.clear()
             if s["episode"] % cfg.eval_every == 0 or s["episode"] == cfg.rl_episodes:
                 row = run.validate({"phase": "rl", "episode": s["episode"], "transitions": s["transitions"]})
                 bar.set_postfix_str(f"val success {row['val_success']:.0%}")

@@ -376,14 +376,18 @@ def test_sigterm_saves_like_ctrl_c(tiny, tmp_path):
     assert done.returncode == 0
 
 
-@pytest.mark.parametrize("algo", ["st2orl", "iql"])
-def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo, tmp_path, capsys):
+@pytest.mark.parametrize(("algo", "perception"), [("st2orl", "tracker"), ("iql", "tracker"), ("st2orl", "laser")])
+def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo, perception, tmp_path, capsys):
     from policy.agents.make import make_policy
     from policy.crowd.sensor import SensorConfig
     from policy.crowd.tracker import DetectorConfig
     from policy.util.errors import DatasetError
 
-    lds = SensorConfig("tracker", DetectorConfig(miss_prob=0.1, max_range=3.5))
+    if perception == "laser":
+        lds, flags, suffix = SensorConfig("laser"), ["--perception", "laser"], "_laser"
+    else:
+        lds, suffix = SensorConfig("tracker", DetectorConfig(miss_prob=0.1, max_range=3.5)), "_lds"
+        flags = ["--perception", "tracker", "--max-range", "3.5", "--miss-prob", "0.1"]
     data = tmp_path / "lds.h5"
     collect(CrowdConfig(), 1200, data, progress=False, sensor=lds)
     encoder = TINY_ST2 if algo == "st2orl" else MLP
@@ -414,18 +418,14 @@ def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo,
             "3",
             "--phase",
             "val",
-            "--perception",
-            "tracker",
-            "--max-range",
-            "3.5",
-            "--miss-prob",
-            "0.1",
+            *flags,
         ]
     ) in (0, None)
     assert f"{val:.1%}" in capsys.readouterr().out
     main(["evaluate", "--policy", str(policy_file), "--episodes", "1", "--phase", "val"])
     assert "was trained on what a sensor showed" in capsys.readouterr().err
-    assert make_policy(str(policy_file), CrowdConfig()).trained_sensor == lds.to_dict()
+    loaded = make_policy(str(policy_file), CrowdConfig())
+    assert loaded.trained_sensor == lds.to_dict() and loaded.name == algo + suffix  # st2orl_laser: the shipped name
     plain = tmp_path / "plain.h5"
     collect(CrowdConfig(), 300, plain, progress=False)
     with pytest.raises(DatasetError, match="no perceived observations"):

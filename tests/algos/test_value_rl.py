@@ -1,11 +1,15 @@
 """CADRL / LSTM-RL / SARL: the networks, CrowdNav's targets, transition counting, resume."""
 
+import os
+import signal
+
 import numpy as np
 import pytest
 import torch
 
+from policy.agents.lookahead import ValuePolicy
 from policy.agents.make import make_policy
-from policy.algos.value_rl import ReplayMemory, ValueRLConfig, returns
+from policy.algos.value_rl import ReplayMemory, ValueRL, ValueRLConfig, returns
 from policy.crowd.config import CrowdConfig
 from policy.crowd.world import CrowdWorld
 from policy.nets import VALUE_NETS
@@ -113,6 +117,51 @@ def test_resume_reaches_the_same_network(tmp_path):
             resume=True,
             progress=False,
         )
+
+
+@pytest.mark.parametrize("where", ["episodes", "updates"])
+def test_a_signal_inside_a_chunk_stops_there_and_resumes_to_the_same_run(where, tmp_path, monkeypatch):
+    """Ctrl-C between two steps of a chunk's episodes (the chunk is replayed) or between two of its updates
+    (those due are counted): stopped there, not at the chunk's end, and --resume reaches the same network
+    and log as the run never stopped."""
+    cfg, conf = CrowdConfig(), ValueRLConfig(algo="cadrl", **TINY)
+    train_value(conf, cfg, tmp_path / "a", progress=False)
+    real_store, real_update, real_act = ValueRL.store, ValueRL.update, ValuePolicy.act
+    count = {"rl": False, "calls": 0}
+
+    def store(self, eps, imitation):
+        real_store(self, eps, imitation=imitation)
+        count["rl"] |= not imitation
+
+    def update(self, idx):
+        loss = real_update(self, idx)
+        count["calls"] += count["rl"]
+        if count["calls"] == 5:  # of the first chunk's 20
+            os.kill(os.getpid(), signal.SIGINT)
+        return loss
+
+    def act(self, state, obs=None):
+        count["calls"] += self.epsilon > 0  # an exploring policy: training, not validation
+        if count["calls"] == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+        return real_act(self, state, obs)
+
+    monkeypatch.setattr(ValueRL, "store", store)
+    if where == "updates":
+        monkeypatch.setattr(ValueRL, "update", update)
+    else:
+        monkeypatch.setattr(ValuePolicy, "act", act)
+    with pytest.raises(KeyboardInterrupt, match="updates due" if where == "updates" else "saved at RL episode 0"):
+        train_value(conf, cfg, tmp_path / "b", progress=False)
+    saved = torch.load(tmp_path / "b" / "resume.pt", weights_only=False)["state"]
+    assert (saved["episode"], saved["updates_due"]) == ((10, 15) if where == "updates" else (0, 0))
+    monkeypatch.undo()
+    train_value(conf, cfg, tmp_path / "b", resume=True, progress=False)
+    a, b = (torch.load(tmp_path / r / "resume.pt", weights_only=False) for r in "ab")
+    for k, v in a["value_rl"]["net"].items():
+        assert torch.equal(v, b["value_rl"]["net"][k]), k
+    strip = lambda log: [{k: v for k, v in row.items() if k != "wall_s"} for row in log]  # noqa: E731
+    assert strip(a["state"]["log"]) == strip(b["state"]["log"])
 
 
 def test_trained_checkpoint_acts_in_both_modes(tmp_path):

@@ -78,19 +78,23 @@ def test_a_sweep_trains_evaluates_tabulates_and_skips_what_is_done(data, tmp_pat
 
 def test_a_stopped_sweep_continues_where_it_was(data, tmp_path):
     """SIGINT to the sweep: the training child saves its resume.pt; the same command then finishes
-    the run from it, to the same weights as an uninterrupted sweep."""
-    argv = ["sweep", "--algo", "bc", "--scenarios", "simple", "--seeds", "0", "--data", str(data), "--episodes", "2"]
-    axes = ["--axis", "updates=3000", "--axis", "eval-every=1000", "--axis", "eval-cases=2"]
+    the run from it, not from the start (the rows logged before the stop are kept as they were)."""
+    # IQL's MLP: the cheapest update (25 ms on a loaded core), so the 400 updates after the first validation
+    # leave the signal 10 s to land in, and the whole test takes a minute
+    argv = ["sweep", "--algo", "iql", "--scenarios", "simple", "--seeds", "0", "--data", str(data), "--episodes", "2"]
+    axes = ["--axis", "updates=600", "--axis", "eval-every=200", "--axis", "eval-cases=2"]
     out = tmp_path / "cut"
     proc = subprocess.Popen([sys.executable, "-m", "policy", *argv, *axes, "--out", str(out)])
-    run = out / "bc_updates3000_evalevery1000_evalcases2_simple_s0"
+    run = out / "iql_updates600_evalevery200_evalcases2_simple_s0"
     deadline = time.monotonic() + 120
     while not (run / "log.jsonl").exists() and time.monotonic() < deadline:
         time.sleep(0.2)  # stopped after its first validation
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=120) == 130
     assert (run / "resume.pt").exists() and not (run.parent / f"{run.name}.done").exists()
+    before = (run / "log.jsonl").read_text().splitlines()
     assert main([*argv, *axes, "--out", str(out)]) == 0
     assert (run.parent / f"{run.name}.done").exists() and (run / "test.json").exists()
     log = [json.loads(x) for x in (run / "log.jsonl").read_text().splitlines()]
-    assert [r["update"] for r in log] == [1000, 2000, 3000]
+    assert [r["update"] for r in log] == [200, 400, 600]
+    assert before and (run / "log.jsonl").read_text().splitlines()[: len(before)] == before  # wall_s too
