@@ -265,10 +265,10 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
           executor: Executor, sensor: SensorConfig | None):
     episodes_done = 0
 
-    def publish(first: int, episodes: list[dict]):
+    def publish(first: int, episodes: list[dict], between=None):
         nonlocal episodes_done
-        writer.append(assemble(episodes, first, transitions - writer.n))
-        episodes_done = first + len(episodes)
+        episodes_done = first + len(episodes)  # a part on disk already: kept even if the append is cut short
+        writer.append(assemble(episodes, first, transitions - writer.n), between)
 
     for first, part in _read_parts(folder):  # resume: what the parts already hold
         if first != episodes_done:
@@ -315,8 +315,8 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
                     steps += n
                     if len(pending) == episodes_per_part or steps >= transitions:
                         _write_part(folder, episodes_done, pending)
-                        publish(episodes_done, pending)
-                        pending = []
+                        written, pending = pending, []
+                        publish(episodes_done, written, ctrl_c.check)
                     if steps >= transitions:
                         break
     except KeyboardInterrupt:

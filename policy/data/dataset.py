@@ -25,6 +25,7 @@ import errno
 import json
 import os
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -91,7 +92,9 @@ class DatasetWriter:
             )
         self.file["infos/event"].attrs["codes"] = json.dumps(EVENT_CODES)
 
-    def append(self, arrays: dict):
+    def append(self, arrays: dict, between: Callable[[], None] | None = None):
+        """Add the rows; `between()` runs before each dataset's write (compressing a part's rows takes
+        1 s or more), where a stop may raise: the file is then only fit to be aborted."""
         # HDF5 has no clean way out of a full disk (its close flushes the chunk cache and h5py then
         # crashes), so stop while there is room: the rows to add, plus the cache to flush.
         need, free = sum(a.nbytes for a in arrays.values()) + HEADROOM, shutil.disk_usage(self.path.parent).free
@@ -99,6 +102,8 @@ class DatasetWriter:
             raise OSError(errno.ENOSPC, f"No space left on device: {free >> 20} MiB free, {need >> 20} MiB needed")
         m = len(arrays["rewards"])
         for key, data in arrays.items():
+            if between is not None:
+                between()
             ds = self.file[key]
             ds.resize(self.n + m, axis=0)
             ds[self.n :] = data
