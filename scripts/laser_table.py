@@ -3,9 +3,11 @@
     python scripts/laser_table.py [--rung7 docs/results/rung7] [--ladders docs/results]
 
 Rung 7 of each policy and scenario is `docs/results/rung7/P_S.json`, made by
-`st2orl deploy --policy P --scenario S --perception laser --episodes 500 --workers 2 --json ...`;
-rungs 1, 5 and 6 come from the policy's ladder (`docs/results/ladder_P_S.json`) where there is one, and
-for the perception-trained models from the LDS table's JSONs (`docs/results/ladder_P_S.json` too).
+`st2orl deploy --policy P --scenario S --perception laser --episodes 500 --workers 2 --json ...`, and the
+same laser in the 2D world `docs/results/laser2d/P_S.json`, by
+`st2orl evaluate --policy P --scenario S --perception laser --episodes 500 --json ...`; rungs 1, 5 and 6 come
+from the policy's ladder (`docs/results/ladder_P_S.json`) where there is one, rung 1 otherwise from the
+checkpoint's own evaluation (`policy/checkpoints/P_S.eval.json`, the same 500 cases).
 Cells are success / disc overlap; a dash where no JSON holds the row.
 """
 
@@ -16,7 +18,7 @@ import json
 from pathlib import Path
 
 LADDER_ROWS = ("1 2D holonomic", "5 PyBullet + tracker", "6 PyBullet + tracker, 3.5 m, 10% missed")
-POLICIES = ("orca", "st2orl", "dsrnn", "bc_lds", "st2orl_lds")
+POLICIES = ("orca", "st2orl", "dsrnn", "bc_lds", "st2orl_lds", "bc_laser", "st2orl_laser")
 
 
 def cell(m: dict | None) -> str:
@@ -31,7 +33,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rung7", default="docs/results/rung7")
     ap.add_argument("--ladders", default="docs/results")
     args = ap.parse_args(argv)
-    head = ["policy", "scenario", *LADDER_ROWS, "7 PyBullet + laser", "laser's share of the deploy"]
+    head = ["policy", "scenario", *LADDER_ROWS, "2D + laser", "7 PyBullet + laser", "laser's share of the deploy"]
     print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
     for scenario in ("simple", "complex"):
         for policy in POLICIES:
@@ -41,8 +43,13 @@ def main(argv=None) -> int:
             m7 = json.loads(seven.read_text())
             ladder = Path(args.ladders) / f"ladder_{policy}_{scenario}.json"
             rows = json.loads(ladder.read_text())["results"] if ladder.is_file() else {}
+            own = Path("policy/checkpoints") / f"{policy}_{scenario}.eval.json"
+            if LADDER_ROWS[0] not in rows and own.is_file():
+                rows[LADDER_ROWS[0]] = json.loads(own.read_text())
+            flat = Path(args.rung7).parent / "laser2d" / f"{policy}_{scenario}.json"
+            two_d = json.loads(flat.read_text()) if flat.is_file() else None
             share = f"{m7['deploy']['time_split'].get('laser', 0):.0%}"
-            cells = [cell(rows.get(r)) for r in LADDER_ROWS] + [cell(m7), share]
+            cells = [cell(rows.get(r)) for r in LADDER_ROWS] + [cell(two_d), cell(m7), share]
             print(f"| {policy} | {scenario} | " + " | ".join(cells) + " |")
     return 0
 

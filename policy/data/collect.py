@@ -14,6 +14,7 @@ Deterministic and resumable:
 - transitions stream into a temp HDF5 file beside OUT as parts complete (a resume rebuilds it
   from the parts), which is renamed onto OUT when the capacity is reached.
 """
+
 from __future__ import annotations
 
 import json
@@ -32,17 +33,17 @@ from policy.crowd.sensor import SensorConfig, perceive
 from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
+from policy.runner.rollout import run_episodes
 from policy.util.errors import UserError
+from policy.util.executor import LOCAL, Executor
 from policy.util.interrupt import CtrlC
 from policy.util.io import atomic_write, check_output, output_lock
 from policy.util.progress import progress_bar
-from policy.util.executor import LOCAL, Executor
-from policy.runner.rollout import run_episodes
 
 NOISE_STD, SAFETY_SPACE = 0.1, 0.2  # the paper's Algorithm 1 and "Creating Datasets"
 EPISODES_PER_PART = 200
-BATCH = 8                   # episodes in lock-step per task
-IN_FLIGHT_PER_WORKER = 8    # tasks handed out ahead per worker
+BATCH = 8  # episodes in lock-step per task
+IN_FLIGHT_PER_WORKER = 8  # tasks handed out ahead per worker
 
 
 def episode_seeds(seed: int, episode: int) -> tuple[int, np.random.Generator]:
@@ -54,8 +55,14 @@ def episode_seeds(seed: int, episode: int) -> tuple[int, np.random.Generator]:
 _worker_cache: dict = {}
 
 
-def collect_episodes(cfg: CrowdConfig, seed: int, episodes: list[int], noise_std: float = NOISE_STD,
-                     safety_space: float = SAFETY_SPACE, sensor: SensorConfig | None = None) -> list[dict]:
+def collect_episodes(
+    cfg: CrowdConfig,
+    seed: int,
+    episodes: list[int],
+    noise_std: float = NOISE_STD,
+    safety_space: float = SAFETY_SPACE,
+    sensor: SensorConfig | None = None,
+) -> list[dict]:
     """Episodes `episodes` in lock-step, each as arrays: T+1 joint-state frames and T transitions.
 
     Every episode draws from its own `episode_seeds`, so its content does not depend on which
@@ -68,8 +75,7 @@ def collect_episodes(cfg: CrowdConfig, seed: int, episodes: list[int], noise_std
     worlds, orca = _worker_cache[key]
     worlds += [CrowdWorld(cfg) for _ in range(len(episodes) - len(worlds))]
     world_seeds, rngs = zip(*(episode_seeds(seed, e) for e in episodes))
-    eps = run_episodes(worlds[:len(episodes)], NoisyPolicy(orca, noise_std, rngs), world_seeds, episodes,
-                       record=True)
+    eps = run_episodes(worlds[: len(episodes)], NoisyPolicy(orca, noise_std, rngs), world_seeds, episodes, record=True)
     return [_arrays(ep, cfg, sensor) for ep in eps]
 
 
@@ -119,7 +125,7 @@ def _load_part(path: Path) -> list[dict]:
     lengths = data.pop("lengths")
     out, t, f = [], 0, 0
     for n in lengths:
-        ep = {k: (v[f:f + n + 1] if k.endswith("frames") else v[t:t + n]) for k, v in data.items()}
+        ep = {k: (v[f : f + n + 1] if k.endswith("frames") else v[t : t + n]) for k, v in data.items()}
         out.append(ep)
         t, f = t + n, f + n + 1
     return out
@@ -170,18 +176,37 @@ def assemble(episodes: list[dict], first: int, capacity: int) -> dict:
     }
 
 
-def _manifest(cfg: CrowdConfig, transitions: int, seed: int, noise_std: float, safety_space: float,
-              sensor: SensorConfig | None) -> dict:
-    return {"schema_version": SCHEMA_VERSION, "env_config": cfg.to_json(), "scenario": cfg.scenario,
-            "transitions": transitions, "seed": seed, "noise_std": noise_std, "safety_space": safety_space,
-            **({} if sensor is None else {"sensor": json.dumps(sensor.to_dict())})}
+def _manifest(
+    cfg: CrowdConfig, transitions: int, seed: int, noise_std: float, safety_space: float, sensor: SensorConfig | None
+) -> dict:
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "env_config": cfg.to_json(),
+        "scenario": cfg.scenario,
+        "transitions": transitions,
+        "seed": seed,
+        "noise_std": noise_std,
+        "safety_space": safety_space,
+        **({} if sensor is None else {"sensor": json.dumps(sensor.to_dict())}),
+    }
 
 
-def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int = 0,
-            resume: bool = False, force: bool = False, noise_std: float = NOISE_STD,
-            safety_space: float = SAFETY_SPACE, progress: bool = True,
-            episodes_per_part: int = EPISODES_PER_PART, batch: int = BATCH, executor: Executor = LOCAL,
-            sensor: SensorConfig | None = None) -> dict:
+def collect(
+    cfg: CrowdConfig,
+    transitions: int,
+    out,
+    workers: int = 1,
+    seed: int = 0,
+    resume: bool = False,
+    force: bool = False,
+    noise_std: float = NOISE_STD,
+    safety_space: float = SAFETY_SPACE,
+    progress: bool = True,
+    episodes_per_part: int = EPISODES_PER_PART,
+    batch: int = BATCH,
+    executor: Executor = LOCAL,
+    sensor: SensorConfig | None = None,
+) -> dict:
     """Collect `transitions` transitions to `out`; returns the file's attributes. A `sensor` other
     than the truth adds its perceived stacks.
 
@@ -199,8 +224,22 @@ def collect(cfg: CrowdConfig, transitions: int, out, workers: int = 1, seed: int
         sensor = None  # the true stacks are the file's own
     with output_lock(out, "collection"):
         workers = usable_workers(workers, transitions, batch, executor)
-        return _collect_locked(cfg, transitions, out, workers, seed, resume, force, noise_std, safety_space, progress,
-                               episodes_per_part, batch, executor, sensor)
+        return _collect_locked(
+            cfg,
+            transitions,
+            out,
+            workers,
+            seed,
+            resume,
+            force,
+            noise_std,
+            safety_space,
+            progress,
+            episodes_per_part,
+            batch,
+            executor,
+            sensor,
+        )
 
 
 def usable_workers(workers: int, transitions: int, batch: int, executor: Executor = LOCAL) -> int:
@@ -210,35 +249,72 @@ def usable_workers(workers: int, transitions: int, batch: int, executor: Executo
     return max(1, min(workers, cpus, -(-transitions // (batch * 30))))
 
 
-def _collect_locked(cfg, transitions, out: Path, workers, seed, resume, force, noise_std, safety_space, progress,
-                    episodes_per_part, batch, executor, sensor) -> dict:
+def _collect_locked(
+    cfg,
+    transitions,
+    out: Path,
+    workers,
+    seed,
+    resume,
+    force,
+    noise_std,
+    safety_space,
+    progress,
+    episodes_per_part,
+    batch,
+    executor,
+    sensor,
+) -> dict:
     folder = parts_dir(out)
     manifest = _manifest(cfg, transitions, seed, noise_std, safety_space, sensor)
     if force:
         shutil.rmtree(folder, ignore_errors=True)  # OUT itself is replaced only when the new one is whole
     elif out.exists() and not folder.exists():
-        raise UserError(f"{out} exists; pass --force to overwrite it" +
-                        (" (--resume found nothing left to do)" if resume else ""))
+        raise UserError(
+            f"{out} exists; pass --force to overwrite it" + (" (--resume found nothing left to do)" if resume else "")
+        )
     elif folder.exists() and not resume:
-        raise UserError(f"{folder} holds an interrupted collection; pass --resume to continue it "
-                        "or --force to start over")
+        raise UserError(
+            f"{folder} holds an interrupted collection; pass --resume to continue it or --force to start over"
+        )
     if folder.exists():
         old = json.loads((folder / "manifest.json").read_text()) if (folder / "manifest.json").exists() else {}
         if old != manifest:
             diff = sorted(k for k in manifest if old.get(k) != manifest[k])
-            raise UserError(f"{folder} was collected with other settings ({', '.join(diff)}); "
-                            "pass the same ones to --resume, or --force to start over")
+            raise UserError(
+                f"{folder} was collected with other settings ({', '.join(diff)}); "
+                "pass the same ones to --resume, or --force to start over"
+            )
     fresh = not folder.exists()
     folder.mkdir(exist_ok=True)
     for stale in [*folder.glob(".*.tmp"), *out.parent.glob(f".{out.name}.*.tmp")]:
         stale.unlink()  # files whose writing a kill interrupted
-    attrs = {**manifest, "package_version": __version__,
-             "created": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    attrs = {
+        **manifest,
+        "package_version": __version__,
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
     try:
         atomic_write(folder / "manifest.json", lambda tmp: tmp.write_text(json.dumps(manifest)))
-        atomic_write(out, lambda tmp: _collect_into(tmp, folder, cfg, sensor, transitions, workers, seed, noise_std,
-                                                    safety_space, progress, episodes_per_part, batch, attrs,
-                                                    executor))
+        atomic_write(
+            out,
+            lambda tmp: _collect_into(
+                tmp,
+                folder,
+                cfg,
+                sensor,
+                transitions,
+                workers,
+                seed,
+                noise_std,
+                safety_space,
+                progress,
+                episodes_per_part,
+                batch,
+                attrs,
+                executor,
+            ),
+        )
     except BaseException:
         if fresh and not _read_parts(folder):  # nothing worth resuming: leave nothing behind
             shutil.rmtree(folder, ignore_errors=True)
@@ -260,9 +336,22 @@ def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, sensor: SensorConf
         raise
 
 
-def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: int, workers: int, seed: int,
-          noise_std: float, safety_space: float, progress: bool, episodes_per_part: int, batch: int, attrs: dict,
-          executor: Executor, sensor: SensorConfig | None):
+def _fill(
+    writer: DatasetWriter,
+    folder: Path,
+    cfg: CrowdConfig,
+    transitions: int,
+    workers: int,
+    seed: int,
+    noise_std: float,
+    safety_space: float,
+    progress: bool,
+    episodes_per_part: int,
+    batch: int,
+    attrs: dict,
+    executor: Executor,
+    sensor: SensorConfig | None,
+):
     episodes_done = 0
 
     def publish(first: int, episodes: list[dict], between=None):
@@ -272,17 +361,27 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
 
     for first, part in _read_parts(folder):  # resume: what the parts already hold
         if first != episodes_done:
-            raise UserError(f"{part}: parts are not contiguous (expected episode {episodes_done}); "
-                            "pass --force to start over")
+            raise UserError(
+                f"{part}: parts are not contiguous (expected episode {episodes_done}); pass --force to start over"
+            )
         try:
             episodes = _load_part(part)
         except Exception as e:  # a part is written atomically: this one was damaged afterwards
-            raise UserError(f"{part}: damaged ({type(e).__name__}: {str(e)[:80]}); delete it and the parts after "
-                            "it to collect those episodes again with --resume, or pass --force to start over") from None
+            raise UserError(
+                f"{part}: damaged ({type(e).__name__}: {str(e)[:80]}); delete it and the parts after "
+                "it to collect those episodes again with --resume, or pass --force to start over"
+            ) from None
         publish(first, episodes)
 
-    bar = progress_bar(total=transitions, initial=min(writer.n, transitions), unit="tr", unit_scale=True,
-               desc=f"collect {cfg.scenario}", disable=not progress, smoothing=0.05)
+    bar = progress_bar(
+        total=transitions,
+        initial=min(writer.n, transitions),
+        unit="tr",
+        unit_scale=True,
+        desc=f"collect {cfg.scenario}",
+        disable=not progress,
+        smoothing=0.05,
+    )
     pool = None
     # Batches of episodes are handed out a window ahead, so workers keep going while this process
     # writes; results are taken in episode order, so the file does not depend on scheduling.
@@ -300,15 +399,19 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
     try:
         with CtrlC() as ctrl_c:  # before the fork: a signal there is only recorded, never raised in a fork hook
             if workers > 1 or executor.parallel:
-                pool = executor.pool(workers, lambda: _collect_batch, "collection worker",
-                                     "completed episodes are kept: run the same command with --resume",
-                                     ahead=IN_FLIGHT_PER_WORKER)  # the window below bounds it
+                pool = executor.pool(
+                    workers,
+                    lambda: _collect_batch,
+                    "collection worker",
+                    "completed episodes are kept: run the same command with --resume",
+                    ahead=IN_FLIGHT_PER_WORKER,
+                )  # the window below bounds it
             while steps < transitions:
                 ctrl_c.check()
                 while len(inflight) < (IN_FLIGHT_PER_WORKER * workers if pool else 1):
                     submit()
                 key, args = inflight.popleft()
-                for ep in (pool.get(key, ctrl_c) if pool else collect_episodes(*args)):
+                for ep in pool.get(key, ctrl_c) if pool else collect_episodes(*args):
                     pending.append(ep)
                     n = len(ep["rewards"])
                     bar.update(min(n, transitions - steps))
@@ -325,8 +428,10 @@ def _fill(writer: DatasetWriter, folder: Path, cfg: CrowdConfig, transitions: in
             episodes_done += len(pending)
         if not episodes_done:
             raise KeyboardInterrupt("no episode was complete yet; nothing was kept") from None
-        raise KeyboardInterrupt(f"{episodes_done:,} complete episodes ({plural(min(steps, transitions), 'transition')}) "
-                                f"are kept in {folder}; run the same command with --resume") from None
+        raise KeyboardInterrupt(
+            f"{episodes_done:,} complete episodes ({plural(min(steps, transitions), 'transition')}) "
+            f"are kept in {folder}; run the same command with --resume"
+        ) from None
     finally:
         if pool:
             pool.close()

@@ -21,8 +21,9 @@ KEYS = ("observations", "actions", "rewards", "next_observations", "terminals")
 
 
 def same(a, b):
-    return all(np.array_equal(getattr(a, k), getattr(b, k)) for k in KEYS) and \
-        all(np.array_equal(a.infos[k], b.infos[k]) for k in a.infos)
+    return all(np.array_equal(getattr(a, k), getattr(b, k)) for k in KEYS) and all(
+        np.array_equal(a.infos[k], b.infos[k]) for k in a.infos
+    )
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +44,10 @@ def test_same_content_whatever_the_worker_count_and_batch(reference, tmp_path):
 
 def test_kill_9_then_resume_equals_uninterrupted(reference, tmp_path):
     out = tmp_path / "k.h5"
-    code = ("from policy.crowd.config import CrowdConfig; from policy.data.collect import collect; "
-            f"collect(CrowdConfig(), {N}, {str(out)!r}, workers=1, seed=3, progress=False, episodes_per_part=7)")
+    code = (
+        "from policy.crowd.config import CrowdConfig; from policy.data.collect import collect; "
+        f"collect(CrowdConfig(), {N}, {str(out)!r}, workers=1, seed=3, progress=False, episodes_per_part=7)"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code])
     parts = parts_dir(out)
     deadline = time.time() + 60
@@ -106,8 +109,13 @@ def test_timeouts_are_flagged_not_terminal(tmp_path):
 def test_collection_never_plays_validation_or_test_cases(reference):
     # Every collected episode starts away from the start of every validation and test case.
     world = CrowdWorld(CrowdConfig())
-    cases = np.stack([joint_state(world.reset(case_seed(phase, i)))
-                      for phase in ("val", "test") for i in range(SEED_CAPACITY[phase])]).astype(np.float32)
+    cases = np.stack(
+        [
+            joint_state(world.reset(case_seed(phase, i)))
+            for phase in ("val", "test")
+            for i in range(SEED_CAPACITY[phase])
+        ]
+    ).astype(np.float32)
     starts = reference.observations[reference.infos["step"] == 0][:, -1]
     gap = np.abs(starts[:, None] - cases[None]).max(axis=(2, 3)).min(axis=1)
     assert len(starts) > 10 and gap.min() > 0.1
@@ -138,9 +146,26 @@ def test_stats_paths_include_the_last_step(reference):
 def test_ctrl_c_stops_within_seconds_and_resume_equals_uninterrupted(tmp_path):
     """SIGINT to the whole process group (a terminal's Ctrl-C) with 2 workers."""
     n, out = 30_000, tmp_path / "c.h5"
-    proc = subprocess.Popen([sys.executable, "-m", "policy", "collect", "--transitions", str(n), "--out", str(out),
-                             "--workers", "2", "--seed", "3"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "policy",
+            "collect",
+            "--transitions",
+            str(n),
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+            "--seed",
+            "3",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     parts = parts_dir(out)
     deadline = time.time() + 60
     while not list(parts.glob("part-*.npz")) and time.time() < deadline and proc.poll() is None:
@@ -199,11 +224,15 @@ def _keep_zip_without_lengths(p):
         np.savez(f, **kept)
 
 
-@pytest.mark.parametrize("damage", [
-    lambda p: p.write_bytes(p.read_bytes()[: p.stat().st_size // 2]),  # truncated
-    lambda p: p.write_bytes(b"not a zip file"),
-    _keep_zip_without_lengths,
-], ids=["truncated", "garbage", "missing-key"])
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda p: p.write_bytes(p.read_bytes()[: p.stat().st_size // 2]),  # truncated
+        lambda p: p.write_bytes(b"not a zip file"),
+        _keep_zip_without_lengths,
+    ],
+    ids=["truncated", "garbage", "missing-key"],
+)
 def test_a_damaged_part_is_one_line_on_resume(tmp_path, monkeypatch, damage):
     from policy.data import collect as collect_module
 

@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 import torch
 
+from policy.cli.main import main
 from policy.crowd.config import CrowdConfig
 from policy.data.collect import collect
 from policy.data.dataset import DatasetError, load_dataset
-from policy.cli.main import main
 
 
 @pytest.fixture(scope="module")
@@ -37,13 +37,16 @@ def wrong_shape(f):
     f["actions"] = a[:, :1]
 
 
-@pytest.mark.parametrize("edit, needle", [
-    (lambda f: f.__delitem__("terminals"), "missing dataset 'terminals'"),
-    (lambda f: f.attrs.__setitem__("schema_version", 99), "schema version 99"),
-    (lambda f: f.attrs.__delitem__("env_config"), "missing attribute"),
-    (set_nan, "NaN"),
-    (wrong_shape, "'actions' has rows of shape"),
-])
+@pytest.mark.parametrize(
+    "edit, needle",
+    [
+        (lambda f: f.__delitem__("terminals"), "missing dataset 'terminals'"),
+        (lambda f: f.attrs.__setitem__("schema_version", 99), "schema version 99"),
+        (lambda f: f.attrs.__delitem__("env_config"), "missing attribute"),
+        (set_nan, "NaN"),
+        (wrong_shape, "'actions' has rows of shape"),
+    ],
+)
 def test_bad_files_give_one_line_errors(good, tmp_path, edit, needle):
     path = broken(good, tmp_path, edit)
     with pytest.raises(DatasetError, match=needle) as e:
