@@ -13,7 +13,6 @@ acting network from `policy.nets` by class name; no trainer is imported and no c
 
 from __future__ import annotations
 
-import hashlib
 import shlex
 import sys
 import zipfile
@@ -43,14 +42,6 @@ MATCHING_FIELDS = ("scenario", "dt", "radius", "v_pref")  # what a policy cannot
 NET_INT_MAX = 4096  # a width, depth or count
 NET_LIST_MAX = 64  # entries of a kwarg list (layer widths)
 NET_ELEMENTS_MAX = 1 << 26  # 64 M numbers (256 MiB of float32); the shipped networks hold at most 0.37 M
-
-
-def file_digest(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def command_line() -> str:

@@ -36,6 +36,7 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT
 from policy.crowd.state import FRAMES, JOINT_DIM
 from policy.util.errors import DatasetError, UserError
+from policy.util.io import file_digest
 
 SCHEMA_VERSION = 1
 EVENT_CODES = {RUNNING: 0, SUCCESS: 1, COLLISION: 2, TIMEOUT: 3}
@@ -136,6 +137,7 @@ class OfflineDataset:
     terminals: np.ndarray
     infos: dict
     attrs: dict
+    sha256: str | None = None  # of the file's bytes these arrays were read from
 
     def __len__(self) -> int:
         return len(self.rewards)
@@ -355,7 +357,9 @@ def load_dataset(
     path = Path(path)
     _open_checks(path, observations)
     try:
-        with h5py.File(path, "r") as f:
+        # One open for the arrays and their digest: a file renamed onto `path` meanwhile (as `collect --force`
+        # does) is neither loaded nor recorded; the bytes hashed are those read.
+        with open(path, "rb") as raw, h5py.File(raw, "r") as f:
             perceived = observations != "true"
             attrs, cfg = _header(f, path, perceived)
             h = int(cfg.get("human_num") or -1)
@@ -375,6 +379,7 @@ def load_dataset(
                 datasets[key] = ds
             _check_sizes(path, datasets, reads=2 if observations == "both" else 1)  # before any allocation
             arrays = {key: ds[()] for key, ds in datasets.items()}
+            digest = file_digest(raw)
     except DatasetError:
         raise
     except MemoryError:
@@ -400,5 +405,5 @@ def load_dataset(
     rows = {k: join([a] * len(halves)) for k, a in arrays.items() if not k.endswith("observations")}
     infos = {k.split("/", 1)[1]: v for k, v in rows.items() if k.startswith("infos/")}
     return OfflineDataset(
-        obs, rows["actions"], rows["rewards"], nxt, rows["terminals"].astype(np.float32), infos, attrs
+        obs, rows["actions"], rows["rewards"], nxt, rows["terminals"].astype(np.float32), infos, attrs, digest
     )

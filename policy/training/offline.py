@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from policy.agents.checkpoint import file_digest, save_checkpoint
+from policy.agents.checkpoint import save_checkpoint
 from policy.agents.features import ObsSpec, dataset_robot_history, mirrored, norm_stats, robot_part, select
 from policy.agents.learned import LearnedPolicy
 from policy.algos.bc import BC, BCConfig
@@ -192,7 +192,7 @@ def train(
     stacks = ("both" if cfg.also_true else "perceived") if cfg.obs.get("mask_unseen") else "true"
     check_mixable(paths, [dataset_header(p, observations=stacks) for p in paths], cfg.algo)  # before GiBs load
     datasets = [load_dataset(p, observations=stacks) for p in paths]
-    digests = [file_digest(p) for p in paths]
+    digests = [d.sha256 for d in datasets]  # of the bytes loaded
     # What a resumed run must share; --updates may grow, so a flattening curve can be extended.
     identity = {
         # a field at its default that older runs lack is left out, so that they still resume

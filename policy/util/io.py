@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import hashlib
 import json
 import os
 import secrets
@@ -12,7 +13,7 @@ import shutil
 import socket
 import tempfile
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +40,17 @@ def check_output(path, suffixes: tuple[str, ...]) -> Path:
     if not os.access(folder, os.W_OK | os.X_OK):
         raise UserError(f"{path}: folder {folder} is not writable; pick another output path")
     return path
+
+
+def file_digest(file) -> str:
+    """The sha256 of a file: a path, or an open binary file (read from its start), whose bytes are then
+    those of the inode it has open whatever has been renamed onto its path since."""
+    h = hashlib.sha256()
+    with open(file, "rb") if isinstance(file, (str, Path)) else nullcontext(file) as f:
+        f.seek(0)
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def atomic_write(path, write) -> Path:
