@@ -49,7 +49,7 @@ from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL
 
 
 def holonomic_to_unicycle(
-    vx: float, vy: float, yaw: float, offset: float = 0.1, allow_reverse: bool = True
+    vx: float, vy: float, yaw: float, offset: float = DEFAULT_OFFSET, allow_reverse: bool = True
 ) -> tuple[float, float]:
     """World-frame holonomic velocity -> unicycle (v, omega) via the offset point.
 
