@@ -624,6 +624,11 @@ def write_raw(path, topics: list[Topic], messages: list[tuple[str, int, bytes]],
         os.chmod(inner, 0o755)
         _swap_in(inner, path, tmp / "previous")
     except BaseException as e:
+        if tmp is not None and (tmp / "previous").exists():  # moved aside, and the rename back failed too
+            stranded, tmp = tmp / "previous", None  # kept: the only copy of the previous bag
+            raise UserError(
+                f"{path}: the bag could not be written, nor the previous bag moved back; it is in {stranded}"
+            ) from e
         if isinstance(e, OSError) and e.errno is not None:
             raise UserError(
                 f"{path}: the bag could not be written ({e.strerror}); the previous bag is untouched"

@@ -3,8 +3,10 @@ package's), its topics, types, counts, stamps and frames; the LaserScan writer o
 same bag for one worker and two; one-line refusals and atomic writes. `replay`: a deploy's bag replays to
 its own commands bit for bit, and a bag from elsewhere by its topic flags."""
 
+import errno
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -253,6 +255,30 @@ def test_a_bag_is_replaced_whole_or_not_at_all(tmp_path):
     assert read_mcap(bag)[2] == second and sorted(p.name for p in tmp_path.iterdir()) == ["b"]  # no temp folder
     with pytest.raises(UserError, match="could not be written"):
         write_bag(Path("/sys/b"), [_log()], {}, [{"case": 0}], WAFFLE_URDF)
+
+
+def test_a_previous_bag_that_cannot_be_moved_back_is_kept_and_named(tmp_path, monkeypatch):
+    """Both renames fail (the new bag in, the previous one back): the previous bag stays on disk, in the
+    folder the one line names, not removed with the temp folder."""
+    import turtlebot_sim.bag as bag_module
+
+    bag = tmp_path / "b"
+    write_bag(bag, [_log()], {"run": 1}, [{"case": 0}], WAFFLE_URDF)
+    first = (bag / "b.mcap").read_bytes()
+    real, aside = os.replace, []
+
+    def replace(src, dst):
+        if aside:  # the previous bag went aside: neither the new one nor it moves after
+            raise OSError(errno.EIO, "Input/output error")
+        aside.extend([True] if Path(src) == bag else [])
+        real(src, dst)
+
+    monkeypatch.setattr(bag_module.os, "replace", replace)
+    with pytest.raises(UserError, match="nor the previous bag moved back; it is in") as e:
+        write_bag(bag, [_log(steps=5)], {"run": 2}, [{"case": 0}], WAFFLE_URDF)
+    monkeypatch.undo()
+    kept = Path(str(e.value).rsplit("it is in ", 1)[1])
+    assert not bag.exists() and (kept / "b.mcap").read_bytes() == first
 
 
 def test_messages_carry_the_typestore_of_the_bags_distro():
