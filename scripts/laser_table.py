@@ -7,7 +7,8 @@ Rung 7 of each policy and scenario is `docs/results/rung7/P_S.json`, made by
 same laser in the 2D world `docs/results/laser2d/P_S.json`, by
 `st2orl evaluate --policy P --scenario S --perception laser --episodes 500 --json ...`; rungs 1, 5 and 6 come
 from the policy's ladder (`docs/results/ladder_P_S.json`) where there is one, rung 1 otherwise from the
-checkpoint's own evaluation (`policy/checkpoints/P_S.eval.json`, the same 500 cases).
+checkpoint's own evaluation (`policy/checkpoints/P_S.eval.json`, the same 500 cases); a laser-trained
+model's 2D + laser cell is its own `P_S.sensor.eval.json`.
 Cells are success / disc overlap; a dash where no JSON holds the row.
 """
 
@@ -47,6 +48,8 @@ def main(argv=None) -> int:
             if LADDER_ROWS[0] not in rows and own.is_file():
                 rows[LADDER_ROWS[0]] = json.loads(own.read_text())
             flat = Path(args.rung7).parent / "laser2d" / f"{policy}_{scenario}.json"
+            if policy.endswith("_laser"):  # its own sensor: the evaluation it ships with
+                flat = Path("policy/checkpoints") / f"{policy}_{scenario}.sensor.eval.json"
             two_d = json.loads(flat.read_text()) if flat.is_file() else None
             share = f"{m7['deploy']['time_split'].get('laser', 0):.0%}"
             cells = [cell(rows.get(r)) for r in LADDER_ROWS] + [cell(two_d), cell(m7), share]

@@ -13,7 +13,7 @@ import shutil
 import socket
 import tempfile
 import time
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,14 +42,13 @@ def check_output(path, suffixes: tuple[str, ...]) -> Path:
     return path
 
 
-def file_digest(file) -> str:
-    """The sha256 of a file: a path, or an open binary file (read from its start), whose bytes are then
-    those of the inode it has open whatever has been renamed onto its path since."""
+def file_digest(f) -> str:
+    """The sha256 of an open binary file, read from its start: the bytes of the inode it has open, whatever
+    has been renamed onto its path since."""
     h = hashlib.sha256()
-    with open(file, "rb") if isinstance(file, (str, Path)) else nullcontext(file) as f:
-        f.seek(0)
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
+    f.seek(0)
+    for block in iter(lambda: f.read(1 << 20), b""):
+        h.update(block)
     return h.hexdigest()
 
 
