@@ -18,7 +18,7 @@ import torch
 from policy.agents.base import Policy
 from policy.agents.checkpoint import check_matches
 from policy.agents.lookahead import ValuePolicy
-from policy.agents.methods import ACTOR, RECURRENT, sensor_name
+from policy.agents.methods import ACTOR, RECURRENT, VALUE, sensor_name
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, CrowdState, seen_radius
 from policy.util.errors import UserError
@@ -26,27 +26,93 @@ from policy.util.errors import UserError
 METADATA = "st2orl"  # the metadata key that turtlebot_sim.export writes
 
 
-def open_session(path: Path, threads: int = 1):
+# what each kind of export is fed and what the loader reads back (turtlebot_sim.export.graph_for)
+SIGNATURES = {
+    ACTOR: (["robot", "humans"], ["action"]),
+    RECURRENT: (["robot", "humans", "hidden"], ["action", "hidden_out"]),
+    VALUE: (["joint"], ["value"]),
+}
+REQUIRED = ("algo", "acting", "env_config", "train_transitions")
+
+
+class Session:
+    """An ONNX Runtime session that pickles as its model's bytes: Ray ships policies to its workers,
+    and ORT's own sessions do not pickle (nor may a worker on another node see the file)."""
+
+    def __init__(self, model: bytes, threads: int, path: Path):
+        import onnxruntime as ort  # optional extra: pip install st2orl[onnx]
+
+        self.model, self.threads, self.path = model, threads, path
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads, opts.inter_op_num_threads = threads, 1  # the --threads rule
+        opts.log_severity_level = 3
+        try:
+            self.ort = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
+        except Exception as e:  # ORT raises its own types for a damaged or foreign file
+            raise UserError(f"{path}: not a readable ONNX model ({str(e).splitlines()[0][:120]})") from None
+
+    def __reduce__(self):
+        return Session, (self.model, self.threads, self.path)
+
+    def get_inputs(self):
+        return self.ort.get_inputs()
+
+    def run(self, names: list[str], feed: dict, width: int) -> list:
+        """The named outputs; the first must hold `width` numbers for each of the batch's rows."""
+        rows = len(next(iter(feed.values())))
+        try:
+            out = self.ort.run(names, feed)
+        except Exception as e:  # a graph whose shapes or types are not what its metadata promised
+            raise UserError(
+                f"--policy {self.path}: the graph failed on its own inputs ({str(e).splitlines()[0][:120]})"
+            ) from None
+        if out[0].size != rows * width:
+            raise UserError(
+                f"--policy {self.path}: {names[0]!r} came back {list(out[0].shape)} for {rows} rows, not {width} a row"
+            )
+        return out
+
+
+def open_session(path: Path, threads: int = 1) -> tuple[Session, dict]:
     """(ONNX Runtime session, the export's description) of an exported policy, or one line saying why not."""
     try:
-        import onnxruntime as ort  # optional extra: pip install st2orl[onnx]
+        import onnxruntime  # noqa: F401  optional extra: pip install st2orl[onnx]
     except ImportError:
         raise UserError(
             f"--policy {path}: running an ONNX policy needs onnxruntime; pip install 'st2orl[onnx]'"
         ) from None
     if not path.is_file():
         raise UserError(f"--policy {path}: no such ONNX file")
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads, opts.inter_op_num_threads = threads, 1  # the --threads rule
-    opts.log_severity_level = 3
-    try:
-        session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-    except Exception as e:  # ORT raises its own types for a damaged or foreign file
-        raise UserError(f"{path}: not a readable ONNX model ({str(e).splitlines()[0][:120]})") from None
-    meta = session.get_modelmeta().custom_metadata_map.get(METADATA)
+    session = Session(path.read_bytes(), threads, path)
+    meta = session.ort.get_modelmeta().custom_metadata_map.get(METADATA)
     if meta is None:
         raise UserError(f"{path}: not exported by `st2orl export` (no {METADATA!r} metadata)")
-    return session, json.loads(meta)
+    return session, _description(meta, session, path)
+
+
+def _description(meta: str, session: Session, path: Path) -> dict:
+    """The export's metadata, checked against what the loader needs and what the graph takes."""
+    try:
+        info = json.loads(meta)
+    except ValueError:
+        info = None
+    if not isinstance(info, dict) or not isinstance(info.get("env_config"), dict):
+        raise UserError(f"{path}: its {METADATA!r} metadata is not an export's description; export it again")
+    missing = [k for k in REQUIRED if k not in info] + (
+        ["gamma"] if info.get("acting") == VALUE and "gamma" not in info else []
+    )
+    if missing or info.get("acting") not in SIGNATURES:
+        raise UserError(
+            f"{path}: its {METADATA!r} metadata lacks {', '.join(missing) or 'a known acting kind'}; export it again"
+        )
+    inputs, outputs = SIGNATURES[info["acting"]]
+    names = (sorted(i.name for i in session.ort.get_inputs()), {o.name for o in session.ort.get_outputs()})
+    if names[0] != sorted(inputs) or not set(outputs) <= names[1]:
+        raise UserError(
+            f"{path}: a {info['acting']} export takes {inputs} and gives {outputs}; "
+            f"this graph takes {names[0]} and gives {sorted(names[1])}"
+        )
+    return info
 
 
 class OnnxActor(Policy):
@@ -76,7 +142,7 @@ class OnnxActor(Policy):
         else:
             self.robot = np.concatenate([self.robot[:, 1:], robot[:, None]], axis=1)
             self.humans = np.concatenate([self.humans[:, 1:], humans[:, None]], axis=1)
-        (action,) = self.session.run(["action"], {"robot": self.robot, "humans": self.humans})
+        (action,) = self.session.run(["action"], {"robot": self.robot, "humans": self.humans}, 2)
         return action.astype(float)
 
 
@@ -103,7 +169,7 @@ class OnnxRecurrent(Policy):
             "humans": np.asarray(state.humans, np.float32),
             "hidden": self.hidden,
         }
-        action, self.hidden = self.session.run(["action", "hidden_out"], feed)
+        action, self.hidden = self.session.run(["action", "hidden_out"], feed, 2)
         return action.astype(float)
 
 
@@ -117,7 +183,7 @@ class OnnxValueNet:
         return self
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        (v,) = self.session.run(["value"], {"joint": x.numpy()})
+        (v,) = self.session.run(["value"], {"joint": x.numpy()}, 1)
         return torch.from_numpy(v)
 
 

@@ -93,9 +93,15 @@ class RobotORCA:
         if not (isinstance(safety_space, (int, float)) and 0 <= safety_space < float("inf")):
             raise UserError(f"safety_space: must be a number >= 0, got {safety_space!r}")
         self.cfg, self.safety_space, self.n = cfg, float(safety_space), len(human_radii)
-        radii = [cfg.radius + 0.01 + self.safety_space] + [float(r) + 0.01 + self.safety_space for r in human_radii]
+        self._human_radii = [float(r) for r in human_radii]
+        radii = [cfg.radius + 0.01 + self.safety_space] + [r + 0.01 + self.safety_space for r in self._human_radii]
         speeds = [cfg.v_pref] + [1.0] * self.n
         self._sim = _Simulator(cfg, radii, speeds, [True] + [False] * self.n).sim
+
+    def __reduce__(self):
+        # RVO2's simulator cannot be pickled (Ray ships policies to its workers); every `act` sets every
+        # agent's state, so a fresh simulator from the same arguments acts bit for bit the same.
+        return RobotORCA, (self.cfg, self._human_radii, self.safety_space)
 
     def act(self, robot_pos, robot_vel, goal, human_pos: list, human_vel: list) -> tuple:
         sim = self._sim

@@ -167,3 +167,60 @@ def test_a_perception_trained_policy_exports_with_its_mask(tmp_path):
     assert [(c["event"], c["time_s"]) for c in onnx_run["cases"]] == [
         (c["event"], c["time_s"]) for c in torch_run["cases"]
     ]
+
+
+def _with_metadata(src, dst, meta: str):
+    import onnx
+
+    model = onnx.load(str(src))
+    for prop in model.metadata_props:
+        if prop.key == "st2orl":
+            prop.value = meta
+    onnx.save(model, str(dst))
+    return str(dst)
+
+
+def test_a_foreign_graph_with_our_metadata_key_is_one_line(exported, tmp_path):
+    import json
+
+    import onnx
+    from onnx import TensorProto, helper
+
+    cfg = CrowdConfig(scenario="simple")
+    good = json.loads(onnx.load(str(exported["st2orl"])).metadata_props[0].value)
+    for meta, says in (
+        ("{not json", "not an export's description"),
+        ("[1, 2]", "not an export's description"),
+        (json.dumps({k: v for k, v in good.items() if k != "acting"}), "lacks acting"),
+        (json.dumps({**good, "acting": "value", "gamma": 0.9}), "takes \\['joint'\\].*this graph takes"),
+    ):
+        with pytest.raises(UserError, match=says):
+            make_policy(_with_metadata(exported["st2orl"], tmp_path / "bad.onnx", meta), cfg)
+    # the right names, the wrong shape: action is the robot's own history, 27 numbers a row
+    inputs = [helper.make_tensor_value_info(n, TensorProto.FLOAT, None) for n in ("robot", "humans")]
+    out = [helper.make_tensor_value_info("action", TensorProto.FLOAT, None)]
+    graph = helper.make_graph([helper.make_node("Identity", ["robot"], ["action"])], "g", inputs, out)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    helper.set_model_props(model, {"st2orl": json.dumps(good)})
+    onnx.save(model, str(tmp_path / "shape.onnx"))
+    with pytest.raises(UserError, match="'action' came back \\[2, 3, 9\\] for 2 rows, not 2 a row"):
+        evaluate(make_policy(str(tmp_path / "shape.onnx"), cfg), cfg, 2, progress=False)
+
+
+@pytest.mark.parametrize("name", ["orca", "st2orl", "sarl", "dsrnn", "st2orl.onnx", "dsrnn.onnx", "sarl.onnx"])
+def test_every_policy_kind_pickles_and_acts_the_same(exported, name):
+    """Ray ships a policy to its workers by pickle; RVO2's simulator and ORT's session do not pickle,
+    so they travel as their arguments and bytes, and must act bit for bit as before."""
+    import pickle
+
+    cfg = CrowdConfig(scenario="simple")
+    spec = str(exported[name.removesuffix(".onnx")]) if name.endswith(".onnx") else name
+    a = make_policy(spec, cfg)
+    b = pickle.loads(pickle.dumps(a))
+    robot, humans = random_states(np.random.default_rng(5), n=4, frames=3)
+    a.reset(4), b.reset(4)
+    stack = FrameStack()
+    for t in range(3):
+        state = CrowdState(robot[:, t], humans[:, t])
+        obs = (stack.reset if t == 0 else stack.push)(joint_state(state))
+        np.testing.assert_array_equal(b.act(state, obs), a.act(state, obs))

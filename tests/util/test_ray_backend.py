@@ -44,8 +44,9 @@ def test_collect_on_ray_writes_the_local_pools_file(tmp_path):
     assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
 
 
-def test_deploy_on_ray_runs_the_same_episodes(tmp_path):
-    argv = ["deploy", "--policy", "st2orl", "--episodes", "3", "--workers", "2", "--time-limit", "12"]
+@pytest.mark.parametrize("policy", ["st2orl", "orca"])  # orca: RVO2's simulator travels as its arguments
+def test_deploy_on_ray_runs_the_same_episodes(tmp_path, policy):
+    argv = ["deploy", "--policy", policy, "--episodes", "3", "--workers", "2", "--time-limit", "12"]
     assert main([*argv, "--json", str(tmp_path / "l.json")]) == 0
     assert main([*argv, "--backend", "ray", "--json", str(tmp_path / "r.json")]) == 0
     local, remote = (json.loads((tmp_path / f).read_text()) for f in ("l.json", "r.json"))
