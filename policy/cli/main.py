@@ -78,10 +78,49 @@ def _main(argv) -> int:
     return 0
 
 
+class _Stdout:
+    """Standard output that outlives its reader: a closed pipe (`| head -1`) or a full disk (`> /dev/full`)
+    ends the printing, not the command, so every file the command writes is still written."""
+
+    def __init__(self, stream):
+        self.stream, self.failed = stream, None
+
+    def write(self, text: str) -> int:
+        if self.failed is None:
+            try:
+                return self.stream.write(text)
+            except OSError as e:
+                self._fail(e)
+        return len(text)
+
+    def flush(self) -> None:
+        if self.failed is None:
+            try:
+                self.stream.flush()
+            except OSError as e:
+                self._fail(e)
+
+    def _fail(self, e: OSError) -> None:
+        self.failed = e.strerror or type(e).__name__
+        null = os.open(os.devnull, os.O_WRONLY)  # the interpreter's last flush must not fail on the same bytes
+        os.dup2(null, self.stream.fileno())
+        os.close(null)
+
+    def __getattr__(self, name):
+        return getattr(self.stream, name)
+
+
 def entry() -> None:
     """The `st2orl` program: `main`, and after a stop an exit without the interpreter's finalization
     (a second or more with torch and PyBullet loaded); every clean-up ran on the way out of main."""
+    out = sys.stdout = _Stdout(sys.stdout)
     code = main()
+    if out.failed and code == 0:
+        print(
+            f"st2orl: error: standard output failed ({out.failed}); the command ran on and wrote its files",
+            file=sys.stderr,
+        )
+        code = 1
     if code == 130:
         sys.stdout.flush()
         sys.stderr.flush()

@@ -1,0 +1,37 @@
+"""A standard output that fails (a pipe's reader gone, a full disk) ends the printing, not the command:
+its files are written, and it says so in one line and exits 1."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ARGV = [sys.executable, "-m", "policy", "evaluate", "--episodes", "2"]
+
+
+def _run(json_path, stdout):
+    return subprocess.run(
+        [*ARGV, "--json", str(json_path)], stdout=stdout, stderr=subprocess.PIPE, text=True, timeout=120
+    )
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_full_stdout_still_writes_the_json(tmp_path):
+    with open("/dev/full", "w") as full:
+        done = _run(tmp_path / "m.json", full)
+    assert done.returncode == 1
+    assert done.stderr.splitlines()[-1] == (
+        "st2orl: error: standard output failed (No space left on device); the command ran on and wrote its files"
+    )
+    assert "Traceback" not in done.stderr and json.loads((tmp_path / "m.json").read_text())["episodes"] == 2
+
+
+def test_a_closed_pipe_still_writes_the_json(tmp_path):
+    read, write = os.pipe()
+    os.close(read)  # the reader left before the first line (`| true`)
+    with os.fdopen(write, "w") as pipe:
+        done = _run(tmp_path / "m.json", pipe)
+    assert done.returncode == 1 and "standard output failed (Broken pipe)" in done.stderr
+    assert "Traceback" not in done.stderr and (tmp_path / "m.json").is_file()
