@@ -195,16 +195,25 @@ class Sweep:
 
 def seed_row(run: Path, seed: int) -> dict:
     """One seed's test numbers and the validation point its policy.pt was selected at."""
-    m = json.loads((run / "test.json").read_text())
-    log = [json.loads(x) for x in (run / "log.jsonl").read_text().splitlines()]
-    best = max(log, key=lambda r: r.get("val_success", -1.0))  # what policy.pt holds: the first best
+    path = run / "test.json"
+    try:
+        m = json.loads(path.read_text())
+        row = {
+            "seed": seed,
+            "success": m["success_rate"],
+            "collision": m["collision_rate"],
+            "time": m["nav_time_s"],
+            "reward": m["reward_crowdnav_g0.99"],
+            "efficiency": m["efficiency"],
+        }
+        path = run / "log.jsonl"
+        log = [json.loads(x) for x in path.read_text().splitlines()]
+        best = max(log, key=lambda r: r.get("val_success", -1.0))  # what policy.pt holds: the first best
+    except (ValueError, KeyError, TypeError, AttributeError) as e:  # truncated, hand-edited or another tool's
+        why = f"no {e}" if isinstance(e, KeyError) else type(e).__name__
+        raise UserError(f"{path}: not a finished run's file ({why}); delete {run} and run the sweep again") from None
     return {
-        "seed": seed,
-        "success": m["success_rate"],
-        "collision": m["collision_rate"],
-        "time": m["nav_time_s"],
-        "reward": m["reward_crowdnav_g0.99"],
-        "efficiency": m["efficiency"],
+        **row,
         "selected_at": {k: best[k] for k in ("update", "episode", "env_steps") if k in best},
         "val_success": best.get("val_success"),
     }

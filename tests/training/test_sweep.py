@@ -98,3 +98,28 @@ def test_a_stopped_sweep_continues_where_it_was(data, tmp_path):
     log = [json.loads(x) for x in (run / "log.jsonl").read_text().splitlines()]
     assert [r["update"] for r in log] == [200, 400, 600]
     assert before and (run / "log.jsonl").read_text().splitlines()[: len(before)] == before  # wall_s too
+
+
+@pytest.mark.parametrize(
+    "file, text, says",
+    [
+        ("test.json", '{"success_rate": 0.9', "test.json: not a finished run's file \\(JSONDecodeError\\)"),
+        ("test.json", '{"success_rate": 0.9}', "test.json: not a finished run's file \\(no 'collision_rate'\\)"),
+        ("log.jsonl", '{"update": 1, "val_success": 0.5}\ngarbage', "log.jsonl: not a finished run's file"),
+        ("log.jsonl", "[1, 2]", "log.jsonl: not a finished run's file \\(AttributeError\\)"),
+    ],
+)
+def test_table_only_over_a_damaged_run_is_one_line(file, text, says, tmp_path):
+    from policy.training.sweep import collect_rows
+    from policy.util.errors import UserError
+
+    spec = RunSpec("iql", "simple", 0)
+    run = tmp_path / spec.name
+    run.mkdir()
+    good = {"success_rate": 0.9, "collision_rate": 0.1, "nav_time_s": 12.0, "reward_crowdnav_g0.99": 0.5}
+    (run / "test.json").write_text(json.dumps({**good, "efficiency": 0.2}))
+    (run / "log.jsonl").write_text('{"update": 1, "val_success": 0.5}\n')
+    assert collect_rows([spec], tmp_path)["iql"]["simple"][0]["success"] == 0.9
+    (run / file).write_text(text)
+    with pytest.raises(UserError, match=says + ".*delete .* and run the sweep again"):
+        collect_rows([spec], tmp_path)
