@@ -9,6 +9,7 @@ traceback instead.
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 
@@ -75,7 +76,22 @@ def _main(argv) -> int:
     except KeyboardInterrupt as e:
         print(f"{_name(args)}: interrupted" + (f"; {e}" if str(e) else ""), file=sys.stderr)
         return 130
+    except (MemoryError, ImportError, OSError) as e:  # the process's limits (`ulimit -v`, `ulimit -n`), not a bug
+        limit = _limit(e)
+        if limit is None or os.environ.get("ST2ORL_DEBUG"):
+            raise
+        print(f"{_name(args)}: error: {limit}", file=sys.stderr)
+        return 1
     return 0
+
+
+def _limit(e: BaseException) -> str | None:
+    """A one-line account of a resource limit the command ran into, or None for any other error."""
+    if isinstance(e, MemoryError) or (isinstance(e, ImportError) and "bad_alloc" in str(e)):
+        return "out of memory (the machine's, or `ulimit -v`); free memory, raise the limit or use fewer --workers"
+    if isinstance(e, OSError) and e.errno in (errno.EMFILE, errno.ENFILE):
+        return "too many open files (`ulimit -n`); raise the limit (`ulimit -n 4096`) or use fewer --workers"
+    return None
 
 
 class _Stdout:

@@ -1,8 +1,9 @@
-"""A standard output that fails (a pipe's reader gone, a full disk) ends the printing, not the command:
-its files are written, and it says so in one line and exits 1."""
+"""The process's limits are one line, exit 1: a standard output that fails (a pipe's reader gone, a full
+disk) ends the printing, not the command, so its files are written; too little memory names `ulimit -v`."""
 
 import json
 import os
+import resource
 import subprocess
 import sys
 
@@ -35,3 +36,14 @@ def test_a_closed_pipe_still_writes_the_json(tmp_path):
         done = _run(tmp_path / "m.json", pipe)
     assert done.returncode == 1 and "standard output failed (Broken pipe)" in done.stderr
     assert "Traceback" not in done.stderr and (tmp_path / "m.json").is_file()
+
+
+def test_a_memory_limit_is_one_line(tmp_path):
+    def limit():  # room for Python and numpy, not for torch and a policy
+        resource.setrlimit(resource.RLIMIT_AS, (800 * 2**20, 800 * 2**20))
+
+    done = subprocess.run([*ARGV, "--policy", "st2orl"], preexec_fn=limit, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    assert done.stderr.splitlines()[-1].startswith(
+        "st2orl evaluate: error: out of memory (the machine's, or `ulimit -v`)"
+    )
