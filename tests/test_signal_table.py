@@ -87,6 +87,12 @@ COMMANDS = {
         _exists("out.h5.parts/part-*.npz"),
         (1, 2),
     ),
+    "collect-dense": (  # 400 humans: one world's spawn takes seconds, so the stop is taken between humans
+        "collect --scenario complex --humans 400 --transitions 5000 --out {d}/out.h5 --force --workers {w}",
+        "out.h5",
+        lambda d: "collect complex" in (d.parent / "stderr").read_text(errors="replace"),
+        (1,),
+    ),
     "deploy": (
         "deploy --policy orca --episodes 40 --workers {w} --video {d}/out.mp4 --width 160 --height 120",
         "out.mp4",

@@ -17,9 +17,11 @@ import numpy as np
 from policy.crowd.config import CrowdConfig
 from policy.crowd.orca import HumanORCA, preferred_velocity, private_orca_step
 from policy.crowd.social_force import HumanSFM
+from policy.util.interrupt import signalled
 
 CIRCLE, SQUARE = 0, 1
 _MAX_TRIES = 1000  # rejection-sampling cap; never reached at the paper's densities (6 and 9 humans)
+_NUMPY_FROM = 32  # points to clear from which numpy's per-call cost pays (400 humans: 112 s -> s a reset)
 HUMAN_MODEL_CLASSES = {"orca": HumanORCA, "sfm": HumanSFM}  # CrowdConfig.human_model -> its simulator
 
 
@@ -44,6 +46,8 @@ class Crowd:
         self.pos, self.goal, self.kind = [], [], []
         w = cfg.square_width
         for _ in range(cfg.human_num):
+            if signalled():  # a dense crowd spawns for seconds: a stop is taken between humans
+                raise KeyboardInterrupt("stopped")
             if cfg.scenario == "simple" or rng.random() < 0.5:
                 p = self._sample(self._circle_point, positions=True, goals=True)
                 self._add(CIRCLE, p, (-p[0], -p[1]))
@@ -83,10 +87,15 @@ class Crowd:
         in a crowd too dense for that (more humans than the paper's), the clearest of _MAX_TRIES draws."""
         min_sq = (2 * self.cfg.radius + self.cfg.discomfort_dist) ** 2
         others = ([self.robot_pos] + self.pos if positions else []) + ([self.robot_goal] + self.goal if goals else [])
+        if len(others) >= _NUMPY_FROM:  # the same draws and the same IEEE sums, one array op per draw
+            ox, oy = np.array(others).T
+            clearance = lambda x, y: float(((ox - x) ** 2 + (oy - y) ** 2).min())  # noqa: E731
+        else:
+            clearance = lambda x, y: min(((a - x) ** 2 + (b - y) ** 2 for a, b in others), default=math.inf)  # noqa: E731
         best, best_sq = None, -1.0
         for _ in range(_MAX_TRIES):
             x, y = draw()
-            clear_sq = min(((ox - x) ** 2 + (oy - y) ** 2 for ox, oy in others), default=math.inf)
+            clear_sq = clearance(x, y)
             if clear_sq >= min_sq:
                 return x, y
             if clear_sq > best_sq:

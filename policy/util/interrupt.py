@@ -22,11 +22,13 @@ from contextlib import contextmanager
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _signalled = [False]
 _held = [0]  # how many `uninterrupted()` blocks the main thread is in
+_open: list[CtrlC] = []  # the `CtrlC` blocks the main thread is in, innermost last
 
 
 def signalled() -> bool:
-    """SIGINT, SIGTERM or SIGHUP has reached the command line's handler."""
-    return _signalled[0]
+    """SIGINT, SIGTERM or SIGHUP has reached the command line's handler or an open `CtrlC`: code deep in
+    a loop (a world's reset, an episode's step) stops without being handed the loop's CtrlC."""
+    return _signalled[0] or any(c._hit for c in _open)
 
 
 def taken() -> tuple[signal.Signals, ...]:
@@ -44,6 +46,7 @@ class CtrlC:
 
     def __enter__(self) -> CtrlC:
         self._previous = {s: signal.signal(s, self._on_signal) for s in taken()}
+        _open.append(self)
         if _signalled[0]:  # the command line's retry is ours now (`hit` reads the signal); left armed,
             signal.setitimer(signal.ITIMER_REAL, 0)  # it would raise again after this block, mid clean-up
         return self
@@ -54,6 +57,7 @@ class CtrlC:
     def __exit__(self, *exc) -> None:
         for s, previous in self._previous.items():
             signal.signal(s, previous)
+        _open.remove(self)
 
     def check(self, message: str = "") -> None:
         if self.hit:

@@ -135,3 +135,31 @@ def test_a_crowd_denser_than_the_papers_spawns_without_overlaps():
         p = world.reset(case_seed("test", i)).humans[:, :2]
         gaps = np.linalg.norm(p[:, None] - p[None], axis=2) + np.eye(len(p)) * 9
         assert gaps.min() > 2 * cfg.radius
+
+
+@pytest.mark.parametrize("scenario, n", [("simple", 18), ("complex", 18), ("complex", 60)])
+def test_the_array_clearance_spawns_what_the_loop_does(scenario, n, monkeypatch):
+    """Past _NUMPY_FROM points the spawn's clearance is one numpy op a draw: the same draws and the same
+    IEEE sums, so a crowd of any size spawns bit for bit as the plain loop spawns it."""
+    import policy.crowd.crowd as crowd
+
+    def spawns(threshold):
+        monkeypatch.setattr(crowd, "_NUMPY_FROM", threshold)
+        w = CrowdWorld(CrowdConfig(scenario=scenario, human_num=n))
+        out = []
+        for seed in range(4):
+            w.reset(seed)
+            out.append((w.crowd.pos, w.crowd.goal))
+        return out
+
+    assert spawns(0) == spawns(10**9)
+
+
+def test_a_stop_is_taken_between_the_spawns_of_a_dense_crowd(monkeypatch):
+    import policy.crowd.crowd as crowd
+
+    asked = []
+    monkeypatch.setattr(crowd, "signalled", lambda: asked.append(1) or len(asked) > 3)
+    with pytest.raises(KeyboardInterrupt, match="stopped"):
+        CrowdWorld(CrowdConfig(scenario="complex", human_num=50)).reset(0)
+    assert len(asked) == 4  # the fourth human was not drawn

@@ -79,6 +79,19 @@ def test_a_ctrl_c_block_takes_over_a_pending_retry():
             pytest.fail("the retry raised a second KeyboardInterrupt after the CtrlC block")
 
 
+def test_code_deep_in_a_ctrl_c_block_sees_its_signal():
+    """A world's reset or an episode's step reads `signalled()`, not the loop's CtrlC (collect's single
+    worker among 400 humans spawned on for minutes after a Ctrl-C); the block's signal ends with it."""
+    with interrupt.CtrlC() as outer:
+        with interrupt.CtrlC():
+            assert not interrupt.signalled()
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            assert interrupt.signalled()
+        assert not interrupt.signalled() and not outer.hit  # the inner block took it
+    assert not interrupt.signalled()
+
+
 def test_ctrl_c_while_a_lock_is_taken_leaves_no_lock(tmp_path, monkeypatch):
     real_pwrite = os.pwrite
 
