@@ -24,8 +24,18 @@ import ray
 from ray.exceptions import RayActorError, RayTaskError
 
 from policy.util.errors import UserError
-from policy.util.interrupt import CtrlC
+from policy.util.interrupt import SIGNALS, CtrlC
 from policy.util.pool import AHEAD, STALL_S, JobPool, die_with
+
+
+def init_ray(**kwargs) -> None:
+    """`ray.init`, leaving this command's signal handlers in place: Ray puts its own on SIGINT and
+    SIGTERM (a C++ stack dump, then an exit 1 without the command's clean-up or its one line)."""
+    handlers = {s: signal.getsignal(s) for s in SIGNALS}
+    ray.init(include_dashboard=False, log_to_driver=False, logging_level="ERROR", **kwargs)
+    for s, handler in handlers.items():
+        if handler is not None:  # None: set outside Python, nothing to put back
+            signal.signal(s, handler)
 
 
 @ray.remote(num_cpus=1, max_restarts=1, max_task_retries=1)
@@ -54,12 +64,9 @@ class RayPool(JobPool):
             # local pool's workers do (a cluster keeps its own setting).
             os.environ.setdefault("RAY_worker_niceness", "0")
             try:
-                ray.init(
+                init_ray(
                     address=address,
                     num_cpus=n if address is None else None,
-                    include_dashboard=False,
-                    log_to_driver=False,
-                    logging_level="ERROR",
                     configure_logging=False,
                 )
             except (ConnectionError, ValueError, RuntimeError) as e:
@@ -144,7 +151,7 @@ class RemoteCommand:
     def __init__(self, argv: list[str], log, env: dict, cpus: int, address: str | None = None, gpus: int = 0):
         if not ray.is_initialized():
             os.environ.setdefault("RAY_worker_niceness", "0")
-            ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+            init_ray(address=address)
         self.ref = _run_command.options(num_cpus=cpus, num_gpus=gpus).remote(argv, str(log), env)
         self.returncode = None
 

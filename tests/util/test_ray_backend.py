@@ -131,3 +131,32 @@ def test_a_sweep_on_ray_trains_the_runs_a_local_sweep_does(tmp_path):
         for w in ("local", "ray")
     ]
     assert logs[0] == logs[1] and len(logs[0]) == 1  # the same losses: the same training
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_stops_a_ray_deploy_in_the_commands_way(sig, tmp_path):
+    """Ray's own SIGINT / SIGTERM handlers (a C++ stack dump, exit 1) are put back to the command's:
+    exit 130, one "interrupted" line, within 2 s, and no Ray process of the command left."""
+    import subprocess
+
+    argv = [sys.executable, "-m", "policy", "deploy", "--policy", "orca", "--episodes", "20", "--workers", "2"]
+    err = tmp_path / "err"
+    with err.open("w") as log:
+        p = subprocess.Popen([*argv, "--backend", "ray"], stdout=subprocess.DEVNULL, stderr=log, start_new_session=True)
+        try:
+            deadline = time.monotonic() + 120
+            while "1/20" not in err.read_text() and p.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.05)
+            t0 = time.monotonic()
+            os.killpg(p.pid, sig) if sig == signal.SIGINT else p.send_signal(sig)
+            code = p.wait(timeout=30)
+            took = time.monotonic() - t0
+        finally:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+    text = err.read_text()
+    assert code == 130 and text.count("interrupted") == 1 and "SIGTERM received" not in text, text[-500:]
+    assert took < 2.0, f"took {took:.1f} s"
+    time.sleep(1.0)
+    left = subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True, text=True).stdout.split()
+    assert not left, f"Ray processes outlived the command: {left}"
