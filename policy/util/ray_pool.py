@@ -130,42 +130,66 @@ class RayPool(JobPool):
 
 
 @ray.remote
-def _run_command(argv: list[str], log: str, env: dict) -> int:
-    """A command on a Ray worker, its output appended to `log` (a shared folder on a cluster); a
-    cancel reaches it as SIGINT, so that a training saves and stops as under Ctrl-C."""
-    parent = os.getpid()
-    with open(log, "a") as out:
-        proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env={**os.environ, **env},
-                                preexec_fn=lambda: die_with(parent))  # fmt: skip
-    try:
-        return proc.wait()
-    except KeyboardInterrupt:  # ray.cancel
-        proc.send_signal(signal.SIGINT)
-        return proc.wait()
+class _Command:
+    """A command on a Ray worker, its output appended to `log` (a shared folder on a cluster). It dies
+    with its actor (killed, or its driver gone), and is polled and interrupted by the driver: a task
+    blocked in `wait` cannot be, for `ray.cancel` raises between bytecodes, never inside a wait."""
+
+    def __init__(self, argv: list[str], log: str, env: dict):
+        parent = os.getpid()
+
+        def child():
+            die_with(parent)
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)  # Ray's worker blocks SIGINT; a child inherits it
+
+        with open(log, "a") as out:
+            self.proc = subprocess.Popen(
+                argv, stdout=out, stderr=subprocess.STDOUT, env={**os.environ, **env}, preexec_fn=child
+            )
+
+    def poll(self) -> int | None:
+        return self.proc.poll()
+
+    def interrupt(self) -> None:
+        if self.proc.poll() is None:  # SIGINT: a training saves and stops as under Ctrl-C
+            self.proc.send_signal(signal.SIGINT)
 
 
 class RemoteCommand:
-    """`subprocess.Popen`'s poll / returncode / send_signal / wait for a command run as a Ray task
+    """`subprocess.Popen`'s poll / returncode / send_signal / wait for a command run on a Ray actor
     with `cpus` CPUs and `gpus` GPUs (the sweep's runs on Ray)."""
 
     def __init__(self, argv: list[str], log, env: dict, cpus: int, address: str | None = None, gpus: int = 0):
         if not ray.is_initialized():
             os.environ.setdefault("RAY_worker_niceness", "0")
             init_ray(address=address)
-        self.ref = _run_command.options(num_cpus=cpus, num_gpus=gpus).remote(argv, str(log), env)
-        self.returncode = None
+        self.actor = _Command.options(num_cpus=cpus, num_gpus=gpus).remote(argv, str(log), env)
+        self.asked = self.actor.poll.remote()  # answered once the actor is placed and its command started
+        self.started, self.returncode = False, None
 
-    def poll(self):
-        if self.returncode is None and ray.wait([self.ref], timeout=0)[0]:
-            self.returncode = ray.get(self.ref)
+    def poll(self) -> int | None:
+        if self.returncode is None and ray.wait([self.asked], timeout=0)[0]:
+            self.started = True
+            try:
+                self.returncode = ray.get(self.asked)
+            except RayActorError:  # its node or its process died
+                self.returncode = -signal.SIGKILL
+            if self.returncode is None:
+                self.asked = self.actor.poll.remote()
+            else:
+                ray.kill(self.actor)  # its CPUs back to the cluster
         return self.returncode
 
     def send_signal(self, _sig) -> None:
-        ray.cancel(self.ref)
+        if self.poll() is not None:
+            return
+        if self.started:
+            self.actor.interrupt.remote()
+        else:  # still waiting for its CPUs or GPU: nothing ran, nothing to save
+            ray.kill(self.actor)
+            self.returncode = 130
 
     def wait(self) -> int:
-        try:
-            self.returncode = ray.get(self.ref)
-        except ray.exceptions.TaskCancelledError:
-            self.returncode = 130
+        while self.poll() is None:
+            time.sleep(0.1)
         return self.returncode

@@ -160,3 +160,33 @@ def test_a_signal_stops_a_ray_deploy_in_the_commands_way(sig, tmp_path):
     time.sleep(1.0)
     left = subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True, text=True).stdout.split()
     assert not left, f"Ray processes outlived the command: {left}"
+
+
+def test_a_signal_reaches_a_ray_sweeps_trainings(tmp_path):
+    """Ray's worker blocks SIGINT, and its children inherited the mask: the sweep's trainings never saw
+    the signal and trained on. Now each saves its resume file and stops; the sweep exits 130 in 2 s."""
+    import subprocess
+
+    import torch
+
+    collect(CrowdConfig(), 400, tmp_path / "simple.h5", progress=False)
+    argv = [sys.executable, "-m", "policy", "sweep", "--algo", "bc", "--scenarios", "simple", "--seeds", "0", "1"]
+    argv += ["--axis", "updates=1000000", "--axis", "eval-every=20", "--axis", "eval-cases=2"]
+    argv += ["--data", str(tmp_path), "--out", str(tmp_path / "out"), "--backend", "ray"]
+    p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=(tmp_path / "err").open("w"), start_new_session=True)
+    runs = [tmp_path / "out" / f"bc_updates1000000_evalevery20_evalcases2_simple_s{s}" for s in (0, 1)]
+    try:
+        deadline = time.monotonic() + 120
+        while not all((r / "log.jsonl").exists() for r in runs) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        code = p.wait(timeout=30)
+        took = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert code == 130 and took < 2.0, ((tmp_path / "err").read_text()[-300:], took)
+    for r in runs:
+        assert "state" in torch.load(r / "resume.pt", weights_only=True) and not (r / "run.lock").exists()
+        assert "saved at update" in (r.parent / f"{r.name}.out").read_text()
