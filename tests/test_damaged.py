@@ -99,3 +99,23 @@ def test_a_full_disk_while_collecting_is_one_line_not_a_crash(small_disk, capsys
     err = [x for x in capsys.readouterr().err.strip().splitlines() if not x.startswith("collect simple")]  # tqdm
     assert len(err) == 1 and "No space left on device" in err[0], err
     assert sorted(p.name for p in small_disk.iterdir()) == ["x.h5.parts"]  # no temp file, no lock; parts kept
+
+
+class _Payload:
+    """What a hostile checkpoint carries: unpickling it would run code (here: create a file)."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (str(self.marker), "w"))
+
+
+def test_a_pickle_payload_never_runs_and_is_one_plain_line(tmp_path, capsys):
+    marker = tmp_path / "ran"
+    ckpt = torch.load(SHIPPED_DIR / "st2orl_simple.pt", weights_only=True)
+    torch.save({**ckpt, "extra": _Payload(marker)}, tmp_path / "p.pt")
+    assert main(["evaluate", "--policy", str(tmp_path / "p.pt"), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert not marker.exists() and "\x1b" not in err and len(err.splitlines()) == 1
+    assert err.endswith("it holds Python objects beyond tensors and plain data (io.open), which are never unpickled")

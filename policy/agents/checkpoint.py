@@ -28,7 +28,7 @@ from policy.agents.lookahead import ValuePolicy
 from policy.agents.methods import ACTOR, METHODS, RECURRENT, VALUE, sensor_name
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, JOINT_DIM
-from policy.util.errors import UserError
+from policy.util.errors import UserError, load_failure
 from policy.util.io import torch_save
 
 SCHEMA_VERSION = 1
@@ -108,7 +108,7 @@ def read_checkpoint(path) -> dict:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises many types for a damaged or foreign file
-        raise UserError(f"{path}: cannot be read as a checkpoint ({str(e).splitlines()[0][:120]})") from None
+        raise UserError(f"{path}: cannot be read as a checkpoint: {load_failure(e)}") from None
     if not isinstance(ckpt, dict) or "schema_version" not in ckpt or "network" not in ckpt:
         raise UserError(
             f"{path}: not an st2orl policy checkpoint (a training resume file is DIR/resume.pt; give DIR/policy.pt)"

@@ -22,7 +22,7 @@ from pathlib import Path
 import torch
 
 from policy.runner.metrics import REWARD
-from policy.util.errors import UserError
+from policy.util.errors import UserError, load_failure
 from policy.util.interrupt import CtrlC
 from policy.util.io import atomic_write, run_folder, torch_save
 from policy.util.progress import progress_bar
@@ -125,9 +125,7 @@ class Run:
         try:
             saved = torch.load(self.file, map_location=self.map_location, weights_only=True)
         except Exception as e:
-            raise UserError(
-                f"--resume: {self.file} is damaged ({str(e).splitlines()[0][:100]}); --force starts over"
-            ) from None
+            raise UserError(f"--resume: {self.file} cannot be read ({load_failure(e)}); --force starts over") from None
         if not isinstance(saved, dict) or saved.get("resume_version") != self.version or self.key not in saved:
             raise UserError(
                 f"--resume: {self.file} is not a resume file of this st2orl version and --algo; --force starts over"

@@ -18,3 +18,18 @@ def check_count(flag: str, value: int, low: int = 1, high: int | None = None) ->
     if value < low or (high is not None and value > high):
         bound = f">= {low}" if high is None else f"in {low}..{high}"
         raise UserError(f"{flag}: must be {bound}, got {value}")
+
+
+def load_failure(e: Exception) -> str:
+    """Why `torch.load(..., weights_only=True)` refused a file, in a few words: torch's own message is a
+    paragraph (with terminal colour codes) about its pickle rules, which a cut at 120 characters leaves
+    mid-word."""
+    import pickle
+    import re
+
+    if isinstance(e, pickle.UnpicklingError):
+        found = re.search(r"GLOBAL ([\w.]+)", str(e))
+        what = f" ({found.group(1)})" if found else ""
+        return f"it holds Python objects beyond tensors and plain data{what}, which are never unpickled"
+    line = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    return line if len(line) <= 120 else line[:120].rsplit(" ", 1)[0] + " ..."
