@@ -101,6 +101,18 @@ def test_a_full_disk_while_collecting_is_one_line_not_a_crash(small_disk, capsys
     assert sorted(p.name for p in small_disk.iterdir()) == ["x.h5.parts"]  # no temp file, no lock; parts kept
 
 
+@pytest.mark.parametrize("small_disk", ["64k"], indirect=True)
+def test_a_full_disk_met_in_a_deploy_worker_is_the_parents_one_line(small_disk, capsys):
+    """The worker that records the video finds the disk full: its UserError crosses the pool as one
+    (it came back as a RuntimeError around the worker's traceback)."""
+    (small_disk / "fill").write_bytes(b"\0" * 60_000)
+    argv = ["deploy", "--episodes", "2", "--workers", "2", "--video", str(small_disk / "v.mp4"), "--width", "160"]
+    assert main([*argv, "--height", "120", "--time-limit", "6"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith(f"st2orl deploy: error: {small_disk / 'v.mp4'}: ")
+
+
 class _Payload:
     """What a hostile checkpoint carries: unpickling it would run code (here: create a file)."""
 

@@ -50,6 +50,8 @@ def _work(parent: int, make: Callable[[], Callable], tasks, results) -> None:
         key, job = tasks.get()
         try:
             results.put((key, True, run(job)))
+        except UserError as e:  # a user's mistake met in a worker (a full disk, say): the parent's one line
+            results.put((key, False, UserError(str(e))))
         except Exception:  # a bug: hand the traceback to the parent, which shows it
             results.put((key, False, traceback.format_exc()))
 
@@ -122,6 +124,8 @@ class Pool(JobPool):
                     raise UserError(f"no {self.what} finished a job in {STALL_S:.0f} s; {self.advice}") from None
                 continue
             if not ok:
+                if isinstance(value, UserError):
+                    raise value
                 raise RuntimeError(f"a {self.what} failed:\n{value}")
             self.done[k], last = value, time.monotonic()
         return self.done.pop(key)

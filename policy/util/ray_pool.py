@@ -114,6 +114,8 @@ class RayPool(JobPool):
                 except RayActorError:
                     raise UserError(f"a {self.what} died twice (out of memory?); {self.advice}") from None
                 except RayTaskError as e:
+                    if isinstance(e.cause, UserError):  # a user's mistake met in a worker: one line
+                        raise UserError(str(e.cause)) from None
                     raise RuntimeError(f"a {self.what} failed:\n{e}") from None
             self._dispatch()
             last = time.monotonic()
