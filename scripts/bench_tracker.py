@@ -29,9 +29,10 @@ from scipy.optimize import linear_sum_assignment
 
 from policy.agents.orca import OrcaPolicy
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.sensor import PERCEPTION_STREAM
 from policy.crowd.state import CrowdState
-from policy.crowd.tracker import (
+from policy.crowd.world import CrowdWorld
+from policy.perception.sensor import PERCEPTION_STREAM
+from policy.perception.tracker import (
     DetectorConfig,
     IMMModel,
     KalmanModel,
@@ -42,7 +43,6 @@ from policy.crowd.tracker import (
     kinematic,
     tracking_errors,
 )
-from policy.crowd.world import CrowdWorld
 from policy.runner.rollout import run_episodes
 
 TARGET = (0.05, 0.15)  # m, m/s (model units): issue 12's tracker target

@@ -19,8 +19,8 @@ import torch
 
 from policy.agents.make import make_policy
 from policy.crowd.config import CrowdConfig
-from policy.crowd.sensor import SensorConfig
 from policy.crowd.world import CrowdWorld
+from policy.perception.sensor import SensorConfig
 from policy.runner.rollout import evaluate
 
 SHIPPED = Path(__file__).resolve().parents[1] / "policy" / "checkpoints"

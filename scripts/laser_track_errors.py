@@ -4,7 +4,7 @@
 
 Validation cases 0..N-1 in the 2D world through `--perception laser`: at every step, each detection's
 distance to the nearest true human, and each live track's error against its matched human (Hungarian,
-`policy.crowd.tracker.tracking_errors`), split by whether the track was updated this step or coasts.
+`policy.perception.tracker.tracking_errors`), split by whether the track was updated this step or coasts.
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ import numpy as np
 
 from policy.agents.make import make_policy
 from policy.crowd.config import CrowdConfig
-from policy.crowd.sensor import SensorConfig
-from policy.crowd.tracker import tracking_errors
 from policy.crowd.world import CrowdWorld
+from policy.perception.sensor import SensorConfig
+from policy.perception.tracker import tracking_errors
 from policy.runner.rollout import run_episode
 
 

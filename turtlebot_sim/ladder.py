@@ -9,7 +9,7 @@
 5. PyBullet with the tracker (sigma 0.05 m);
 6. the tracker with the LDS-01's range and 10% missed detections;
 7. the LDS-01 itself: 360 beams ray-cast against each pedestrian's two legs (occlusion, 3.5 m, the
-   spec's range noise), the scan's person detector, then the same tracker (`policy.crowd.sensor`).
+   spec's range noise), the scan's person detector, then the same tracker (`policy.perception.sensor`).
 
 Rung 6's range is 3.5 m in model units too: dynamic similarity scales time and speed, not length,
 so a pedestrian 3.5 m away in PyBullet is 3.5 m away in the policy's world (what changes is that
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import SUCCESS
-from policy.crowd.tracker import DetectorConfig
+from policy.perception.tracker import DetectorConfig
 from policy.runner.rollout import evaluate
 from policy.util.executor import LOCAL, Executor
 from turtlebot_sim.episode import deploy_summary

@@ -30,7 +30,7 @@ The policy was trained at v_pref = 1 m/s among 1 m/s humans; the Waffle tops out
 
 Either way the frame stack holds states one model step (the training dt) apart.
 
-Perception is `policy.crowd.sensor`'s, as in the 2D world: the truth, or the detector and the
+Perception is `policy.perception.sensor`'s, as in the 2D world: the truth, or the detector and the
 tracker once per model step, in model time (positions are geometry-identical, so the tracker's
 velocities come out in model units), after watching the still crowd `tracker_warmup` times.
 
@@ -58,11 +58,11 @@ import pybullet as p
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import swept_surface_distance
-from policy.crowd.sensor import Sensor, SensorConfig
 from policy.crowd.state import CrowdState
-from policy.crowd.tracker import DetectorConfig, TrackerConfig
 from policy.crowd.world import CrowdWorld
 from policy.perception.laser import LaserConfig
+from policy.perception.sensor import Sensor, SensorConfig
+from policy.perception.tracker import DetectorConfig, TrackerConfig
 from policy.util.errors import UserError
 from turtlebot_sim import adapter, bodies
 from turtlebot_sim.adapter import AdapterConfig
@@ -104,7 +104,7 @@ class DeployConfig:
     wheel_ramp: bool = True  # limit wheel acceleration so the tyres do not slip
     adapter: AdapterConfig = AdapterConfig()
     detector: DetectorConfig = DetectorConfig()
-    tracker: TrackerConfig = SensorConfig.tracker  # process noise 1 (policy.crowd.sensor says why)
+    tracker: TrackerConfig = SensorConfig.tracker  # process noise 1 (policy.perception.sensor says why)
     laser: LaserConfig = LaserConfig()  # perception laser: the LDS-01 (ray cast against the leg bodies)
     camera: CameraConfig = CameraConfig()
     frames_per_step: int = 3  # video frames per model step, when recording (12 fps at dt 0.25)

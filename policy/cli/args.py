@@ -139,7 +139,7 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
         print(note, file=sys.stderr)
     trained = policy.trained_sensor
     if trained is not None:
-        from policy.crowd.sensor import SensorConfig  # lazy: as detector_config
+        from policy.perception.sensor import SensorConfig  # lazy: as detector_config
 
         if not hasattr(args, "perception") or sensor_config(args) != SensorConfig.from_dict(trained):
             extra["trained_sensor"] = trained
@@ -188,7 +188,7 @@ def add_perception_arg(p, what: str = "") -> None:
         default="truth",
         help="truth: true pedestrian states; tracker: a range sensor's noisy detections of each centre through the "
         "Kalman tracker; laser: the LDS-01's scan of the legs (occlusion, its range and noise) through a scan "
-        "detector and the same tracker (policy.crowd.sensor)" + (f"; {what}" if what else ""),
+        "detector and the same tracker (policy.perception.sensor)" + (f"; {what}" if what else ""),
     )
 
 
@@ -203,7 +203,7 @@ def range_arg(text: str) -> float | None:
 
 
 def add_detector_args(p) -> None:
-    """The sensor of tracker perception (`policy.crowd.tracker.DetectorConfig`) and the laser's
+    """The sensor of tracker perception (`policy.perception.tracker.DetectorConfig`) and the laser's
     (`policy.perception.laser.LaserConfig`)."""
     p.add_argument("--miss-prob", type=float, default=0.0, help="tracker perception: detection miss probability")
     p.add_argument(
@@ -248,7 +248,7 @@ def field_dest(flag: str) -> str:
 
 
 def detector_config(args):
-    from policy.crowd.tracker import DetectorConfig  # lazy: the tracker's filterpy and scipy (over a second)
+    from policy.perception.tracker import DetectorConfig  # lazy: the tracker's filterpy and scipy (over a second)
 
     return DetectorConfig(miss_prob=args.miss_prob, max_range=args.max_range)
 
@@ -262,7 +262,7 @@ def laser_config(args):
 
 def sensor_config(args):
     """The run's `SensorConfig` from --perception and its sensor's flags."""
-    from policy.crowd.sensor import SensorConfig  # lazy: as detector_config
+    from policy.perception.sensor import SensorConfig  # lazy: as detector_config
 
     if args.perception == "truth" and (given := _tracker_flags(args)):
         raise UserError(f"{given[0]}: a setting of the tracker's sensor; add --perception tracker")

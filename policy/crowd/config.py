@@ -14,7 +14,7 @@ SCENARIOS = {"simple": 6, "complex": 9}  # scenario -> default number of humans 
 # 400 humans took 85 s per case on this project's 2-core machine, so 1,000 take minutes.
 MAX_HUMANS = 1000
 SFM_MAX_HUMANS = 200  # policy.crowd.social_force's dense pair matrices: 127 MiB at 200 humans
-PERCEPTIONS = ("truth", "tracker", "laser")  # what the robot perceives of the humans (policy.crowd.sensor)
+PERCEPTIONS = ("truth", "tracker", "laser")  # what the robot perceives of the humans (policy.perception.sensor)
 HUMAN_MODELS = ("orca", "sfm")  # what moves the humans: ORCA (the training crowd) or the social force model
 
 

@@ -35,7 +35,7 @@ class CrowdState(NamedTuple):
     humans: (H, 5) [px, py, vx, vy, radius]                          observable states
     seen:   (H,)   bool, or None (every row is a real human)          rows a sensor's tracker holds
 
-    A row that is not seen is the tracker's placeholder (policy.crowd.tracker): a still human far
+    A row that is not seen is the tracker's placeholder (policy.perception.tracker): a still human far
     behind the robot, which every policy can read. Only the joint rows mark it (`joint_state`).
     """
 

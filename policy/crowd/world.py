@@ -14,7 +14,7 @@ from policy.crowd.reward import RUNNING, crowdnav_reward, paper_reward, step_eve
 from policy.crowd.state import CrowdState, facing
 
 if TYPE_CHECKING:
-    from policy.crowd.sensor import SensorConfig
+    from policy.perception.sensor import SensorConfig
 
 
 @dataclass
@@ -71,7 +71,7 @@ def clip_action(action, v_pref: float) -> tuple[float, float]:
 class CrowdWorld:
     """Robot state as plain floats, crowd state in `Crowd`; `state()` assembles the CrowdState.
 
-    The humans in the state are the truth, or with a `sensor` what it perceives (`policy.crowd.sensor`);
+    The humans in the state are the truth, or with a `sensor` what it perceives (`policy.perception.sensor`);
     events and rewards always come from the true crowd. A world with another robot body (the unicycle
     rungs, PyBullet) overrides `place_robot` and `move_robot`, and where its body senses and touches,
     `sensed`, `perceive` and `contact`.
@@ -83,12 +83,8 @@ class CrowdWorld:
     def __init__(self, cfg: CrowdConfig | None = None, crowd_cls=Crowd, sensor: SensorConfig | None = None):
         self.cfg = cfg or CrowdConfig()
         self.crowd = crowd_cls(self.cfg)
-        self.sensor = None
-        if sensor is not None and sensor.perception != "truth":
-            # lazy: the tracker brings filterpy and scipy (over a second), which no other world needs
-            from policy.crowd.sensor import Sensor
-
-            self.sensor = Sensor(sensor, self.cfg.human_num, self.cfg.radius, self.cfg.dt)
+        # the config builds its sensor: perception sits above the world, which never imports it
+        self.sensor = sensor.build(self.cfg.human_num, self.cfg.radius, self.cfg.dt) if sensor is not None else None
         self._radii_sum = [r + self.cfg.radius for r in self.crowd.radius]
         self._discomfort_scale = 0.5 * self.cfg.dt if self.cfg.crowdnav_discomfort else 1.0
 
@@ -125,7 +121,7 @@ class CrowdWorld:
             )
 
     def laser_heading(self) -> float:
-        """Where the robot's laser faces (`policy.crowd.sensor.facing`); a body's own yaw where it has one."""
+        """Where the robot's laser faces (`policy.perception.sensor.facing`); a body's own yaw where it has one."""
         self._facing = facing(self._facing, *self.robot_vel)
         return self._facing
 

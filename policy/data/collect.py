@@ -3,7 +3,7 @@
 With a `sensor` the file also holds what that sensor would have shown along the same episodes
 (`perceived/...`): the behaviour still acts on the truth, as the paper's does, so the true part of
 the file is the same as without one, and the perceived stacks are the sensor's replay of it
-(`policy.crowd.sensor.perceive`).
+(`policy.perception.sensor.perceive`).
 
 Deterministic and resumable:
 - episode e draws everything from `default_rng([seed, e])`, so the content does not depend on the
@@ -29,10 +29,10 @@ import numpy as np
 from policy import __version__
 from policy.agents.orca import NoisyPolicy, OrcaPolicy
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.sensor import SensorConfig, perceive
 from policy.crowd.state import CrowdState, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import EVENT_CODES, SCHEMA_VERSION, DatasetWriter
+from policy.perception.sensor import SensorConfig, perceive
 from policy.runner.rollout import run_episodes
 from policy.util.errors import UserError
 from policy.util.executor import LOCAL, Executor

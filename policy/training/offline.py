@@ -24,11 +24,11 @@ from policy.agents.learned import LearnedPolicy
 from policy.algos.bc import BC, BCConfig
 from policy.algos.iql import IQL, IQLConfig, lerp_params
 from policy.crowd.config import SEED_CAPACITY, CrowdConfig
-from policy.crowd.sensor import SensorConfig
 from policy.crowd.state import HUMAN_RADIUS_COL, to_goal_frame
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import OfflineDataset, dataset_header, load_dataset
 from policy.nets import keep_freed_memory
+from policy.perception.sensor import SensorConfig
 from policy.runner.rollout import evaluate
 from policy.training.run import Run
 from policy.util.errors import UserError

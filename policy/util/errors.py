@@ -1,6 +1,9 @@
 """The one exception a user can fix. The CLI prints its message on one line and exits 2; any other
 exception is a bug and keeps its traceback."""
 
+import pickle
+import re
+
 
 class UserError(ValueError):
     """A mistake in the user's input (a flag, a file, a checkpoint); the message names it and the fix."""
@@ -24,9 +27,6 @@ def load_failure(e: Exception) -> str:
     """Why `torch.load(..., weights_only=True)` refused a file, in a few words: torch's own message is a
     paragraph (with terminal colour codes) about its pickle rules, which a cut at 120 characters leaves
     mid-word."""
-    import pickle
-    import re
-
     if isinstance(e, pickle.UnpicklingError):
         found = re.search(r"GLOBAL ([\w.]+)", str(e))
         what = f" ({found.group(1)})" if found else ""

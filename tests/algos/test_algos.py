@@ -379,8 +379,8 @@ def test_sigterm_saves_like_ctrl_c(tiny, tmp_path):
 @pytest.mark.parametrize(("algo", "perception"), [("st2orl", "tracker"), ("iql", "tracker"), ("st2orl", "laser")])
 def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo, perception, tmp_path, capsys):
     from policy.agents.make import make_policy
-    from policy.crowd.sensor import SensorConfig
-    from policy.crowd.tracker import DetectorConfig
+    from policy.perception.sensor import SensorConfig
+    from policy.perception.tracker import DetectorConfig
     from policy.util.errors import DatasetError
 
     if perception == "laser":

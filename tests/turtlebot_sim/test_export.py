@@ -150,9 +150,9 @@ def test_evaluate_runs_an_exported_file_and_takes_its_scenario(tmp_path, capsys)
 
 def test_a_perception_trained_policy_exports_with_its_mask(tmp_path):
     """Rows the tracker does not hold reach the graph with radius 0: it plays the checkpoint's cases."""
-    from policy.crowd.sensor import SensorConfig
-    from policy.crowd.tracker import DetectorConfig
     from policy.crowd.world import CrowdWorld
+    from policy.perception.sensor import SensorConfig
+    from policy.perception.tracker import DetectorConfig
 
     out = tmp_path / "lds.onnx"
     info = export_onnx(read_checkpoint("policy/checkpoints/st2orl_lds_simple.pt"), out)

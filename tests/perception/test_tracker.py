@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from policy.crowd.tracker import (
+from policy.perception.tracker import (
     DetectorConfig,
     Tracker,
     TrackerConfig,

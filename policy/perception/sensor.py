@@ -4,7 +4,7 @@
 * ``tracker``: a range sensor's detections (`detect`: Gaussian noise, missed detections, nothing
   beyond its range) through the Kalman tracker (`Tracker`), once per model step. A slot without a
   confirmed track is the tracker's placeholder row (10 m behind the robot, still; see
-  `policy.crowd.tracker`). Before t = 0 the tracker watches the still crowd `warmup` times, as a
+  `policy.perception.tracker`). Before t = 0 the tracker watches the still crowd `warmup` times, as a
   robot's tracker runs before it is sent off, so that the humans in range are confirmed at the start.
 * ``laser``: the LDS-01's scan of the humans' legs (`policy.perception.laser`: occlusion, range, the
   spec's noise) through the scan detector (`policy.perception.detector`) into the same tracker. The
@@ -25,9 +25,9 @@ import numpy as np
 
 from policy.crowd.config import PERCEPTIONS
 from policy.crowd.state import GOAL, POS, VEL, facing
-from policy.crowd.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
 from policy.perception.detector import ScanDetectorConfig, detect_people
 from policy.perception.laser import Gait, LaserConfig, LegConfig, cast, circles, measure, scan_pose
+from policy.perception.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
 from policy.util.errors import UserError
 
 PERCEPTION_STREAM = 1
@@ -82,6 +82,10 @@ class SensorConfig:
             )
         except (KeyError, TypeError) as e:
             raise UserError(f"not a sensor config ({type(e).__name__}: {e})") from None
+
+    def build(self, human_num: int, radius: float, dt: float) -> Sensor | None:
+        """The world's sensor (None for the truth): the world calls this, so it never imports perception."""
+        return None if self.perception == "truth" else Sensor(self, human_num, radius, dt)
 
     @property
     def warmup_steps(self) -> int:

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.tracker import (
+from policy.crowd.world import CrowdWorld
+from policy.perception.tracker import (
     DetectorConfig,
     Tracker,
     TrackerConfig,
@@ -13,7 +14,6 @@ from policy.crowd.tracker import (
     make_filter,
     tracking_errors,
 )
-from policy.crowd.world import CrowdWorld
 
 DT = 0.25
 RADIUS = 0.3

@@ -1,13 +1,13 @@
-"""The 2D world's sensor (policy.crowd.sensor): what the robot perceives, never what happens."""
+"""The 2D world's sensor (policy.perception.sensor): what the robot perceives, never what happens."""
 
 import numpy as np
 import pytest
 
 from policy.crowd.config import CrowdConfig, case_seed
-from policy.crowd.sensor import Sensor, SensorConfig, perceive
-from policy.crowd.tracker import DetectorConfig
 from policy.crowd.world import CrowdWorld
 from policy.perception.laser import LaserConfig
+from policy.perception.sensor import Sensor, SensorConfig, perceive
+from policy.perception.tracker import DetectorConfig
 from policy.util.errors import UserError
 
 CFG = CrowdConfig(scenario="complex", time_limit=10.0)
