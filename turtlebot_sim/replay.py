@@ -197,7 +197,7 @@ class BagWorld:
             )
         self.cfg, self.case, self.robot_velocity, self.truth = cfg, case, robot_velocity, truth
 
-    def reset(self, seed: int) -> CrowdState:
+    def reset(self, seed: int, stop=None) -> CrowdState:  # a recorded crowd: no spawn to stop
         self.n, self.vel, self.actions = 0, (0.0, 0.0), []
         return self.state()
 

@@ -274,7 +274,7 @@ class BulletWorld(CrowdWorld):
         """Simulated PyBullet seconds since reset."""
         return self.steps * self.control_period
 
-    def reset(self, seed: int) -> CrowdState:
+    def reset(self, seed: int, stop=None) -> CrowdState:
         """Episode `seed`: the 2D world's case with that seed, rebuilt from a fresh simulation."""
         c = self.client
         self.timers = dict.fromkeys(TIMERS, 0.0)
@@ -282,7 +282,7 @@ class BulletWorld(CrowdWorld):
         p.resetSimulation(physicsClientId=c)  # then the same set-up each episode
         self.plane = bodies.ground_scene(c, self.deploy.physics_hz, self.deploy.solver_iterations)
         self.timers["physics"] += time.perf_counter() - t0
-        return super().reset(seed)
+        return super().reset(seed, stop)
 
     def place_robot(self) -> None:
         """The Waffle facing the goal and a body per human, at the crowd's spawn."""

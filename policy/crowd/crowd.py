@@ -11,13 +11,13 @@ pyrvo takes sequences anyway.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.orca import HumanORCA, preferred_velocity, private_orca_step
 from policy.crowd.social_force import HumanSFM
-from policy.util.interrupt import signalled
 
 CIRCLE, SQUARE = 0, 1
 _MAX_TRIES = 1000  # rejection-sampling cap; never reached at the paper's densities (6 and 9 humans)
@@ -39,14 +39,14 @@ class Crowd:
         self.pos, self.vel, self.goal, self.kind = [], [], [], []
 
     # --- scenario rules (CrowdNav's generate_circle/square_crossing_human) -------------------
-    def reset(self, rng: np.random.Generator, robot_pos, robot_goal):
+    def reset(self, rng: np.random.Generator, robot_pos, robot_goal, stop: Callable[[], bool] | None = None):
         """Spawn humans one by one, each clear (r + r + discomfort) of the robot and earlier humans."""
         cfg = self.cfg
         self.rng, self.robot_pos, self.robot_goal = rng, tuple(robot_pos), tuple(robot_goal)
         self.pos, self.goal, self.kind = [], [], []
         w = cfg.square_width
         for _ in range(cfg.human_num):
-            if signalled():  # a dense crowd spawns for seconds: a stop is taken between humans
+            if stop is not None and stop():  # a dense crowd spawns for seconds: the caller's stop, between humans
                 raise KeyboardInterrupt("stopped")
             if cfg.scenario == "simple" or rng.random() < 0.5:
                 p = self._sample(self._circle_point, positions=True, goals=True)

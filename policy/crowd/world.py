@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -88,14 +89,15 @@ class CrowdWorld:
         self._radii_sum = [r + self.cfg.radius for r in self.crowd.radius]
         self._discomfort_scale = 0.5 * self.cfg.dt if self.cfg.crowdnav_discomfort else 1.0
 
-    def reset(self, seed: int) -> CrowdState:
-        """Episode `seed` is the same episode forever: all its randomness comes from this seed."""
+    def reset(self, seed: int, stop: Callable[[], bool] | None = None) -> CrowdState:
+        """Episode `seed` is the same episode forever: all its randomness comes from this seed. `stop()`,
+        asked between the humans' spawns, ends a long spawn (a dense crowd) with KeyboardInterrupt."""
         cfg = self.cfg
         self.seed = int(seed)
         self.robot_pos = (0.0, -cfg.circle_radius)
         self.robot_goal = (0.0, cfg.circle_radius)
         self.robot_vel = (0.0, 0.0)
-        self.crowd.reset(np.random.default_rng(self.seed), self.robot_pos, self.robot_goal)
+        self.crowd.reset(np.random.default_rng(self.seed), self.robot_pos, self.robot_goal, stop)
         self.steps = 0
         self._facing = self.goal_heading()
         self.place_robot()

@@ -26,7 +26,7 @@ from policy.util.progress import progress_bar
 class World(Protocol):
     cfg: CrowdConfig
 
-    def reset(self, seed: int) -> CrowdState: ...
+    def reset(self, seed: int, stop: Callable[[], bool] | None = None) -> CrowdState: ...
 
     def step(self, action) -> StepResult: ...
 
@@ -66,7 +66,8 @@ def run_episodes(
     """
     n = len(worlds)
     cases = list(range(n)) if cases is None else list(cases)
-    states = [w.reset(s) for w, s in zip(worlds, seeds)]
+    halt = lambda: signalled() or (stop is not None and stop())  # noqa: E731
+    states = [w.reset(s, halt) for w, s in zip(worlds, seeds)]
     eps = [Episode(c, int(s), robot_xy=[st.robot[POS].tolist()]) for c, s, st in zip(cases, seeds, states)]
     t0 = time.perf_counter()
     policy.reset(n)
@@ -80,7 +81,7 @@ def run_episodes(
             o.on_reset(i, w, ep)
     active = list(range(n))
     while active:
-        if signalled() or (stop is not None and stop()):
+        if halt():
             raise KeyboardInterrupt("stopped")
         t0 = time.perf_counter()
         state = batch_states([states[i] for i in active])

@@ -155,11 +155,10 @@ def test_the_array_clearance_spawns_what_the_loop_does(scenario, n, monkeypatch)
     assert spawns(0) == spawns(10**9)
 
 
-def test_a_stop_is_taken_between_the_spawns_of_a_dense_crowd(monkeypatch):
-    import policy.crowd.crowd as crowd
-
+def test_a_stop_is_taken_between_the_spawns_of_a_dense_crowd():
     asked = []
-    monkeypatch.setattr(crowd, "signalled", lambda: asked.append(1) or len(asked) > 3)
     with pytest.raises(KeyboardInterrupt, match="stopped"):
-        CrowdWorld(CrowdConfig(scenario="complex", human_num=50)).reset(0)
+        CrowdWorld(CrowdConfig(scenario="complex", human_num=50)).reset(
+            0, stop=lambda: asked.append(1) or len(asked) > 3
+        )
     assert len(asked) == 4  # the fourth human was not drawn
