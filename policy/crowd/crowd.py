@@ -21,7 +21,7 @@ from policy.crowd.social_force import HumanSFM
 
 CIRCLE, SQUARE = 0, 1
 _MAX_TRIES = 1000  # rejection-sampling cap; never reached at the paper's densities (6 and 9 humans)
-_NUMPY_FROM = 32  # points to clear from which numpy's per-call cost pays (400 humans: 112 s -> s a reset)
+_NUMPY_FROM = 32  # points to clear from which numpy's per-call cost pays (400 humans: 112 s -> 15 s a reset)
 HUMAN_MODEL_CLASSES = {"orca": HumanORCA, "sfm": HumanSFM}  # CrowdConfig.human_model -> its simulator
 
 
