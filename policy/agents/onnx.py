@@ -21,7 +21,7 @@ from policy.agents.lookahead import ValuePolicy
 from policy.agents.methods import ACTOR, RECURRENT, VALUE, sensor_name
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, CrowdState, seen_radius
-from policy.util.errors import UserError
+from policy.util.errors import UserError, first_line
 
 METADATA = "st2orl"  # the metadata key that turtlebot_sim.export writes
 
@@ -49,7 +49,7 @@ class Session:
         try:
             self.ort = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
         except Exception as e:  # ORT raises its own types for a damaged or foreign file
-            raise UserError(f"{path}: not a readable ONNX model ({str(e).splitlines()[0][:120]})") from None
+            raise UserError(f"{path}: not a readable ONNX model ({first_line(e)})") from None
 
     def __reduce__(self):
         return Session, (self.model, self.threads, self.path)
@@ -63,9 +63,7 @@ class Session:
         try:
             out = self.ort.run(names, feed)
         except Exception as e:  # a graph whose shapes or types are not what its metadata promised
-            raise UserError(
-                f"--policy {self.path}: the graph failed on its own inputs ({str(e).splitlines()[0][:120]})"
-            ) from None
+            raise UserError(f"--policy {self.path}: the graph failed on its own inputs ({first_line(e)})") from None
         if out[0].size != rows * width:
             raise UserError(
                 f"--policy {self.path}: {names[0]!r} came back {list(out[0].shape)} for {rows} rows, not {width} a row"

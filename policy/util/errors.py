@@ -31,5 +31,10 @@ def load_failure(e: Exception) -> str:
         found = re.search(r"GLOBAL ([\w.]+)", str(e))
         what = f" ({found.group(1)})" if found else ""
         return f"it holds Python objects beyond tensors and plain data{what}, which are never unpickled"
-    line = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-    return line if len(line) <= 120 else line[:120].rsplit(" ", 1)[0] + " ..."
+    return first_line(e)
+
+
+def first_line(e: BaseException, limit: int = 120) -> str:
+    """An exception's first line for a one-line message: colour codes stripped, cut at a word."""
+    line = (re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip().splitlines() or [type(e).__name__])[0]
+    return line if len(line) <= limit else line[:limit].rsplit(" ", 1)[0] + " ..."

@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from policy.util.errors import UserError
+from policy.util.errors import UserError, first_line
 from policy.util.io import RUN_TAG, check_output
 
 
@@ -64,7 +64,7 @@ class VideoRecorder:
         except BaseException as e:
             self._tmp.unlink(missing_ok=True)
             if isinstance(e, (OSError, RuntimeError)):  # no encoder, no ffmpeg, a full disk
-                raise UserError(f"{self.path}: cannot write a video here ({_first_line(e)})") from None
+                raise UserError(f"{self.path}: cannot write a video here ({first_line(e, 160)})") from None
             raise
 
     def _open(self):
@@ -103,7 +103,7 @@ class VideoRecorder:
         except (OSError, RuntimeError) as e:  # ffmpeg died: a closed pipe, a full disk
             self.abort()
             raise UserError(
-                f"{self.path}: video writing failed ({_first_line(e)}); the previous file is untouched"
+                f"{self.path}: video writing failed ({first_line(e, 160)}); the previous file is untouched"
             ) from None
         self.frames += 1
 
@@ -135,7 +135,7 @@ class VideoRecorder:
             self._tmp.unlink(missing_ok=True)
             if isinstance(e, OSError):
                 raise UserError(
-                    f"{self.path}: video writing failed ({_first_line(e)}); the previous file is untouched"
+                    f"{self.path}: video writing failed ({first_line(e, 160)}); the previous file is untouched"
                 ) from None
             raise
         os.chmod(self._tmp, 0o644)  # mkstemp makes 0600; a video should be readable like any output
@@ -181,10 +181,6 @@ def discard_temp_videos(path, since: float) -> None:
                 tmp.unlink()
         except OSError:
             pass
-
-
-def _first_line(e: BaseException) -> str:
-    return (str(e).strip().splitlines() or [type(e).__name__])[0][:160]
 
 
 def _decodable_frames(path) -> int | None:
