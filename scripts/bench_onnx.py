@@ -20,12 +20,12 @@ import numpy as np
 import torch
 
 from policy.agents.checkpoint import read_checkpoint
+from policy.agents.export import export_onnx
 from policy.agents.make import make_policy
 from policy.crowd.config import SCENARIOS, CrowdConfig
 from policy.crowd.state import FrameStack, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.runner.rollout import batch_states
-from turtlebot_sim.export import export_onnx
 
 KINDS = ("st2orl", "iql", "bc", "dsrnn", "sarl", "lstm_rl", "cadrl")
 

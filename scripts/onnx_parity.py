@@ -2,7 +2,7 @@
 
     python scripts/onnx_parity.py [--episodes 500] [--json docs/results/onnx_parity.json]
 
-For each policy and scenario: export it (`turtlebot_sim.export`), then
+For each policy and scenario: export it (`policy.agents.export`), then
 - the checkpoint plays the cases while the export shadows it on the same states: the largest
   |action difference| over every step, and the steps whose actions differ by more than 1e-5 (a value
   method's argmax over 81 actions can flip on a near-tie); for the value methods also the largest
@@ -23,12 +23,12 @@ import torch
 
 from policy.agents.base import Policy
 from policy.agents.checkpoint import read_checkpoint
+from policy.agents.export import export_onnx
 from policy.agents.make import make_policy
 from policy.agents.methods import LEARNED
 from policy.crowd.config import SCENARIOS, CrowdConfig
 from policy.runner.rollout import evaluate
 from policy.util.io import write_json
-from turtlebot_sim.export import export_onnx
 
 
 class SameV:

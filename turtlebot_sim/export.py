@@ -1,110 +1,30 @@
-"""ONNX export of a trained policy: one graph from what a robot has to the velocity it should drive.
+"""The Waffle's head on an exported policy: the unicycle command (v, omega) a TurtleBot3 drives, computed
+inside the graph from its world-frame action (`st2orl export --unicycle`).
 
-The graphs take world-frame states (SI units, the policy's model units: docs/robot_interface.md)
-and do everything else inside: the goal-frame rotation of `policy.crowd.state.joint_state`, the
-frame stack's re-expression (`policy.agents.features.select`), the normalisation, the network and the
-rotation of its action back to the world frame. A robot keeps a ring buffer of its last three
-states and calls the graph; it needs neither torch nor this package.
-
-- actors (st2orl, iql, bc): robot (N, 3, 9), humans (N, 3, H, 5) -> action (N, 2)
-- dsrnn: robot (N, 9), humans (N, H, 5), hidden (N, D) -> action (N, 2), hidden_out (N, D)
-- value methods (cadrl, lstm_rl, sarl): joint (M, H, 13) -> value (M,); the one-step lookahead over
-  the 81 actions stays the caller's (`policy.agents.lookahead`), as CrowdNav's robots do it.
-
-The geometry runs in float64 with the same cast points as the numpy path, so an exported actor acts
-as its checkpoint does to about 1e-6, DS-RNN to 2e-5 (docs/export.md, "Parity with the checkpoint";
-tests/turtlebot_sim/test_export.py; `st2orl evaluate --policy X.onnx`).
+The graphs themselves, from world-frame states to that action, are `policy.agents.export`'s; this head is
+the adapter's offset-point law and the Waffle's limits (`turtlebot_sim.adapter`, `turtlebot_sim.waffle`),
+so a robot that feeds the graph needs nothing of this package either (docs/robot_interface.md).
 """
 
 from __future__ import annotations
 
-import io
-import json
-import logging
 import math
-import warnings
-from contextlib import redirect_stdout
 from pathlib import Path
 
-import numpy as np
 import torch
 from torch import nn
 
-from policy import nets
-from policy.agents.features import ObsSpec
-from policy.agents.methods import ACTOR, METHODS, RECURRENT
-from policy.agents.onnx import METADATA
-from policy.crowd.state import FRAMES, GOAL, JOINT_DIM, POS, ROBOT_DIM
+from policy.agents import export
+from policy.agents.methods import METHODS, VALUE
 from policy.util.errors import UserError
-from policy.util.io import atomic_write
 from turtlebot_sim.options import DEFAULT_OFFSET
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION
-
-OPSET = 18
-
-
-def _hypot(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-    """hypot as ONNX has it (no overflow at room scale in float64)."""
-    return torch.sqrt(x * x + y * y)
-
-
-def goal_axes(robot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """cos, sin of the goal direction of (..., 9) robot states (float64), without atan2 (ONNX Runtime has
-    no float64 Atan); at the goal itself the direction is (1, 0), as arctan2(0, 0) = 0 gives."""
-    to_goal = robot[..., GOAL] - robot[..., POS]
-    dx, dy = to_goal[..., 0], to_goal[..., 1]
-    d = _hypot(dx, dy)
-    safe = torch.where(d > 0, d, torch.ones_like(d))
-    return torch.where(d > 0, dx / safe, torch.ones_like(d)), dy / safe
-
-
-def joint_rows(robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
-    """`policy.crowd.state.joint_state` for float64 tensors: (..., 9), (..., H, 5) -> (..., H, 13)."""
-    px, py, vx, vy, r, gx, gy, v_pref = (robot[..., k, None] for k in range(8))
-    c, s = (a[..., None] for a in goal_axes(robot))
-    rx, ry = humans[..., 0] - px, humans[..., 1] - py
-    hvx, hvy, hr = humans[..., 2], humans[..., 3], humans[..., 4]
-    one = torch.ones_like(rx)
-    cols = [
-        _hypot(gx - px, gy - py) * one,
-        v_pref * one,
-        0 * one,
-        r * one,
-        (vx * c + vy * s) * one,
-        (vy * c - vx * s) * one,
-        rx * c + ry * s,
-        ry * c - rx * s,
-        hvx * c + hvy * s,
-        hvy * c - hvx * s,
-        hr,
-        _hypot(rx, ry),
-        r + hr,
-    ]
-    return torch.stack(cols, dim=-1)
-
-
-def ego_rows(obs: torch.Tensor, robot: torch.Tensor) -> torch.Tensor:
-    """`policy.agents.features.ego_frames` for tensors: obs (N, 3, H, 13) float32, robot (N, 3, 9) float32."""
-    c, s = goal_axes(robot.double())
-    cn, sn = c[:, -1:, None], s[:, -1:, None]
-    c, s = c[..., None], s[..., None]
-    o = obs.double()
-    px, py, vx, vy = o[..., 6], o[..., 7], o[..., 8], o[..., 9]
-    shift = robot.double()[:, :, None, :2] - robot.double()[:, -1:, None, :2]
-    wx, wy = px * c - py * s + shift[..., 0], px * s + py * c + shift[..., 1]
-    wvx, wvy = vx * c - vy * s, vx * s + vy * c
-    moved = torch.stack(
-        [wx * cn + wy * sn, wy * cn - wx * sn, wvx * cn + wvy * sn, wvy * cn - wvx * sn, o[..., 10], _hypot(wx, wy)],
-        dim=-1,
-    ).float()
-    robot_now = obs[:, -1:, :, :6].expand(-1, obs.shape[1], -1, -1)
-    return torch.cat([robot_now, moved, obs[..., 12:]], dim=-1)
 
 
 def unicycle(action: torch.Tensor, yaw: torch.Tensor, v_pref: float, speed_scale: float, offset: float) -> torch.Tensor:
     """What the harness does with an action, for tensors: the norm clipped to v_pref (as the worlds do),
     times the speed scale, then turtlebot_sim.adapter's offset-point law and the Waffle's limits."""
-    norm = _hypot(action[..., 0], action[..., 1])
+    norm = torch.sqrt(action[..., 0] * action[..., 0] + action[..., 1] * action[..., 1])  # as ONNX's hypot
     keep = v_pref / torch.maximum(norm, torch.full_like(norm, v_pref)) * speed_scale
     vx, vy = action[..., 0] * keep, action[..., 1] * keep
     c, s = torch.cos(yaw), torch.sin(yaw)
@@ -115,166 +35,32 @@ def unicycle(action: torch.Tensor, yaw: torch.Tensor, v_pref: float, speed_scale
     return torch.stack([v * scale, omega * scale], dim=-1)
 
 
-class ActorGraph(nn.Module):
-    """An offline actor (ST2-ORL, IQL, BC) from world-frame histories to a world-frame action."""
+class UnicycleHead(nn.Module):
+    """The graph's `unicycle` output: (v, omega) for the world-frame action and the robot's state now."""
 
-    def __init__(
-        self,
-        actor: nn.Module,
-        spec: ObsSpec,
-        mean: np.ndarray,
-        scale: np.ndarray,
-        v_pref: float,
-        speed_scale: float | None = None,
-        offset: float = DEFAULT_OFFSET,
-    ):
+    name = "unicycle"
+
+    def __init__(self, v_pref: float, speed_scale: float, offset: float):
         super().__init__()
-        self.actor, self.spec, self.v_pref = actor.eval(), spec, v_pref
-        self.speed_scale, self.offset = speed_scale, offset
-        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
-        self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
+        self.v_pref, self.speed_scale, self.offset = v_pref, speed_scale, offset
+        self.settings = {"speed_scale": speed_scale, "offset": offset}
 
-    def forward(self, robot: torch.Tensor, humans: torch.Tensor):
-        obs = joint_rows(robot.double(), humans.double()).float()  # FrameStack keeps float32
-        if self.spec.ego_history and self.spec.frames > 1:
-            obs = ego_rows(obs, robot)
-        obs = obs[:, FRAMES - self.spec.frames :]
-        if self.spec.sort_humans:
-            d = obs[:, -1, :, 11]  # ONNX's TopK breaks ties by index: numpy's stable argsort
-            order = torch.topk(d, d.shape[1], dim=1, largest=False, sorted=True).indices
-            obs = obs.gather(2, order[:, None, :, None].expand(-1, obs.shape[1], -1, obs.shape[3]))
-        x = (obs - self.mean) * self.scale
-        uv = self.actor.act(x, x[:, -1, 0, :ROBOT_DIM]).double()
-        now = robot[:, -1].double()
-        c, s = goal_axes(now)
-        action = torch.stack([uv[:, 0] * c - uv[:, 1] * s, uv[:, 0] * s + uv[:, 1] * c], dim=-1)
-        if self.speed_scale is None:
-            return action.float()
-        return action.float(), unicycle(action, now[:, 8], self.v_pref, self.speed_scale, self.offset).float()
+    def forward(self, action: torch.Tensor, robot_now: torch.Tensor) -> torch.Tensor:
+        return unicycle(action, robot_now[:, 8], self.v_pref, self.speed_scale, self.offset)
 
 
-class RecurrentGraph(nn.Module):
-    """DS-RNN's acting step: the state now and the hidden state before it -> action and hidden after."""
-
-    def __init__(self, net: nn.Module, v_pref: float, speed_scale: float | None = None, offset: float = DEFAULT_OFFSET):
-        super().__init__()
-        self.net, self.v_pref, self.speed_scale, self.offset = net.eval(), v_pref, speed_scale, offset
-
-    def forward(self, robot: torch.Tensor, humans: torch.Tensor, hidden: torch.Tensor):
-        joint = joint_rows(robot.double(), humans.double()).float()
-        mean, _, hidden = self.net(joint[None], hidden, torch.ones(1, joint.shape[0]))
-        uv = mean[0].double()
-        c, s = goal_axes(robot.double())
-        action = torch.stack([uv[:, 0] * c - uv[:, 1] * s, uv[:, 0] * s + uv[:, 1] * c], dim=-1).float()
-        if self.speed_scale is None:
-            return action, hidden
-        return (
-            action,
-            hidden,
-            unicycle(action.double(), robot.double()[:, 8], self.v_pref, self.speed_scale, self.offset).float(),
-        )
-
-
-def graph_for(ckpt: dict, speed_scale: float | None = None, offset: float = DEFAULT_OFFSET):
-    """(graph, example inputs, input names, output names) for a read checkpoint; the batch is free."""
+def export_onnx(ckpt: dict, out: Path, speed_scale: float | None = None, offset: float = DEFAULT_OFFSET) -> dict:
+    """`policy.agents.export.export_onnx`, with the unicycle head when `speed_scale` is given."""
+    for flag, value in (("--speed-scale", speed_scale), ("--offset", offset)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise UserError(f"{flag}: must be a finite number > 0, got {value!r}")
+    if speed_scale is None:
+        return export.export_onnx(ckpt, out)
     method = METHODS.get(ckpt["algo"])
-    if method is None or ckpt["network"].get("class") != method.network:
-        raise UserError(
-            f"--policy: a checkpoint of {ckpt['algo']!r} with a {ckpt['network'].get('class')!r}, "
-            f"not one of {', '.join(METHODS)}; export a checkpoint that `st2orl train` wrote"
-        )
-    net = nets.build(ckpt["network"])
-    net.load_state_dict(ckpt["network"]["state_dict"])
-    acting, h = method.acting, int(ckpt["obs_spec"]["human_num"])
-    v_pref = float(ckpt["env_config"]["v_pref"])
-    unicycle_out = [] if speed_scale is None else ["unicycle"]
-    if acting == ACTOR:
-        spec = ObsSpec.from_dict(ckpt["obs_spec"])
-        graph = ActorGraph(
-            net, spec, ckpt["norm"]["mean"].numpy(), ckpt["norm"]["scale"].numpy(), v_pref, speed_scale, offset
-        )
-        return (
-            graph,
-            (torch.zeros(2, FRAMES, 9), torch.zeros(2, FRAMES, h, 5)),
-            ["robot", "humans"],
-            ["action", *unicycle_out],
-        )
-    if acting == RECURRENT:
-        graph = RecurrentGraph(net, v_pref, speed_scale, offset)
-        return (
-            graph,
-            (torch.zeros(2, 9), torch.zeros(2, h, 5), net.initial_hidden(2)),
-            ["robot", "humans", "hidden"],
-            ["action", "hidden_out", *unicycle_out],
-        )
-    if speed_scale is not None:
+    if method is not None and method.acting == VALUE:
         raise UserError(
             f"--unicycle: a {ckpt['algo']} value network returns values, not a velocity; "
             "export it without --unicycle (the lookahead picks the action)"
         )
-    return net.eval(), (torch.zeros(2, h, JOINT_DIM),), ["joint"], ["value"]
-
-
-def describe(ckpt: dict, inputs: list[str], outputs: list[str], speed_scale: float | None, offset: float) -> dict:
-    """What a robot-side caller needs to know, stored in the ONNX file's metadata."""
-    out = {
-        "algo": ckpt["algo"],
-        "acting": METHODS[ckpt["algo"]].acting,
-        "network": ckpt["network"]["class"],
-        "inputs": inputs,
-        "outputs": outputs,
-        "frames": FRAMES,
-        "env_config": ckpt["env_config"],
-        "train_transitions": ckpt["train_transitions"],
-        "interface": "docs/robot_interface.md",
-    }
-    if speed_scale is not None:
-        out["unicycle"] = {"speed_scale": speed_scale, "offset": offset}
-    if "value_rl" in ckpt:
-        out["gamma"] = float(ckpt["value_rl"]["gamma"])
-    if ckpt.get("sensor"):  # a perception-trained actor: rows not seen come with radius 0
-        out["sensor"], out["mask_unseen"] = ckpt["sensor"], True
-    return out
-
-
-def export_onnx(ckpt: dict, out: Path, speed_scale: float | None = None, offset: float = DEFAULT_OFFSET) -> dict:
-    """Write the checkpoint's acting graph to `out` (atomically) and return its description."""
-    try:  # the onnx extra: pip install 'st2orl[onnx]' (torch's exporter needs onnxscript too)
-        import onnx
-        import onnxscript  # noqa: F401
-    except ImportError as e:
-        raise UserError(f"export needs the onnx extra ({e.name} is missing); pip install 'st2orl[onnx]'") from None
-
-    for flag, value in (("--speed-scale", speed_scale), ("--offset", offset)):
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise UserError(f"{flag}: must be a finite number > 0, got {value!r}")
-    graph, example, inputs, outputs = graph_for(ckpt, speed_scale, offset)
-    batch = torch.export.Dim("batch", min=1)
-    shapes = {name: {0: batch} for name in inputs}
-    torch_log = logging.getLogger("torch")
-    level = torch_log.level
-    torch_log.setLevel(logging.CRITICAL)  # the exporter logs its own internals (torchvision, guards) at length
-    try:
-        with warnings.catch_warnings(), redirect_stdout(io.StringIO()), torch.no_grad():
-            warnings.simplefilter("ignore")
-            program = torch.onnx.export(
-                graph.eval(),
-                example,
-                input_names=inputs,
-                output_names=outputs,
-                dynamic_shapes=tuple(shapes[n] for n in inputs),
-                opset_version=OPSET,
-                dynamo=True,
-                verbose=False,
-            )
-    finally:
-        torch_log.setLevel(level)
-    model = program.model_proto
-    info = describe(ckpt, inputs, outputs, speed_scale, offset)
-    info["shapes"] = {
-        v.name: [d.dim_param or d.dim_value for d in v.type.tensor_type.shape.dim]
-        for v in [*model.graph.input, *model.graph.output]
-    }
-    onnx.helper.set_model_props(model, {METADATA: json.dumps(info)})
-    atomic_write(out, lambda tmp: tmp.write_bytes(model.SerializeToString()))
-    return info
+    head = UnicycleHead(float(ckpt["env_config"]["v_pref"]), speed_scale, offset)
+    return export.export_onnx(ckpt, out, head)

@@ -23,10 +23,10 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, CrowdState, seen_radius
 from policy.util.errors import UserError, first_line
 
-METADATA = "st2orl"  # the metadata key that turtlebot_sim.export writes
+METADATA = "st2orl"  # the metadata key that policy.agents.export writes
 
 
-# what each kind of export is fed and what the loader reads back (turtlebot_sim.export.graph_for)
+# what each kind of export is fed and what the loader reads back (policy.agents.export.graph_for)
 SIGNATURES = {
     ACTOR: (["robot", "humans"], ["action"]),
     RECURRENT: (["robot", "humans", "hidden"], ["action", "hidden_out"]),
