@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import shutil
@@ -107,8 +108,13 @@ def export_minari(ds: OfflineDataset, dataset_id: str, root: str | None = None, 
                 f"env config {ds.attrs['env_config']}",
             )
         folder.parent.mkdir(parents=True, exist_ok=True)
-        os.rename(tmp_root / dataset_id, folder)
+        os.rename(tmp_root / dataset_id, folder)  # atomic: of two exports of one id, one wins
     except OSError as e:
+        if e.errno in (errno.ENOTEMPTY, errno.EEXIST):
+            raise UserError(
+                f"--id {dataset_id}: another export of that id finished first ({folder}), and Minari never "
+                "overwrites one: pick another --id (or version) or delete that folder"
+            ) from None
         raise UserError(
             f"{folder}: cannot write the Minari dataset ({e.strerror}); free space or pick another --root"
         ) from None

@@ -128,7 +128,10 @@ class Sweep:
         return todo
 
     def run(self) -> None:
-        self.root.mkdir(parents=True, exist_ok=True)
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise UserError(f"--out {self.root}: cannot create it ({e.strerror}); pick another --out") from None
         queue = [(spec, self.steps(spec)) for spec in self.specs]
         queue = [(spec, todo) for spec, todo in queue if todo]
         print(f"sweep: {len(self.specs)} runs in {self.root}, {len(queue)} with work left, {self.slots} at a time")

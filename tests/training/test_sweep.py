@@ -55,6 +55,14 @@ def test_sweep_user_errors_are_one_line(argv, needle, tmp_path, capsys):
     assert needle in err and len(err.strip().splitlines()) == 1
 
 
+def test_an_out_that_cannot_be_created_is_one_line(data, capsys):
+    """/sys takes no new folder, root or not (as a read-only file system takes none)."""
+    argv = ["sweep", "--algo", "bc", "--scenarios", "simple", "--data", str(data), "--out", "/sys/kernel/st2orl-sweep"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out /sys/kernel/st2orl-sweep: cannot create it" in err[0], err
+
+
 def test_a_sweep_trains_evaluates_tabulates_and_skips_what_is_done(data, tmp_path, capsys):
     out = tmp_path / "sweep"
     argv = ["sweep", "--algo", "bc", "--scenarios", "simple", "--seeds", "0", "1", "--data", str(data)]
