@@ -1,10 +1,10 @@
 """Every shipped policy among other crowd sizes than it was trained with (issue 20, part 3).
 
-    python scripts/crowd_sizes.py [--sizes 3 6 9 12 18] [--episodes 500] [--json docs/results/crowd_sizes.json]
+    python scripts/crowd_sizes.py [--sizes 3 6 9 12 18] [--episodes 500] [--json results/crowd_sizes.json]
                                   [--policies ...] [--scenarios ...]   # a part, e.g. one per process
     python scripts/crowd_sizes.py --figure docs/figures/crowd_sizes.png   # from the JSON, no rollouts
     python scripts/crowd_sizes.py --table                                 # the markdown table of the JSON
-    python scripts/crowd_sizes.py --nearest --json docs/results/crowd_sizes_nearest.json   # `--nearest K`
+    python scripts/crowd_sizes.py --nearest --json results/crowd_sizes_nearest.json   # `--nearest K`
 
 Test cases 0..N-1 of the 2D world, each scenario with its own trained policies, the value methods with
 the deployable constant-velocity lookahead; IQL's MLP reads exactly its trained count, so it has that
@@ -93,7 +93,7 @@ def main(argv=None) -> int:
     ap.add_argument("--nearest", action="store_true", help="each policy perceives its trained count of nearest humans")
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
     ap.add_argument("--scenarios", nargs="+", default=sorted(SCENARIOS), choices=sorted(SCENARIOS))
-    ap.add_argument("--json", default="docs/results/crowd_sizes.json")
+    ap.add_argument("--json", default="results/crowd_sizes.json")
     ap.add_argument("--figure", help="draw this PNG from --json and stop")
     ap.add_argument("--table", action="store_true", help="print the table of --json and stop")
     args = ap.parse_args(argv)

@@ -1,6 +1,6 @@
 """The crowd's own statistics: ORCA vs social-force humans, the robot visible or not.
 
-    python scripts/crowd_stats.py [--cases 50] [--json docs/results/crowd_stats.json]
+    python scripts/crowd_stats.py [--cases 50] [--json results/crowd_stats.json]
     python scripts/crowd_stats.py --table        # the markdown table of the JSON, no rollouts
 
 Each row runs the ORCA robot (safety space 0.2, what `st2orl evaluate --policy orca` runs) on test cases
@@ -87,7 +87,7 @@ def table(data: dict) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", type=int, default=50)
-    ap.add_argument("--json", default="docs/results/crowd_stats.json")
+    ap.add_argument("--json", default="results/crowd_stats.json")
     ap.add_argument("--table", action="store_true", help="print the table of --json and stop")
     args = ap.parse_args(argv)
     if args.table:

@@ -1,7 +1,7 @@
 """How well the scan detector finds people: precision, recall and centre error on validation cases.
 
     .venv/bin/python scripts/detector_quality.py [--scenario simple|complex|both] [--cases 50]
-                                                 [--json docs/results/detector_quality.json]
+                                                 [--json results/detector_quality.json]
     .venv/bin/python scripts/detector_quality.py --table     # the tables of --json, no rollouts
 
 The 2D world, validation cases 0..N-1 (seeds `case_seed("val", i)`), the ORCA robot driving (it sees the truth: the
@@ -262,7 +262,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="both", choices=[*sorted(SCENARIOS), "both"])
     ap.add_argument("--cases", type=int, default=50, help="validation cases 0..N-1")
-    ap.add_argument("--json", default="docs/results/detector_quality.json")
+    ap.add_argument("--json", default="results/detector_quality.json")
     ap.add_argument("--table", action="store_true", help="print the tables of --json and stop")
     args = ap.parse_args()
     if args.table:

@@ -1,7 +1,7 @@
 """DS-RNN's learning curves from its run logs (python scripts/dsrnn_curve.py [LOG ...]).
 
 With no arguments it reads the shipped policy/checkpoints/dsrnn_*.log.jsonl and the ablation logs
-docs/logs/ablate_dsrnn_*.jsonl (docs/learning_notes.md §6). Prints one
+results/logs/ablate_dsrnn_*.jsonl (docs/learning_notes.md §6). Prints one
 markdown row per validation point (env steps, success, collision, time) and draws the validation
 success of every log against env steps to docs/figures/dsrnn_curve.png.
 """
@@ -25,7 +25,7 @@ def validation(log: Path) -> list[dict]:
 def main():
     logs = [Path(a) for a in sys.argv[1:]] or [
         *sorted((ROOT / "policy/checkpoints").glob("dsrnn_*.log.jsonl")),
-        *sorted((ROOT / "docs/logs").glob("ablate_dsrnn_*.jsonl")),
+        *sorted((ROOT / "results/logs").glob("ablate_dsrnn_*.jsonl")),
     ]
     fig, ax = plt.subplots(figsize=(6, 3.5))
     for log in logs:

@@ -2,7 +2,7 @@
 # every shipped policy x {orca, orca visible, sfm, sfm visible} x both scenarios, test cases 0-499; skips done cells
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
-out=docs/results/human_models
+out=results/human_models
 for P in orca st2orl iql bc cadrl lstm_rl sarl dsrnn st2orl_lds iql_lds bc_lds bc_laser; do
   for S in simple complex; do
     for M in orca sfm; do

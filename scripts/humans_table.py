@@ -1,7 +1,7 @@
 """Every shipped policy among four crowds: ORCA humans (the training crowd) and social-force humans, each
 blind to the robot or seeing it; test cases 0-499 (python scripts/humans_table.py).
 
-Reads docs/results/human_models/P_S_M[_visible].json, written by `st2orl evaluate --policy P --scenario S
+Reads results/human_models/P_S_M[_visible].json, written by `st2orl evaluate --policy P --scenario S
 --human-model M [--robot-visible] --episodes 500 --json ...` (the loop: docs/humans.md). A cell is
 success / collision / time (s), and in brackets the policy's rank by success in that column (ties: the
 shorter time first), so a rank that moves from the first column is a policy the crowd favours or not.
@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "docs/results/human_models"
+RESULTS = ROOT / "results/human_models"
 POLICIES = (
     "orca",
     "st2orl",

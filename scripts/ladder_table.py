@@ -1,7 +1,7 @@
 """One table of sim-to-sim ladders: Success / disc overlap per rung, one row per JSON written by
 `st2orl sim2sim --ladder --json ...` (python scripts/ladder_table.py FILE.json [...]).
 
-With no arguments it reads docs/results/ladder_P_{simple,complex}.json (test cases) for P in orca, st2orl,
+With no arguments it reads results/ladder_P_{simple,complex}.json (test cases) for P in orca, st2orl,
 dsrnn and the perception-trained st2orl_lds, bc_lds and iql_lds, where they exist.
 """
 
@@ -20,7 +20,7 @@ def cells(m: dict) -> str:
 
 def main():
     files = [Path(a) for a in sys.argv[1:]] or [
-        ROOT / f"docs/results/ladder_{p}_{s}.json" for p in POLICIES for s in ("simple", "complex")
+        ROOT / f"results/ladder_{p}_{s}.json" for p in POLICIES for s in ("simple", "complex")
     ]
     header = None
     for f in files:

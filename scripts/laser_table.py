@@ -1,12 +1,12 @@
 """The laser's rung of the ladder beside the tracker's rungs, from the committed JSONs (no rollouts).
 
-    python scripts/laser_table.py [--rung7 docs/results/rung7] [--ladders docs/results]
+    python scripts/laser_table.py [--rung7 results/rung7] [--ladders results]
 
-Rung 7 of each policy and scenario is `docs/results/rung7/P_S.json`, made by
+Rung 7 of each policy and scenario is `results/rung7/P_S.json`, made by
 `st2orl deploy --policy P --scenario S --perception laser --episodes 500 --workers 2 --json ...`, and the
-same laser in the 2D world `docs/results/laser2d/P_S.json`, by
+same laser in the 2D world `results/laser2d/P_S.json`, by
 `st2orl evaluate --policy P --scenario S --perception laser --episodes 500 --json ...`; rungs 1, 5 and 6 come
-from the policy's ladder (`docs/results/ladder_P_S.json`) where there is one, rung 1 otherwise from the
+from the policy's ladder (`results/ladder_P_S.json`) where there is one, rung 1 otherwise from the
 checkpoint's own evaluation (`policy/checkpoints/P_S.eval.json`, the same 500 cases); a laser-trained
 model's 2D + laser cell is its own `P_S.sensor.eval.json`.
 Cells are success / disc overlap; a dash where no JSON holds the row.
@@ -31,8 +31,8 @@ def cell(m: dict | None) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--rung7", default="docs/results/rung7")
-    ap.add_argument("--ladders", default="docs/results")
+    ap.add_argument("--rung7", default="results/rung7")
+    ap.add_argument("--ladders", default="results")
     args = ap.parse_args(argv)
     head = ["policy", "scenario", *LADDER_ROWS, "2D + laser", "7 PyBullet + laser", "laser's share of the deploy"]
     print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))

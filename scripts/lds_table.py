@@ -1,8 +1,8 @@
 """Which policy for the LDS: success on test cases 0-499 in 2D (truth and through the LDS) and on the
 ladder's PyBullet rungs, one row per policy and scenario (python scripts/lds_table.py).
 
-Reads docs/results/ladder_P_S.json (`st2orl sim2sim --ladder`), policy/checkpoints/P_S.sensor.eval.json
-(perception-trained, `scripts/ship.py`) or docs/results/lds_2d/P_S.json (the others: `st2orl evaluate
+Reads results/ladder_P_S.json (`st2orl sim2sim --ladder`), policy/checkpoints/P_S.sensor.eval.json
+(perception-trained, `scripts/ship.py`) or results/lds_2d/P_S.json (the others: `st2orl evaluate
 --policy P --scenario S --episodes 500 --perception tracker --max-range 3.5 --miss-prob 0.1 --json ...`).
 """
 
@@ -28,9 +28,9 @@ def main():
     print("|---|---|---|---|---|---|---|")
     for s in ("simple", "complex"):
         for p in POLICIES:
-            ladder = _read(ROOT / f"docs/results/ladder_{p}_{s}.json")
+            ladder = _read(ROOT / f"results/ladder_{p}_{s}.json")
             lds = _read(ROOT / f"policy/checkpoints/{p}_{s}.sensor.eval.json") or _read(
-                ROOT / f"docs/results/lds_2d/{p}_{s}.json"
+                ROOT / f"results/lds_2d/{p}_{s}.json"
             )
             truth = _read(ROOT / f"policy/checkpoints/{p}_{s}.eval.json") if p != "orca" else None
             if lds is None:

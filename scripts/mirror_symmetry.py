@@ -1,7 +1,7 @@
 """How mirror-symmetric the offline data is, before `train --augment mirror` leans on it.
 
     python scripts/mirror_symmetry.py --dataset data/complex.h5 [--cases 200]
-                                      [--json docs/results/mirror_symmetry_complex.json]
+                                      [--json results/mirror_symmetry_complex.json]
 
 Two questions:
 - The behaviour's sides: at each encounter (a human's closest approach to the robot in an episode, within

@@ -1,6 +1,6 @@
 """Parity of every shipped learned policy with its ONNX export on the test cases.
 
-    python scripts/onnx_parity.py [--episodes 500] [--json docs/results/onnx_parity.json]
+    python scripts/onnx_parity.py [--episodes 500] [--json results/onnx_parity.json]
 
 For each policy and scenario: export it (`policy.agents.export`), then
 - the checkpoint plays the cases while the export shadows it on the same states: the largest
@@ -81,7 +81,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--policies", nargs="+", default=list(LEARNED))
-    ap.add_argument("--json", default="docs/results/onnx_parity.json")
+    ap.add_argument("--json", default="results/onnx_parity.json")
     args = ap.parse_args()
     torch.set_num_threads(1)
     rows = []

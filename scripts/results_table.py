@@ -1,6 +1,6 @@
 """Tables 2 and 3: our test-case metrics beside the paper's (python scripts/results_table.py).
 
-Reads docs/results/orca_SCENARIO.json and policy/checkpoints/NAME_SCENARIO.eval.json, each written
+Reads results/orca_SCENARIO.json and policy/checkpoints/NAME_SCENARIO.eval.json, each written
 by `st2orl evaluate --policy NAME --scenario SCENARIO --episodes 500 --json ...`; for the value
 methods (CADRL, LSTM-RL, SARL) also NAME_SCENARIO.cv.eval.json, the deployable lookahead; for
 DS-RNN also dsrnn_2m_SCENARIO.eval.json where a 2 M-step continuation was run.
@@ -48,7 +48,7 @@ LONGER = {"dsrnn": ("dsrnn_2m", "DS-RNN (2 M steps)")}  # a second row where the
 
 def ours(name, scenario, kind="eval"):
     path = (
-        ROOT / "docs/results" / f"orca_{scenario}.json"
+        ROOT / "results" / f"orca_{scenario}.json"
         if name == "orca"
         else ROOT / "policy/checkpoints" / f"{name}_{scenario}.{kind}.json"
     )

@@ -2,7 +2,7 @@
 
     python scripts/seed_runs.py train [--slots 2]   # every run of GRID, `--slots` at a time, one thread each
     python scripts/seed_runs.py eval                # test cases 0-499 of each finished run's policy.pt
-    python scripts/seed_runs.py table               # docs/results/seeds.json and the mean / 95% interval table
+    python scripts/seed_runs.py table               # results/seeds.json and the mean / 95% interval table
     python scripts/seed_runs.py curves              # validation success of every run at every validation
     python scripts/seed_runs.py print               # the exact commands, one a line
     ... --methods bc iql                            # any verb on some rows of GRID only
@@ -157,9 +157,9 @@ def evaluate(slots: int, methods=ORDER) -> None:
 
 
 def table(methods=ORDER) -> None:
-    """docs/results/seeds.json, each run found here replacing its row (the others stay as they were
+    """results/seeds.json, each run found here replacing its row (the others stay as they were
     measured, on whatever machine trained them), and the table of its means."""
-    out = ROOT / "docs" / "results" / "seeds.json"
+    out = ROOT / "results" / "seeds.json"
     per = json.loads(out.read_text()) if out.exists() else {}
     for name, scenario, seed in jobs(methods):
         run = run_dir(name, scenario, seed)
@@ -214,8 +214,8 @@ def main() -> None:
         evaluate(args.slots, args.methods)
     elif args.what == "table":
         table(args.methods)
-    elif args.what == "markdown":  # the table of docs/results/seeds.json as committed, nothing read from runs/
-        per = json.loads((ROOT / "docs" / "results" / "seeds.json").read_text())
+    elif args.what == "markdown":  # the table of results/seeds.json as committed, nothing read from runs/
+        per = json.loads((ROOT / "results" / "seeds.json").read_text())
         print("\n\n".join("\n".join(seed_table(per, scenario, LABEL)) for scenario in SCENARIOS))
     elif args.what == "curves":
         curves()

@@ -1,7 +1,7 @@
 """Where a sensor costs success: the 2D world seen through one sensor change at a time.
 
     python scripts/sensor_causes.py [--rows tracker|laser] [--episodes 300] [--policies orca st2orl dsrnn sarl]
-                                    [--json docs/results/sensor_causes.json]
+                                    [--json results/sensor_causes.json]
     python scripts/sensor_causes.py [--rows laser] --table     # the markdown table of the JSON, no rollouts
 
 Validation cases 0..N-1 of both scenarios, 2D holonomic world, no PyBullet, so that what the sensor does
@@ -16,7 +16,7 @@ is apart from physics. Rows, each against the first (true perception), with the 
   the episode instead of becoming the placeholder 10 m behind the robot (a stale track);
 - range, confirmed at once: the range alone without the birth delay.
 
-`--rows laser` (default JSON docs/results/laser_causes.json), through the scan detector and the tracker
+`--rows laser` (default JSON results/laser_causes.json), through the scan detector and the tracker
 but the first two: truth; tracker (every true centre + 0.05 m, rung 5's); the laser with no range limit
 and exact ranges (occlusion and the detector alone); + the 3.5 m range; + the spec's noise (the LDS-01,
 rung 7's); the LDS-01 cutting the 0.3 m disc instead of two shins.
@@ -79,7 +79,7 @@ LASER_ROWS = {
     "LDS-01, disc bodies": laser(body="disc"),
 }
 ROWS = {"tracker": TRACKER_ROWS, "laser": LASER_ROWS}
-JSONS = {"tracker": "docs/results/sensor_causes.json", "laser": "docs/results/laser_causes.json"}
+JSONS = {"tracker": "results/sensor_causes.json", "laser": "results/laser_causes.json"}
 
 
 def save(path: Path, scenario: str, name: str, entry: dict, meta: dict) -> None:
@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=300, help="validation cases 0..N-1")
     ap.add_argument("--policies", nargs="+", default=["orca", "st2orl", "dsrnn", "sarl"])
     ap.add_argument("--scenarios", nargs="+", default=sorted(SCENARIOS), choices=sorted(SCENARIOS))
-    ap.add_argument("--json", help="default: docs/results/sensor_causes.json, or laser_causes.json for --rows laser")
+    ap.add_argument("--json", help="default: results/sensor_causes.json, or laser_causes.json for --rows laser")
     ap.add_argument("--table", action="store_true", help="print the table of --json and stop")
     args = ap.parse_args(argv)
     path = Path(args.json or JSONS[args.rows])

@@ -2,7 +2,7 @@
 
 Each `policy/checkpoints/NAME.cmd` holds the `st2orl evaluate` lines that wrote NAME's `*.eval.json`
 (true crowd, `--lookahead cv`, `--perception tracker ...`); ORCA's tables come from
-`st2orl evaluate --policy orca --scenario S --json docs/results/orca_S.json` (docs/results.md). The test
+`st2orl evaluate --policy orca --scenario S --json results/orca_S.json` (docs/results.md). The test
 runs each of those command lines as written, with only `--episodes` and `--json` replaced, and compares
 case by case: seed, event and time exactly (times are whole steps times dt, so exact in binary), the
 per-case Reward (where the JSON records it) to 1e-5. Rewards cannot be exact: a float32 network's
@@ -23,7 +23,7 @@ from policy.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKPOINTS = ROOT / "policy" / "checkpoints"
-RESULTS = ROOT / "docs" / "results"
+RESULTS = ROOT / "results"
 CASES = 20
 LASER_EVENTS_KEPT = 18  # of CASES: a laser evaluation's events, rerun in another lock-step batch
 REWARD_TOLERANCE = 1e-5  # 15x the largest drift measured over these cases (6.2e-7, bc_lds_complex.sensor)

@@ -31,7 +31,7 @@ the candidate pairs):
    - fit="points": Gauss-Newton on the returns' distances to the centre, free in both directions. Exact on a
      noise-free arc, but it reads the bearing from the ranges too, and the LDS-01's noise (1 cm below 0.5 m, 3.5%
      beyond: 3.5 cm at 1 m against a 4 cm shin) throws it sideways: under noise its median person error is 1.5-1.6
-     cm against 0.9 within 1 m, 2.1 against 1.6-1.7 at 1-2 m, the same from 3 m (docs/results/detector_quality.json).
+     cm against 0.9 within 1 m, 2.1 against 1.6-1.7 at 1-2 m, the same from 3 m (results/detector_quality.json).
 4. Circles closer than a diameter (which two shins cannot be; 1.5 radii for discs, `DISC_FUSE`) are one body cut
    in pieces by noise or by returns lost past the laser's reach: fused. legs: paired greedily, closest first, within
    `max_leg_separation`; a person is a pair's midpoint, or an unpaired leg's centre pushed `lone_leg_offset` away

@@ -149,7 +149,7 @@ def log_label(path: Path) -> str:
 
 
 def _logs_in(folder: Path) -> list[Path]:
-    """A sweep folder's runs: FOLDER/NAME/log.jsonl, else FOLDER/*.jsonl (docs/logs/ keeps them so)."""
+    """A sweep folder's runs: FOLDER/NAME/log.jsonl, else FOLDER/*.jsonl (results/logs/ keeps them so)."""
     logs = sorted(p / "log.jsonl" for p in folder.iterdir() if (p / "log.jsonl").is_file())
     return logs or sorted(p for p in folder.glob("*.jsonl") if p.is_file())
 
