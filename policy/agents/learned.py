@@ -55,7 +55,7 @@ class LearnedPolicy(Policy):
         return self.to_world(uv, state.robot)
 
     def to_world(self, action: np.ndarray, robot: np.ndarray) -> np.ndarray:
-        """The network's action is in the goal frame (scripts/ablate.py overrides this)."""
+        """The network's action is in the goal frame (scripts/research/ablate.py overrides this)."""
         return from_goal_frame(action, robot)
 
 

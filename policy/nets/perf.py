@@ -14,7 +14,7 @@ def keep_freed_memory(mmap_threshold: int = 32 << 20, trim_threshold: int = 256 
     Each ST2 step allocates and frees a few MiB-sized attention intermediates; by default
     glibc mmaps and unmaps them, so every step page-faults them in again (~1300 faults per
     step at batch 128). Keeping them mapped makes a training step 15-20% faster on one
-    CPU thread (scripts/bench_nets.py). Returns False where glibc is not available.
+    CPU thread (scripts/bench/bench_nets.py). Returns False where glibc is not available.
     """
     if not sys.platform.startswith("linux"):
         return False

@@ -6,7 +6,7 @@ Layout. The residual stream is kept as (N, d) with the N = T*H*B tokens ordered
 kernel runs over contiguous batch memory, with a hand-written backward. On one CPU
 thread this is faster than bmm on the thousands of tiny (H x H) matrices, and the
 whole encoder faster than an nn.MultiheadAttention one (fwd+bwd, batch 128;
-scripts/bench_nets.py prints both);
+scripts/bench/bench_nets.py prints both);
 what is left is mostly the GEMMs, which scale with d^2. The transposes between the
 two layouts are absorbed by the GEMMs (mm of a transposed view costs nothing), so
 there is no explicit permute in a block. LayerNorm, FNN and residuals stay in the
@@ -50,7 +50,7 @@ class _Attention(torch.autograd.Function):
     Broadcasting all (query, key) pairs at once builds (heads, dk, T, H, H, B) intermediates
     (1.7 MB at H = 6, 4 MB at H = 9) that autograd keeps and re-reads; looping over the H (or T)
     keys keeps every intermediate at the size of q, inside the cache, and the backward needs only
-    q, k, v and the weights (scripts/bench_nets.py times both).
+    q, k, v and the weights (scripts/bench/bench_nets.py times both).
     Only the output is differentiable: the weights are for reading.
     """
 

@@ -160,7 +160,7 @@ def cast(origin, yaw, centres, radii, beams: int) -> np.ndarray:
 
 def cast_dense(origin, yaw, centres, radii, beams: int) -> np.ndarray:
     """`cast` by the plain formula on every (beam, circle) pair, O(B x C): its reference in the tests and
-    the baseline of scripts/bench_laser.py. Same conventions and result (to rounding)."""
+    the baseline of scripts/bench/bench_laser.py. Same conventions and result (to rounding)."""
     origin, yaw, centres = np.asarray(origin, float), np.asarray(yaw, float), np.asarray(centres, float)
     angle = yaw[..., None] + beam_angles(beams)  # (..., B) world-frame beam angles
     rel = centres - origin[..., None, :]  # (..., C, 2)

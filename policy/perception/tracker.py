@@ -14,7 +14,7 @@ models, so that a walker who turns is not gated out by the quiet model.
 Velocity semantics: a track's velocity is the one that moved it over the last
 period, which is what both worlds report for a human (ORCA sets a new
 velocity at each step boundary and moves the human straight in between).
-`scripts/bench_tracker.py` compares the models on the 2D world's ORCA crowd.
+`scripts/bench/bench_tracker.py` compares the models on the 2D world's ORCA crowd.
 
 Track life cycle
   * birth: an unmatched detection starts a *tentative* track in the lowest
@@ -115,7 +115,7 @@ class TrackerConfig:
     # compromise: 0.01 suits straight walkers best, but 0.02 already loses peds turning at 0.8 rad/s.
     process_noise: float = 0.1
     # imm: m/s per axis, std of the velocity jump in one period, quiet mode then manoeuvre mode,
-    # and the prior probability that a period is a manoeuvre (scripts/bench_tracker.py --tune).
+    # and the prior probability that a period is a manoeuvre (scripts/bench/bench_tracker.py --tune).
     imm_jump_sigma: tuple = (0.01, 0.55)
     imm_manoeuvre_prob: float = 0.1
     meas_sigma: float = 0.05  # m, detection std per axis

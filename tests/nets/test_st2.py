@@ -5,7 +5,7 @@ import torch
 import torch.nn.functional as F
 
 from policy.nets import ST2Encoder, attend
-from tests.nets.reference import forward_std, tokens_std
+from policy.nets.reference import forward_std, tokens_std
 
 torch.manual_seed(0)
 
