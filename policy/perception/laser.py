@@ -88,6 +88,17 @@ def beam_angles(beams: int) -> np.ndarray:
     return np.arange(beams) * (2.0 * math.pi / beams)
 
 
+def shadowed(pose, ranges: np.ndarray, xy: np.ndarray, radius: float) -> np.ndarray:
+    """(N,) True where the beam nearest the bearing of each point xy (N, 2) returned nearer than the front of
+    a disc of `radius` around it: something stands on the line of sight (a point the scan could not see)."""
+    x, y, yaw = pose
+    rel = np.asarray(xy, float).reshape(-1, 2) - (x, y)
+    beams = len(ranges)
+    bearing = np.arctan2(rel[:, 1], rel[:, 0]) - yaw
+    beam = np.rint(bearing / (2.0 * math.pi / beams)).astype(int) % beams
+    return np.asarray(ranges, float)[beam] < np.hypot(rel[:, 0], rel[:, 1]) - radius
+
+
 def scan_points(pose, ranges: np.ndarray) -> np.ndarray:
     """(K, 2) world xy of a scan's returns (finite ranges) taken from `pose` (x, y, yaw)."""
     x, y, yaw = pose

@@ -26,7 +26,7 @@ import numpy as np
 from policy.crowd.config import PERCEPTIONS
 from policy.crowd.state import GOAL, POS, VEL, facing
 from policy.perception.detector import ScanDetectorConfig, detect_people
-from policy.perception.laser import Gait, LaserConfig, LegConfig, cast, circles, measure, scan_pose
+from policy.perception.laser import Gait, LaserConfig, LegConfig, cast, circles, measure, scan_pose, shadowed
 from policy.perception.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
 from policy.util.errors import UserError
 
@@ -132,7 +132,7 @@ class Sensor:
             if self.gait is not None:
                 self.legs = self.gait.reset(truth)
             for _ in range(self.config.warmup_steps):
-                self.tracker.update(self.detections(truth, robot_xy, yaw), robot_xy, goal_xy)
+                self._look(truth, robot_xy, goal_xy, yaw)
         return self._track(truth, robot_xy, goal_xy, yaw)
 
     def observe(self, truth: np.ndarray, robot_xy, goal_xy, yaw: float = 0.0) -> np.ndarray:
@@ -150,6 +150,15 @@ class Sensor:
         self.people = detect_people(ranges, pose, self.config.scan_detector, self.config.laser.body)
         return self.people[0]
 
+    def _look(self, truth: np.ndarray, robot_xy, goal_xy, yaw: float) -> np.ndarray:
+        """One detection and tracker update; a laser's tracker is told which tracks its scan could not see."""
+        hidden = self._hidden if self.gait is not None else None
+        return self.tracker.update(self.detections(truth, robot_xy, yaw), robot_xy, goal_xy, hidden)
+
+    def _hidden(self, xy: np.ndarray) -> np.ndarray:
+        """Which of these predicted centres the last scan could not have seen (a nearer return before them)."""
+        return shadowed(*self.scan, xy, self.tracker.radius)
+
     def cast(self, pose, truth: np.ndarray, legs: np.ndarray | None) -> np.ndarray:
         """The exact 2D scan of the humans' legs (or discs) from `pose`."""
         centres, radii = circles(truth, legs, self.config.laser, self.gait.cfg)
@@ -158,7 +167,7 @@ class Sensor:
     def _track(self, truth: np.ndarray, robot_xy, goal_xy, yaw: float) -> np.ndarray:
         if self.tracker is None:
             return np.array(truth, dtype=float)
-        rows = self.tracker.update(self.detections(truth, robot_xy, yaw), robot_xy, goal_xy)
+        rows = self._look(truth, robot_xy, goal_xy, yaw)
         self.seen = self.tracker.live
         pos_err, vel_err = tracking_errors(rows, truth[:, :4], self.tracker.live)
         ok = ~np.isnan(pos_err)

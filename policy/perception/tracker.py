@@ -22,7 +22,10 @@ Track life cycle
   * confirmation: after `confirm` hits (consecutive, since birth); a tentative
     track is deleted on its first miss;
   * coasting: a confirmed track that misses is predicted only; it survives at
-    most `max_coast` consecutive misses and is deleted on the next one.
+    most `max_coast` consecutive misses and is deleted on the next one;
+  * occlusion: with a `hidden` test (the laser's: something nearer blocks the
+    line of sight to the predicted centre), a miss where the track is hidden
+    is no miss: the track coasts up to `occluded_coast` such periods more.
 
 Stable slots: tracks live in slots 0..num_slots-1 and a slot keeps its track
 until that track is deleted, because the policy stacks frames per slot and
@@ -122,6 +125,8 @@ class TrackerConfig:
     init_vel_sigma: float = 1.0  # m/s, velocity std of a new track
     gate: float = 16.0  # squared Mahalanobis gate (chi2, 2 dof: 16 ~ p=0.9997)
     max_coast: int = 4  # consecutive misses a confirmed track survives
+    # periods a confirmed track survives hidden (a scan's nearer return on the line to it); 0: a miss as any
+    occluded_coast: int = 0
     confirm: int = 3  # hits before a track is reported
     placeholder_distance: float = 10.0  # m, see module docstring
 
@@ -142,6 +147,8 @@ class TrackerConfig:
         p = self.imm_manoeuvre_prob
         _check(c, "imm_manoeuvre_prob", p, _finite(p) and 0 < p < 1, "in (0, 1)")
         _check(c, "max_coast", self.max_coast, _int(self.max_coast) and self.max_coast >= 0, "an int >= 0")
+        oc = self.occluded_coast
+        _check(c, "occluded_coast", oc, _int(oc) and oc >= 0, "an int >= 0")
         _check(c, "confirm", self.confirm, _int(self.confirm) and self.confirm >= 1, "an int >= 1")
 
 
@@ -315,6 +322,7 @@ class Tracker:
         self._ids = np.full(self.num_slots, -1, dtype=np.int64)
         self._hits = np.zeros(self.num_slots, dtype=np.int64)
         self._misses = np.zeros(self.num_slots, dtype=np.int64)
+        self._hidden = np.zeros(self.num_slots, dtype=np.int64)  # consecutive periods missed while hidden
         self._confirmed = np.zeros(self.num_slots, dtype=bool)
         self._next_id = 0
 
@@ -323,6 +331,7 @@ class Tracker:
         self._ids[:] = -1
         self._hits[:] = 0
         self._misses[:] = 0
+        self._hidden[:] = 0
         self._confirmed[:] = False
         self._next_id = 0
 
@@ -344,8 +353,11 @@ class Tracker:
         away = away / norm if norm > 1e-9 else np.array([-1.0, 0.0])
         return robot + self.config.placeholder_distance * away
 
-    def update(self, detections: np.ndarray, robot_xy: np.ndarray, robot_goal_xy: np.ndarray) -> np.ndarray:
-        """Advance one measurement period; returns (num_slots, 5) [px, py, vx, vy, radius]."""
+    def update(
+        self, detections: np.ndarray, robot_xy: np.ndarray, robot_goal_xy: np.ndarray, hidden=None
+    ) -> np.ndarray:
+        """Advance one measurement period; returns (num_slots, 5) [px, py, vx, vy, radius]. `hidden((T, 2)
+        predicted centres) -> (T,) bool` says which the sensor could not have seen (see `occluded_coast`)."""
         cfg = self.config
         z = np.asarray(detections, dtype=float).reshape(-1, 2)
         active = np.flatnonzero(self._ids >= 0)
@@ -368,14 +380,19 @@ class Tracker:
                     slot = active[r]
                     self._kfs[slot].update(z[c])
                     self._hits[slot] += 1
-                    self._misses[slot] = 0
+                    self._misses[slot] = self._hidden[slot] = 0
                     matched_trk[slot] = matched_det[c] = True
             self._confirmed[active] |= self._hits[active] >= cfg.confirm
 
-        for slot in active:
-            if matched_trk[slot]:
-                continue
+        missed = [slot for slot in active if not matched_trk[slot]]
+        covered = np.zeros(self.num_slots, dtype=bool)
+        if hidden is not None and cfg.occluded_coast and missed:
+            covered[missed] = hidden(np.array([self._kfs[slot].x[:2, 0] for slot in missed]))
+        for slot in missed:
             self._kfs[slot].miss()
+            if covered[slot] and self._confirmed[slot] and self._hidden[slot] < cfg.occluded_coast:
+                self._hidden[slot] += 1  # out of sight, not lost: no miss
+                continue
             self._misses[slot] += 1
             if not self._confirmed[slot] or self._misses[slot] > cfg.max_coast:
                 self._ids[slot] = -1
@@ -386,7 +403,7 @@ class Tracker:
             self._kfs[slot].start(z[j])
             self._ids[slot] = self._next_id
             self._next_id += 1
-            self._hits[slot], self._misses[slot] = 1, 0
+            self._hits[slot], self._misses[slot], self._hidden[slot] = 1, 0, 0
             self._confirmed[slot] = cfg.confirm <= 1
 
         out = np.empty((self.num_slots, 5))

@@ -1,0 +1,62 @@
+"""Does an occlusion-aware tracker help behind the laser? The 2D world through the LDS-01 pipeline, with a
+confirmed track that the scan could not have seen (a nearer return on the line to its predicted centre)
+kept for up to K more periods instead of counted as missed (`TrackerConfig.occluded_coast`).
+
+    python scripts/research/occlusion_coast.py [--scenario complex] [--coasts 0 8] [--episodes 200]
+        [--policies orca st2orl bc_lds] [--json results/occlusion_coast_SCENARIO.json]
+
+Validation cases 0..N-1 (never a test case). K = 0 is the shipped laser perception (rung 7's in 2D).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+
+import torch
+
+from policy.agents.make import make_policy
+from policy.crowd.config import SCENARIOS, CrowdConfig
+from policy.crowd.world import CrowdWorld
+from policy.perception.sensor import SensorConfig
+from policy.runner.rollout import evaluate
+from policy.util.io import write_json
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", choices=sorted(SCENARIOS), default="complex")
+    ap.add_argument("--coasts", type=int, nargs="+", default=[0, 8])
+    ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--policies", nargs="+", default=["orca", "st2orl", "bc_lds"])
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    cfg, laser = CrowdConfig(scenario=args.scenario), SensorConfig("laser")
+    out = {"scenario": args.scenario, "episodes": args.episodes, "phase": "val", "results": {}}
+    for name in args.policies:
+        policy = make_policy(name, cfg, lookahead="cv")
+        for k in args.coasts:
+            sensor = replace(laser, tracker=replace(laser.tracker, occluded_coast=k))
+            t0 = time.perf_counter()
+            m = evaluate(
+                policy,
+                cfg,
+                args.episodes,
+                phase="val",
+                progress=False,
+                world=lambda s=sensor: CrowdWorld(cfg, sensor=s),
+            )
+            row = {"success": m["success_rate"], "collision": m["collision_rate"], "time_s": m["nav_time_s"]}
+            out["results"].setdefault(name, {})[str(k)] = {**row, "wall_s": round(time.perf_counter() - t0, 1)}
+            print(
+                f"{name} {args.scenario} coast {k}: success {row['success']:.3f} collision {row['collision']:.3f}",
+                flush=True,
+            )
+    if args.json:
+        write_json(args.json, out)
+
+
+if __name__ == "__main__":
+    main()
