@@ -265,3 +265,13 @@ def test_bad_laser_configs_are_refused_in_one_line_naming_the_flag(kwargs, flag)
 def test_bad_leg_configs_are_refused(kwargs, field):
     with pytest.raises(UserError, match=f"LegConfig.{field}"):
         LegConfig(**kwargs)
+
+
+def test_a_point_behind_a_nearer_return_is_shadowed_and_one_before_it_is_not():
+    from policy.perception.laser import cast, shadowed
+
+    pose = (0.0, 0.0, 0.5)  # a turned sensor: bearings are taken in its frame
+    ranges = cast(np.array(pose[:2]), pose[2], np.array([[2.0, 0.0]]), np.array([0.1]), 360)  # one leg, 1.9 m
+    # behind the leg, before it, aside, just off its line (still on its beam), beside it (another beam)
+    points = np.array([[4.0, 0.0], [1.2, 0.0], [0.0, 4.0], [4.0, 0.1], [4.0, 0.4]])
+    assert shadowed(pose, ranges, points, 0.3).tolist() == [True, False, False, True, False]

@@ -119,6 +119,34 @@ def test_misses_coast_and_keep_slot_ids():
     assert pos < 0.12 and vel < 0.35  # looser: coasting through misses
 
 
+@pytest.mark.parametrize("hidden_for, kept", [(6, True), (12, False)])
+def test_a_hidden_track_coasts_its_occluded_budget_then_its_misses(hidden_for, kept):
+    """Occluded for 6 periods: 4 hidden ones plus 2 misses (within max_coast 4) keep it; for 12 it is lost.
+    The same walker unoccluded but undetected is lost after max_coast misses either way."""
+    walker = lambda t: np.array([[1.0 + 0.25 * t, 2.0]])  # noqa: E731
+    for hidden, survives in ((lambda xy: np.ones(len(xy), bool), kept), (None, False)):
+        trk = Tracker(1, RADIUS, TrackerConfig(max_coast=4, occluded_coast=4))
+        for t in range(5):
+            trk.update(walker(t), ROBOT, GOAL, hidden)
+        assert trk.live[0]
+        first = trk.track_ids[0]
+        for _ in range(hidden_for):
+            trk.update(np.empty((0, 2)), ROBOT, GOAL, hidden)
+        trk.update(walker(5 + hidden_for), ROBOT, GOAL, hidden)
+        assert (trk.live[0] and trk.track_ids[0] == first) == survives, (hidden is None, hidden_for)
+
+
+def test_a_track_that_was_not_hidden_is_missed_as_before():
+    """occluded_coast changes nothing where the hidden test says seen (or is not given): same rows, bit for bit."""
+    a, b = Tracker(5, RADIUS, TrackerConfig()), Tracker(5, RADIUS, TrackerConfig(occluded_coast=8))
+    rng = np.random.default_rng(0)
+    for z in truth(40):
+        dets = detect(z[:, :2], ROBOT, DetectorConfig(miss_prob=0.3), rng)
+        np.testing.assert_array_equal(
+            a.update(dets, ROBOT, GOAL), b.update(dets, ROBOT, GOAL, lambda xy: np.zeros(len(xy), bool))
+        )
+
+
 def test_placeholder_rule():
     trk = Tracker(3, RADIUS, TrackerConfig(placeholder_distance=10.0))
     out = trk.update(np.empty((0, 2)), np.array([1.0, 2.0]), np.array([4.0, 6.0]))
@@ -237,6 +265,7 @@ def test_detect_noise_range_misses_and_shuffle():
         (TrackerConfig, "meas_sigma", float("nan")),
         (TrackerConfig, "gate", 0.0),
         (TrackerConfig, "max_coast", -1),
+        (TrackerConfig, "occluded_coast", -2),
         (TrackerConfig, "confirm", 0),
         (TrackerConfig, "confirm", 2.5),
         (TrackerConfig, "placeholder_distance", 0.0),
