@@ -259,7 +259,8 @@ def seed_table(per: dict, scenario: str, labels: dict | None = None) -> list[str
                 cells.append("-")
                 continue
             mean, half = mean_interval(xs)
-            cells.append(f"{fmt.format(mean)} ± {fmt.format(half).rstrip('%').removesuffix(' s')}")
+            interval = "" if math.isnan(half) else f" ± {fmt.format(half).rstrip('%').removesuffix(' s')}"
+            cells.append(fmt.format(mean) + interval)  # one seed: no interval
         seeds = ", ".join(f"{r['success']:.1%} (s{r['seed']})" for r in rows)
         name = (labels or {}).get(label, label)
         lines.append(f"| {name} | {' | '.join(cells)} | {len(rows)} | {seeds} |")
