@@ -108,9 +108,10 @@ def test_a_dataset_bomb_keeps_the_rss_small(tmp_path, capsys):
         assert grew < 50, f"{rows} rows: the peak RSS grew {grew} MiB"
 
 
-def _edited_checkpoint(tmp_path, **kwargs):
+def _edited_checkpoint(tmp_path, encoder=None, **kwargs):
     ckpt = torch.load(SHIPPED_DIR / "bc_simple.pt", weights_only=True)
     ckpt["network"]["kwargs"].update(kwargs)
+    ckpt["network"]["kwargs"]["encoder"].update(encoder or {})
     path = tmp_path / "edited.pt"
     torch.save(ckpt, path)
     return path
@@ -136,6 +137,10 @@ CHECKPOINTS = {
     "a width the weights do not have": (
         lambda t: _edited_checkpoint(t, hidden=300),
         "damaged checkpoint (its network kwargs build",
+    ),
+    "an encoder of 0 heads": (
+        lambda t: _edited_checkpoint(t, encoder={"heads": 0}),
+        "damaged checkpoint (heads must be >= 1 and divide d = 32, got 0)",
     ),
     "zip records declaring 2 GiB": (_records_declaring_2_gib, "its records declare"),
 }

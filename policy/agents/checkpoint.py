@@ -28,7 +28,7 @@ from policy.agents.lookahead import ValuePolicy
 from policy.agents.methods import ACTOR, METHODS, RECURRENT, VALUE, sensor_name
 from policy.crowd.config import CrowdConfig
 from policy.crowd.state import FRAMES, JOINT_DIM
-from policy.util.errors import UserError, load_failure
+from policy.util.errors import UserError, first_line, load_failure
 from policy.util.io import torch_save
 
 SCHEMA_VERSION = 1
@@ -144,7 +144,7 @@ def _check_records(path: Path) -> None:
         with zipfile.ZipFile(path) as z:
             declared = sum(i.file_size for i in z.infolist())
     except (zipfile.BadZipFile, OSError, ValueError) as e:
-        raise UserError(f"{path}: not a PyTorch checkpoint ({str(e).splitlines()[0][:100]})") from None
+        raise UserError(f"{path}: not a PyTorch checkpoint ({first_line(e, 100)})") from None
     size = path.stat().st_size
     if declared > size:
         raise UserError(
@@ -186,8 +186,8 @@ def _check_network_size(path: Path, net: dict, method) -> None:
     try:
         with torch.device("meta"):  # shapes only: nothing is allocated
             meta = nets.build(net)
-    except (TypeError, ValueError, KeyError, RuntimeError, AssertionError) as e:
-        raise UserError(f"{path}: damaged checkpoint ({str(e).splitlines()[0][:120]}); retrain it") from None
+    except (TypeError, ValueError, KeyError, RuntimeError, AssertionError, ArithmeticError) as e:
+        raise UserError(f"{path}: damaged checkpoint ({first_line(e)}); retrain it") from None
     elements = sum(t.numel() for t in (*meta.parameters(), *meta.buffers()))
     if elements > NET_ELEMENTS_MAX:
         raise UserError(
@@ -249,7 +249,7 @@ def load_policy(path, cfg: CrowdConfig, device: str = "cpu", lookahead: str = "c
         elif method.acting == VALUE:
             gamma = float(ckpt["value_rl"]["gamma"])
     except (TypeError, RuntimeError, KeyError, ValueError) as e:
-        raise UserError(f"{path}: damaged checkpoint ({str(e).splitlines()[0][:120]}); retrain it") from None
+        raise UserError(f"{path}: damaged checkpoint ({first_line(e)}); retrain it") from None
     check_matches(ckpt, cfg, path, mlp_humans(ckpt))  # a sound network, then: does it fit this world?
     if method.acting == RECURRENT:
         actor.human_num = cfg.human_num  # weights shared over the humans: only the hidden state counts them

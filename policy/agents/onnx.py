@@ -18,8 +18,8 @@ import torch
 from policy.agents.base import Policy
 from policy.agents.checkpoint import check_matches
 from policy.agents.lookahead import ValuePolicy
-from policy.agents.methods import ACTOR, RECURRENT, VALUE, sensor_name
-from policy.crowd.config import CrowdConfig
+from policy.agents.methods import ACTOR, METHODS, RECURRENT, VALUE, sensor_name
+from policy.crowd.config import MAX_HUMANS, SCENARIOS, CrowdConfig
 from policy.crowd.state import FRAMES, CrowdState, seen_radius
 from policy.util.errors import UserError, first_line
 
@@ -103,14 +103,61 @@ def _description(meta: str, session: Session, path: Path) -> dict:
         raise UserError(
             f"{path}: its {METADATA!r} metadata lacks {', '.join(missing) or 'a known acting kind'}; export it again"
         )
+    _check_values(info, path)
     inputs, outputs = SIGNATURES[info["acting"]]
     names = (sorted(i.name for i in session.ort.get_inputs()), {o.name for o in session.ort.get_outputs()})
     if names[0] != sorted(inputs) or not set(outputs) <= names[1]:
         raise UserError(
-            f"{path}: a {info['acting']} export takes {inputs} and gives {outputs}; "
+            f"{path}: an export of kind {info['acting']!r} takes {inputs} and gives {outputs}; "
             f"this graph takes {names[0]} and gives {sorted(names[1])}"
         )
     return info
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x)
+
+
+def _check_values(info: dict, path: Path) -> None:
+    """The description's values, by type and range: they size the worlds and the metrics of the run."""
+    env = info["env_config"]
+    checks = (
+        (
+            "algo",
+            info["algo"],
+            isinstance(info["algo"], str) and info["algo"] in METHODS,
+            f"one of {', '.join(METHODS)}",
+        ),
+        ("train_transitions", info["train_transitions"], _count(info["train_transitions"], 0), "a count >= 0"),
+        (
+            "env_config.scenario",
+            env.get("scenario"),
+            isinstance(env.get("scenario"), str) and env["scenario"] in SCENARIOS,
+            f"one of {', '.join(SCENARIOS)}",
+        ),
+        (
+            "env_config.human_num",
+            env.get("human_num"),
+            _count(env.get("human_num"), 1, MAX_HUMANS),
+            f"a count in 1..{MAX_HUMANS}",
+        ),
+        *(
+            (f"env_config.{k}", env.get(k), _number(env.get(k)) and env[k] > 0, "a number > 0")
+            for k in ("dt", "radius", "v_pref")
+        ),
+        *(
+            ()
+            if info["acting"] != VALUE
+            else (("gamma", info["gamma"], _number(info["gamma"]) and 0 < info["gamma"] <= 1, "in (0, 1]"),)
+        ),
+    )
+    for key, value, ok, what in checks:
+        if not ok:
+            raise UserError(f"{path}: its {METADATA!r} metadata has {key} {value!r}, not {what}; export it again")
+
+
+def _count(x, low: int, high: float = float("inf")) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and low <= x <= high
 
 
 class OnnxActor(Policy):

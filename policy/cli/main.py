@@ -76,6 +76,11 @@ def _main(argv) -> int:
     except KeyboardInterrupt as e:
         print(f"{_name(args)}: interrupted" + (f"; {e}" if str(e) else ""), file=sys.stderr)
         return 130
+    except SystemError as e:  # a KeyboardInterrupt that a C extension's callback wrapped (h5py's, Cython's)
+        if not isinstance(e.__cause__ or e.__context__, KeyboardInterrupt) or os.environ.get("ST2ORL_DEBUG"):
+            raise
+        print(f"{_name(args)}: interrupted", file=sys.stderr)
+        return 130
     except (MemoryError, ImportError, OSError) as e:  # the process's limits (`ulimit -v`, `ulimit -n`), not a bug
         limit = _limit(e)
         if limit is None or os.environ.get("ST2ORL_DEBUG"):

@@ -35,7 +35,7 @@ import numpy as np
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import COLLISION, RUNNING, SUCCESS, TIMEOUT
 from policy.crowd.state import FRAMES, JOINT_DIM
-from policy.util.errors import DatasetError, UserError
+from policy.util.errors import DatasetError, UserError, first_line
 from policy.util.io import file_digest
 
 SCHEMA_VERSION = 1
@@ -342,7 +342,7 @@ def dataset_header(path, observations: str = "true") -> dict:
     except DatasetError:
         raise
     except (OSError, KeyError, RuntimeError) as e:
-        _fail(path, f"corrupt or truncated HDF5 ({str(e).splitlines()[0]})", "re-collect it")
+        _fail(path, f"corrupt or truncated HDF5 ({first_line(e)})", "re-collect it")
 
 
 def load_dataset(
@@ -385,7 +385,7 @@ def load_dataset(
     except MemoryError:
         _fail(path, "does not fit in this process's memory (a ulimit or a container's limit?)")
     except (OSError, KeyError, RuntimeError) as e:
-        _fail(path, f"corrupt or truncated HDF5 ({str(e).splitlines()[0]})", "re-collect it")
+        _fail(path, f"corrupt or truncated HDF5 ({first_line(e)})", "re-collect it")
 
     n = len(arrays["rewards"])
     for key, a in arrays.items():

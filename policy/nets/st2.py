@@ -92,7 +92,8 @@ class AxialBlock(nn.Module):
 
     def __init__(self, d: int, heads: int, d_ff: int, axis: str):
         super().__init__()
-        assert d % heads == 0, "d must be divisible by heads"
+        if heads < 1 or d % heads:  # a checkpoint's kwargs reach here: a one-line refusal, not a ZeroDivisionError
+            raise ValueError(f"heads must be >= 1 and divide d = {d}, got {heads}")
         self.heads, self.seq_dim = heads, _SEQ_DIM[axis]
         self.qkv = nn.Linear(d, 3 * d)  # f_q, f_k, f_v stacked: one GEMM, same maths as three FCs
         self.out = nn.Linear(d, d)  # f_o merges the heads

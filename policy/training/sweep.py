@@ -209,17 +209,24 @@ def seed_row(run: Path, seed: int) -> dict:
             "reward": m["reward_crowdnav_g0.99"],
             "efficiency": m["efficiency"],
         }
+        wrong = next((k for k, v in row.items() if not (v is None or _is_number(v))), None)
+        if wrong:
+            raise TypeError(f"{wrong} is not a number")
         path = run / "log.jsonl"
         log = [json.loads(x) for x in path.read_text().splitlines()]
         best = max(log, key=lambda r: r.get("val_success", -1.0))  # what policy.pt holds: the first best
-    except (ValueError, KeyError, TypeError, AttributeError) as e:  # truncated, hand-edited or another tool's
-        why = f"no {e}" if isinstance(e, KeyError) else type(e).__name__
+    except (ValueError, KeyError, TypeError, AttributeError, OSError) as e:  # truncated, hand-edited, a folder
+        why = f"no {e}" if isinstance(e, KeyError) else (str(e) if isinstance(e, TypeError) else type(e).__name__)
         raise UserError(f"{path}: not a finished run's file ({why}); delete {run} and run the sweep again") from None
     return {
         **row,
         "selected_at": {k: best[k] for k in ("update", "episode", "env_steps") if k in best},
         "val_success": best.get("val_success"),
     }
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def collect_rows(specs: list[RunSpec], root: Path) -> dict:

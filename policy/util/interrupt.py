@@ -16,6 +16,7 @@ the command at its next check: `CtrlC.hit` and the runner read `signalled()`.
 
 from __future__ import annotations
 
+import os
 import signal
 from contextlib import contextmanager
 
@@ -73,15 +74,18 @@ def _interrupt_outside_imports(signum, frame) -> None:
     _signalled[0] = True
     if signum == signal.SIGALRM and signal.getsignal(signal.SIGINT) is not _interrupt_outside_imports:
         return
-    if _held[0] or _in_finalizer(frame) or _in_import(frame):
+    if _held[0] or _in_finalizer(frame) or _in_import_or_h5py(frame):
         signal.setitimer(signal.ITIMER_REAL, 0.02)
         return
     raise KeyboardInterrupt
 
 
-def _in_import(frame) -> bool:
+def _in_import_or_h5py(frame) -> bool:
+    """Inside an import, or inside h5py, whose C iterations call back into Python: an exception raised in
+    such a callback comes out as h5py's SystemError, not as the KeyboardInterrupt it was."""
     while frame is not None:
-        if frame.f_code.co_filename.startswith("<frozen importlib"):
+        name = frame.f_code.co_filename
+        if name.startswith("<frozen importlib") or f"{os.sep}h5py{os.sep}" in name:
             return True
         frame = frame.f_back
     return False

@@ -153,6 +153,10 @@ def test_a_foreign_graph_with_our_metadata_key_is_one_line(exported, tmp_path):
         ("[1, 2]", "not an export's description"),
         (json.dumps({k: v for k, v in good.items() if k != "acting"}), "lacks acting"),
         (json.dumps({**good, "acting": "value", "gamma": 0.9}), "takes \\['joint'\\].*this graph takes"),
+        (json.dumps({**good, "env_config": {}}), "has env_config.scenario None, not one of"),
+        (json.dumps({**good, "env_config": {**good["env_config"], "human_num": "six"}}), "env_config.human_num 'six'"),
+        (json.dumps({**good, "train_transitions": "lots"}), "train_transitions 'lots', not a count"),
+        (json.dumps({**good, "algo": ["zzz"]}), "has algo \\['zzz'\\], not one of"),
     ):
         with pytest.raises(UserError, match=says):
             make_policy(_with_metadata(exported["st2orl"], tmp_path / "bad.onnx", meta), cfg)

@@ -115,6 +115,12 @@ def test_a_stopped_sweep_continues_where_it_was(data, tmp_path):
         ("test.json", '{"success_rate": 0.9}', "test.json: not a finished run's file \\(no 'collision_rate'\\)"),
         ("log.jsonl", '{"update": 1, "val_success": 0.5}\ngarbage', "log.jsonl: not a finished run's file"),
         ("log.jsonl", "[1, 2]", "log.jsonl: not a finished run's file \\(AttributeError\\)"),
+        (
+            "test.json",
+            '{"success_rate": "x", "collision_rate": 0, "nav_time_s": 1, "reward_crowdnav_g0.99": 0, "efficiency": 0}',
+            "test.json: not a finished run's file \\(success is not a number\\)",
+        ),
+        ("test.json", None, "test.json: not a finished run's file \\(IsADirectoryError\\)"),
     ],
 )
 def test_table_only_over_a_damaged_run_is_one_line(file, text, says, tmp_path):
@@ -128,6 +134,10 @@ def test_table_only_over_a_damaged_run_is_one_line(file, text, says, tmp_path):
     (run / "test.json").write_text(json.dumps({**good, "efficiency": 0.2}))
     (run / "log.jsonl").write_text('{"update": 1, "val_success": 0.5}\n')
     assert collect_rows([spec], tmp_path)["iql"]["simple"][0]["success"] == 0.9
-    (run / file).write_text(text)
+    if text is None:  # a folder where the file should be
+        (run / file).unlink()
+        (run / file).mkdir()
+    else:
+        (run / file).write_text(text)
     with pytest.raises(UserError, match=says + ".*delete .* and run the sweep again"):
         collect_rows([spec], tmp_path)

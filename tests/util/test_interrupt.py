@@ -46,6 +46,32 @@ def test_the_handler_raises_outside_and_defers_inside_a_finalizer():
         signal.setitimer(signal.ITIMER_REAL, 0)  # the retry it armed is not needed here
 
 
+def test_the_handler_defers_inside_h5py_whose_callbacks_would_turn_it_into_a_system_error(tmp_path):
+    """h5py iterates attributes in C and calls back into Python: a KeyboardInterrupt raised in the callback
+    came out as `SystemError: ... returned a result with an exception set` (a traceback, exit 1)."""
+    h5py = pytest.importorskip("h5py")
+    with h5py.File(tmp_path / "a.h5", "w") as f:
+        f.attrs["x"] = 1
+    frames = []
+    with h5py.File(tmp_path / "a.h5") as f:
+        real = h5py._hl.attrs.AttributeManager.__iter__
+
+        def spy(self):
+            frames.append(sys._getframe(1))  # the caller: h5py's own view of the attributes
+            return real(self)
+
+        h5py._hl.attrs.AttributeManager.__iter__ = spy
+        try:
+            list(f.attrs.items())
+        finally:
+            h5py._hl.attrs.AttributeManager.__iter__ = real
+    assert frames and interrupt._in_import_or_h5py(frames[0]) and not interrupt._in_import_or_h5py(sys._getframe())
+    with interrupt.signals_as_ctrl_c():
+        interrupt._interrupt_outside_imports(signal.SIGINT, frames[0])  # deferred: no raise
+        assert interrupt.signalled()
+        signal.setitimer(signal.ITIMER_REAL, 0)
+
+
 def _ctrl_c_now():
     os.kill(os.getpid(), signal.SIGINT)
     time.sleep(0.05)  # the handler runs at the next bytecode of this sleep's caller
