@@ -4,3 +4,10 @@ Each command imports what it runs inside its `cmd_*` function, so that building 
 (every command, `--help`, a typo) stays cheap, without torch, h5py or PyBullet; those imports are
 lazy for that reason only (`tests/test_contracts.py` finds no circle, function-level imports included).
 """
+
+import os
+
+# One BLAS thread for numpy, set before numpy loads: its matrices here are tiny (the tracker's 4x4), torch keeps
+# its own --threads rule, and under a memory limit (`ulimit -v`) OpenBLAS's per-thread buffers made it retry
+# its allocation for minutes instead of failing (tests/cli/test_process_limits.py).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")

@@ -92,16 +92,18 @@ def _main(argv) -> int:
 
 def _limit(e: BaseException) -> str | None:
     """A one-line account of a resource limit the command ran into, or None for any other error."""
-    if isinstance(e, MemoryError) or (isinstance(e, ImportError) and "bad_alloc" in str(e)):
+    # an extension's loader out of address space: C++'s bad_alloc, or the dynamic linker's mmap refused
+    oom = ("bad_alloc", "failed to map segment", "cannot allocate memory")
+    if isinstance(e, MemoryError) or (isinstance(e, ImportError) and any(m in str(e).lower() for m in oom)):
         return "out of memory (the machine's, or `ulimit -v`); free memory, raise the limit or use fewer --workers"
     if isinstance(e, OSError) and e.errno in (errno.EMFILE, errno.ENFILE):
         return "too many open files (`ulimit -n`); raise the limit (`ulimit -n 4096`) or use fewer --workers"
     return None
 
 
-class _Stdout:
-    """Standard output that outlives its reader: a closed pipe (`| head -1`) or a full disk (`> /dev/full`)
-    ends the printing, not the command, so every file the command writes is still written."""
+class _Stream:
+    """Standard output or error that outlives its reader: a closed pipe (`| head -1`) or a full disk
+    (`> /dev/full`) ends the printing, not the command, so every file the command writes is still written."""
 
     def __init__(self, stream):
         self.stream, self.failed = stream, None
@@ -134,12 +136,12 @@ class _Stdout:
 def entry() -> None:
     """The `st2orl` program: `main`, and after a stop an exit without the interpreter's finalization
     (a second or more with torch and PyBullet loaded); every clean-up ran on the way out of main."""
-    out = sys.stdout = _Stdout(sys.stdout)
+    out, err = sys.stdout, sys.stderr = _Stream(sys.stdout), _Stream(sys.stderr)
     code = main()
-    if out.failed and code == 0:
+    if (out.failed or err.failed) and code == 0:  # with standard error gone, the exit code says it alone
+        which, why = ("output", out.failed) if out.failed else ("error", err.failed)
         print(
-            f"st2orl: error: standard output failed ({out.failed}); the command ran on and wrote its files",
-            file=sys.stderr,
+            f"st2orl: error: standard {which} failed ({why}); the command ran on and wrote its files", file=sys.stderr
         )
         code = 1
     if code == 130:

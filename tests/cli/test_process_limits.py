@@ -38,9 +38,20 @@ def test_a_closed_pipe_still_writes_the_json(tmp_path):
     assert "Traceback" not in done.stderr and (tmp_path / "m.json").is_file()
 
 
-def test_a_memory_limit_is_one_line(tmp_path):
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_full_stderr_still_writes_the_json(tmp_path):
+    """Standard error gone (the progress bar's first write fails): the command runs on, exit 1 says it."""
+    with open("/dev/full", "w") as full:
+        done = subprocess.run(
+            [*ARGV, "--json", str(tmp_path / "m.json")], stdout=subprocess.PIPE, stderr=full, timeout=120
+        )
+    assert done.returncode == 1 and json.loads((tmp_path / "m.json").read_text())["episodes"] == 2
+
+
+@pytest.mark.parametrize("mib", [600, 700])  # the dynamic linker cannot map an extension (scipy's, torch's)
+def test_a_memory_limit_is_one_line(tmp_path, mib):
     def limit():  # room for Python and numpy, not for torch and a policy
-        resource.setrlimit(resource.RLIMIT_AS, (800 * 2**20, 800 * 2**20))
+        resource.setrlimit(resource.RLIMIT_AS, (mib * 2**20, mib * 2**20))
 
     done = subprocess.run([*ARGV, "--policy", "st2orl"], preexec_fn=limit, capture_output=True, text=True, timeout=120)
     assert done.returncode == 1 and "Traceback" not in done.stderr
