@@ -164,6 +164,8 @@ class Sweep:
                 for proc, _, _ in running:
                     proc.wait()
                 raise
+            finally:
+                self.executor.close()
 
     def _start(self, spec: RunSpec, argv: list[str]):
         if argv[0] == "train":

@@ -44,6 +44,12 @@ class Executor:
         child processes)."""
         return _ray().RemoteCommand(argv, log, env, cpus, self.address, gpus)
 
+    def close(self) -> None:
+        """Ray's processes end with the command that started them (its own exit hook does not run after
+        a stop's os._exit: Ray's agents outlived a stopped sweep by a minute)."""
+        if self.backend == "ray":
+            _ray().shutdown()
+
 
 def _ray():
     try:

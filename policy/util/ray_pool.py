@@ -38,6 +38,12 @@ def init_ray(**kwargs) -> None:
             signal.signal(s, handler)
 
 
+def shutdown() -> None:
+    """Disconnect from Ray; the Ray this command started stops with its processes."""
+    if ray.is_initialized():
+        ray.shutdown()
+
+
 @ray.remote(num_cpus=1, max_restarts=1, max_task_retries=1)
 class _Worker:
     def __init__(self, make: Callable[[], Callable]):
@@ -128,7 +134,7 @@ class RayPool(JobPool):
             ray.kill(actor, no_restart=True)
         self.running, self.actors, self.pending = {}, [], deque()
         if self.started:
-            ray.shutdown()
+            shutdown()
 
 
 @ray.remote

@@ -186,7 +186,10 @@ def test_a_signal_reaches_a_ray_sweeps_trainings(tmp_path):
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
-    assert code == 130 and took < 2.0, ((tmp_path / "err").read_text()[-300:], took)
+    assert code == 130 and took < 3.0, ((tmp_path / "err").read_text()[-300:], took)  # 2 s, plus Ray's shutdown
+    time.sleep(1.0)
+    left = subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True, text=True).stdout.split()
+    assert not left, f"Ray processes outlived the sweep: {left}"  # its agents did, for a minute
     for r in runs:
         assert "state" in torch.load(r / "resume.pt", weights_only=True) and not (r / "run.lock").exists()
         assert "saved at update" in (r.parent / f"{r.name}.out").read_text()
