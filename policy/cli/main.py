@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import errno
 import os
+import signal
 import sys
 
 from policy.cli import data, deploy, evaluate, plot, replay, train
 from policy.cli.args import Parser
 from policy.util.errors import UserError
-from policy.util.interrupt import signals_as_ctrl_c
+from policy.util.interrupt import SIGNALS, signals_as_ctrl_c
 from policy.util.threads import use_threads
 
 # Config classes name their fields; a user typed the flag. Messages that start with a field say the flag.
@@ -138,6 +139,8 @@ def entry() -> None:
     (a second or more with torch and PyBullet loaded); every clean-up ran on the way out of main."""
     out, err = sys.stdout, sys.stderr = _Stream(sys.stdout), _Stream(sys.stderr)
     code = main()
+    for s in SIGNALS:  # the work is done and its files written: a late stop must not turn that into exit 143
+        signal.signal(s, signal.SIG_IGN)
     if (out.failed or err.failed) and code == 0:  # with standard error gone, the exit code says it alone
         which, why = ("output", out.failed) if out.failed else ("error", err.failed)
         print(
