@@ -21,6 +21,7 @@ import json
 import os
 import shutil
 from collections import deque
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -176,19 +177,34 @@ def assemble(episodes: list[dict], first: int, capacity: int) -> dict:
     }
 
 
-def _manifest(
-    cfg: CrowdConfig, transitions: int, seed: int, noise_std: float, safety_space: float, sensor: SensorConfig | None
-) -> dict:
-    return {
-        "schema_version": SCHEMA_VERSION,
-        "env_config": cfg.to_json(),
-        "scenario": cfg.scenario,
-        "transitions": transitions,
-        "seed": seed,
-        "noise_std": noise_std,
-        "safety_space": safety_space,
-        **({} if sensor is None else {"sensor": json.dumps(sensor.to_dict())}),
-    }
+@dataclass(frozen=True)
+class CollectJob:
+    """One collection's settings, handed whole from `collect` down to the loop that fills the file."""
+
+    cfg: CrowdConfig
+    transitions: int
+    seed: int
+    noise_std: float
+    safety_space: float
+    sensor: SensorConfig | None
+    workers: int
+    progress: bool
+    episodes_per_part: int
+    batch: int
+    executor: Executor
+
+    def manifest(self) -> dict:
+        """What the file's content depends on: a resume must match it."""
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "env_config": self.cfg.to_json(),
+            "scenario": self.cfg.scenario,
+            "transitions": self.transitions,
+            "seed": self.seed,
+            "noise_std": self.noise_std,
+            "safety_space": self.safety_space,
+            **({} if self.sensor is None else {"sensor": json.dumps(self.sensor.to_dict())}),
+        }
 
 
 def collect(
@@ -224,22 +240,8 @@ def collect(
         sensor = None  # the true stacks are the file's own
     with output_lock(out, "collection"):
         workers = usable_workers(workers, transitions, batch, executor)
-        return _collect_locked(
-            cfg,
-            transitions,
-            out,
-            workers,
-            seed,
-            resume,
-            force,
-            noise_std,
-            safety_space,
-            progress,
-            episodes_per_part,
-            batch,
-            executor,
-            sensor,
-        )
+        settings = (noise_std, safety_space, sensor, workers, progress, episodes_per_part, batch, executor)
+        return _collect_locked(CollectJob(cfg, transitions, seed, *settings), out, resume, force)
 
 
 def usable_workers(workers: int, transitions: int, batch: int, executor: Executor = LOCAL) -> int:
@@ -249,24 +251,9 @@ def usable_workers(workers: int, transitions: int, batch: int, executor: Executo
     return max(1, min(workers, cpus, -(-transitions // (batch * 30))))
 
 
-def _collect_locked(
-    cfg,
-    transitions,
-    out: Path,
-    workers,
-    seed,
-    resume,
-    force,
-    noise_std,
-    safety_space,
-    progress,
-    episodes_per_part,
-    batch,
-    executor,
-    sensor,
-) -> dict:
+def _collect_locked(job: CollectJob, out: Path, resume: bool, force: bool) -> dict:
     folder = parts_dir(out)
-    manifest = _manifest(cfg, transitions, seed, noise_std, safety_space, sensor)
+    manifest = job.manifest()
     if force:
         shutil.rmtree(folder, ignore_errors=True)  # OUT itself is replaced only when the new one is whole
     elif out.exists() and not folder.exists():
@@ -296,25 +283,7 @@ def _collect_locked(
     }
     try:
         atomic_write(folder / "manifest.json", lambda tmp: tmp.write_text(json.dumps(manifest)))
-        atomic_write(
-            out,
-            lambda tmp: _collect_into(
-                tmp,
-                folder,
-                cfg,
-                sensor,
-                transitions,
-                workers,
-                seed,
-                noise_std,
-                safety_space,
-                progress,
-                episodes_per_part,
-                batch,
-                attrs,
-                executor,
-            ),
-        )
+        atomic_write(out, lambda tmp: _collect_into(tmp, folder, job, attrs))
     except BaseException:
         if fresh and not _read_parts(folder):  # nothing worth resuming: leave nothing behind
             shutil.rmtree(folder, ignore_errors=True)
@@ -327,31 +296,17 @@ def _collect_batch(args: tuple) -> list[dict]:
     return collect_episodes(*args)
 
 
-def _collect_into(path: Path, folder: Path, cfg: CrowdConfig, sensor: SensorConfig | None, *args):
-    writer = DatasetWriter(path, cfg.human_num, perceived=sensor is not None)
+def _collect_into(path: Path, folder: Path, job: CollectJob, attrs: dict):
+    writer = DatasetWriter(path, job.cfg.human_num, perceived=job.sensor is not None)
     try:
-        _fill(writer, folder, cfg, *args, sensor)
+        _fill(writer, folder, job, attrs)
     except BaseException:
         writer.abort()  # before the temp file is removed: h5py must not flush into a full disk at exit
         raise
 
 
-def _fill(
-    writer: DatasetWriter,
-    folder: Path,
-    cfg: CrowdConfig,
-    transitions: int,
-    workers: int,
-    seed: int,
-    noise_std: float,
-    safety_space: float,
-    progress: bool,
-    episodes_per_part: int,
-    batch: int,
-    attrs: dict,
-    executor: Executor,
-    sensor: SensorConfig | None,
-):
+def _fill(writer: DatasetWriter, folder: Path, job: CollectJob, attrs: dict):
+    cfg, transitions, workers, batch = job.cfg, job.transitions, job.workers, job.batch
     episodes_done = 0
 
     def publish(first: int, episodes: list[dict], between=None):
@@ -379,7 +334,7 @@ def _fill(
         unit="tr",
         unit_scale=True,
         desc=f"collect {cfg.scenario}",
-        disable=not progress,
+        disable=not job.progress,
         smoothing=0.05,
     )
     pool = None
@@ -389,7 +344,7 @@ def _fill(
 
     def submit():
         nonlocal next_ep
-        args = (cfg, seed, list(range(next_ep, next_ep + batch)), noise_std, safety_space, sensor)
+        args = (cfg, job.seed, list(range(next_ep, next_ep + batch)), job.noise_std, job.safety_space, job.sensor)
         if pool:
             pool.submit(next_ep, args)
         inflight.append((next_ep, args))
@@ -398,8 +353,8 @@ def _fill(
     steps, pending = writer.n, []
     try:
         with CtrlC() as ctrl_c:  # before the fork: a signal there is only recorded, never raised in a fork hook
-            if workers > 1 or executor.parallel:
-                pool = executor.pool(
+            if workers > 1 or job.executor.parallel:
+                pool = job.executor.pool(
                     workers,
                     lambda: _collect_batch,
                     "collection worker",
@@ -416,7 +371,7 @@ def _fill(
                     n = len(ep["rewards"])
                     bar.update(min(n, transitions - steps))
                     steps += n
-                    if len(pending) == episodes_per_part or steps >= transitions:
+                    if len(pending) == job.episodes_per_part or steps >= transitions:
                         _write_part(folder, episodes_done, pending)
                         written, pending = pending, []
                         publish(episodes_done, written, ctrl_c.check)

@@ -1,6 +1,8 @@
 """How much of the crowd a perception-trained dataset's sensor hid from the policy, by distance: the share
-of true human rows (the current frame) whose perceived row is not seen (radius 0), and of transitions whose
-nearest human within 2 m is unseen, though the ORCA + noise behaviour acted on it.
+of true humans (the current frame) with no perceived row seen within `--gate` of them, and of transitions
+whose nearest human within 2 m has none, though the ORCA + noise behaviour acted on it; and the median
+distance from a seen human within 2 m to its nearest perceived row (the view's position error). The perceived rows
+are the tracker's slots, not the humans' indices, so a human is matched by position, not by row.
 
     python scripts/research/unseen_rows.py data/simple_laser.h5 [data/complex_laser.h5 ...] [--rows 200000]
 """
@@ -13,20 +15,26 @@ import h5py
 import numpy as np
 
 BINS = (0.0, 1.0, 2.0, 3.5, np.inf)  # m: the LDS-01 reaches 3.5
+PX, PY, RADIUS, DIST = 6, 7, 10, 11  # joint-row columns (policy.crowd.state.joint_state)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("datasets", nargs="+")
     ap.add_argument("--rows", type=int, default=200_000, help="the first N transitions of each file")
+    ap.add_argument("--gate", type=float, default=0.6, help="m: a perceived row this close sees the human")
     args = ap.parse_args()
-    print("| dataset | " + " | ".join(f"{lo:g}–{hi:g} m" for lo, hi in zip(BINS, BINS[1:])) + " | nearest within 2 m |")
-    print("|---" * (len(BINS) + 1) + "|")
+    print("| dataset | " + " | ".join(f"{lo:g}–{hi:g} m" for lo, hi in zip(BINS, BINS[1:])) + " | nearest within 2 m | error within 2 m |")
+    print("|---" * (len(BINS) + 2) + "|")
     for path in args.datasets:
         with h5py.File(path) as f:
             true = f["observations"][: args.rows, -1]  # (N, H, 13) joint rows of the current frame
-            seen = f["perceived/observations"][: args.rows, -1, :, 10] > 0  # radius 0: a row not seen
-        dist, real = true[..., 11], true[..., 10] > 0
+            perceived = f["perceived/observations"][: args.rows, -1]
+        real, shown = true[..., RADIUS] > 0, perceived[..., RADIUS] > 0
+        gap = np.hypot(*(true[:, :, None, c] - perceived[:, None, :, c] for c in (PX, PY)))  # (N, H, slots)
+        nearest_row = np.where(shown[:, None, :], gap, np.inf).min(axis=2)  # (N, H)
+        seen = nearest_row < args.gate
+        dist = true[..., DIST]
         cells = []
         for lo, hi in zip(BINS, BINS[1:]):
             rows = real & (dist >= lo) & (dist < hi)
@@ -34,7 +42,8 @@ def main() -> None:
         n = np.arange(len(dist))
         near = np.where(real, dist, np.inf).argmin(axis=1)
         hidden = (~seen[n, near] & (dist[n, near] < 2.0)).mean()
-        print(f"| {path} | " + " | ".join(cells) + f" | {hidden:.3f} |")
+        error = np.median(nearest_row[real & seen & (dist < 2.0)])
+        print(f"| {path} | " + " | ".join(cells) + f" | {hidden:.3f} | {error:.3f} m |")
 
 
 if __name__ == "__main__":
