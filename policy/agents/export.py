@@ -38,7 +38,7 @@ from policy import nets
 from policy.agents.features import ObsSpec
 from policy.agents.methods import ACTOR, METHODS, RECURRENT
 from policy.agents.onnx import METADATA
-from policy.crowd.state import FRAMES, GOAL, JOINT_DIM, POS, ROBOT_DIM
+from policy.crowd.state import DIST_COL, FRAMES, GOAL, JOINT_DIM, POS, ROBOT_DIM
 from policy.util.errors import UserError
 from policy.util.io import atomic_write
 
@@ -125,7 +125,7 @@ class ActorGraph(nn.Module):
             obs = ego_rows(obs, robot)
         obs = obs[:, FRAMES - self.spec.frames :]
         if self.spec.sort_humans:
-            d = obs[:, -1, :, 11]  # ONNX's TopK breaks ties by index: numpy's stable argsort
+            d = obs[:, -1, :, DIST_COL]  # ONNX's TopK breaks ties by index: numpy's stable argsort
             order = torch.topk(d, d.shape[1], dim=1, largest=False, sorted=True).indices
             obs = obs.gather(2, order[:, None, :, None].expand(-1, obs.shape[1], -1, obs.shape[3]))
         x = (obs - self.mean) * self.scale

@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from policy.crowd.state import FRAMES, HUMAN_RADIUS_COL, JOINT_DIM, POS, ROBOT_DIM, goal_axes
+from policy.crowd.state import DIST_COL, FRAMES, HUMAN_RADIUS_COL, JOINT_DIM, POS, ROBOT_DIM, goal_axes
 from policy.util.errors import DatasetError
 
 ROBOT_VEL_COLS = (4, 5)
@@ -78,7 +78,7 @@ def ego_frames(obs: np.ndarray, robot_hist: np.ndarray) -> np.ndarray:
     out[..., 7] = wy * cn - wx * sn
     out[..., 8] = wvx * cn + wvy * sn
     out[..., 9] = wvy * cn - wvx * sn
-    out[..., 11] = np.hypot(wx, wy)
+    out[..., DIST_COL] = np.hypot(wx, wy)
     out[..., :6] = obs[:, -1:, :, :6]  # the robot's own past (its progress in d_g) would leak too
     return out
 
@@ -131,7 +131,7 @@ def select(obs: np.ndarray, robot_hist: np.ndarray | None, spec: ObsSpec) -> np.
         obs = ego_frames(obs, robot_hist)
     obs = obs[:, FRAMES - spec.frames :]
     if spec.sort_humans:
-        order = np.argsort(obs[:, -1, :, 11], axis=1, kind="stable")  # column 11: distance to the robot
+        order = np.argsort(obs[:, -1, :, DIST_COL], axis=1, kind="stable")  # nearest first
         obs = np.take_along_axis(obs, order[:, None, :, None], axis=2)
     return np.ascontiguousarray(obs, dtype=np.float32)
 

@@ -23,7 +23,7 @@ class BC:
         self.opt = adam(self.actor.parameters(), cfg.lr)
 
     def update(self, b: dict) -> dict:
-        loss = -self.actor.log_prob(b["x"], b["r"], b["a"]).mean()
+        loss = -self.actor.log_prob(b["x"], b["robot"], b["a"]).mean()
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()

@@ -87,10 +87,10 @@ class IQL:
 
     def update(self, b: dict) -> dict:
         cfg = self.cfg
-        x, r, a = b["x"], b["r"], b["a"]
+        x, r, a = b["x"], b["robot"], b["a"]
         with torch.no_grad():
             q_t = torch.min(*self.q_target(x, r, a))
-            target = b["rew"] + (1.0 - b["done"]) * self.gamma * self.v(b["x2"], b["r2"])
+            target = b["rew"] + (1.0 - b["done"]) * self.gamma * self.v(b["x2"], b["robot2"])
 
         v = self.v(x, r)
         adv = q_t - v

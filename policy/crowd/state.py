@@ -14,7 +14,7 @@ import numpy as np
 ROBOT_DIM, HUMAN_DIM = 6, 7
 JOINT_DIM = ROBOT_DIM + HUMAN_DIM  # 13
 FRAMES = 3
-HUMAN_RADIUS_COL, RADIUS_SUM_COL = 10, 12  # joint-row columns; a human not seen has radius 0 there
+HUMAN_RADIUS_COL, DIST_COL, RADIUS_SUM_COL = 10, 11, 12  # joint-row columns; a human not seen has radius 0 there
 # The columns of CrowdState.robot, so that no module indexes the robot's state by number.
 POS, VEL, RADIUS, GOAL, V_PREF, THETA = slice(0, 2), slice(2, 4), 4, slice(5, 7), 7, 8
 
@@ -71,7 +71,7 @@ def joint_state(state: CrowdState) -> np.ndarray:
     out[..., 8] = h[..., 2] * c + h[..., 3] * s
     out[..., 9] = h[..., 3] * c - h[..., 2] * s
     out[..., 10] = seen_radius(h, state.seen)
-    out[..., 11] = np.hypot(rx, ry)
+    out[..., DIST_COL] = np.hypot(rx, ry)
     out[..., 12] = r + out[..., 10]
     return out
 

@@ -140,12 +140,12 @@ class Batches:
             a = torch.where(flip[:, None], a * torch.tensor([1.0, -1.0], device=self.device), a)
         return {
             "x": x,
-            "r": robot_part(x),
+            "robot": robot_part(x),
             "a": a,
             "rew": part["rew"][idx],
             "done": part["done"][idx],
             "x2": x2,
-            "r2": robot_part(x2),
+            "robot2": robot_part(x2),
         }
 
 

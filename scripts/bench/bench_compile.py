@@ -48,7 +48,7 @@ def main() -> None:
     opt = learner.opt
 
     def step():
-        loss = f(b["x"], b["r"], b["a"], b["rew"], b["done"], b["x2"], b["r2"])
+        loss = f(b["x"], b["robot"], b["a"], b["rew"], b["done"], b["x2"], b["robot2"])
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

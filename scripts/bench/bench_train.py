@@ -47,12 +47,12 @@ def batch(h: int, frames: int, n: int = 128) -> dict:
     x = torch.randn(n, frames, h, 13)
     return {
         "x": x,
-        "r": x[:, -1, 0, :6],
+        "robot": x[:, -1, 0, :6],
         "a": torch.randn(n, 2),
         "rew": torch.randn(n),
         "done": torch.zeros(n),
         "x2": x.clone(),
-        "r2": x[:, -1, 0, :6].clone(),
+        "robot2": x[:, -1, 0, :6].clone(),
     }
 
 
@@ -83,10 +83,10 @@ class PreviousIQL:
 
     def _update(self, b: dict) -> None:
         cfg, (v_opt, q_opt, actor_opt) = self.cfg, self.opts
-        x, r, a = b["x"], b["r"], b["a"]
+        x, r, a = b["x"], b["robot"], b["a"]
         with torch.no_grad():
             q_t = torch.min(*self.q_target(x, r, a))
-            target = b["rew"] + (1.0 - b["done"]) * self.gamma * self.v(b["x2"], b["r2"])
+            target = b["rew"] + (1.0 - b["done"]) * self.gamma * self.v(b["x2"], b["robot2"])
         adv = q_t - self.v(x, r)
         v_opt.zero_grad(set_to_none=True)
         expectile_loss(adv, cfg.tau).backward()
@@ -114,7 +114,7 @@ class PreviousBC:
     def update(self, b: dict) -> None:
         st2.attend = broadcast_attend
         try:
-            loss = -self.actor.log_prob(b["x"], b["r"], b["a"]).mean()
+            loss = -self.actor.log_prob(b["x"], b["robot"], b["a"]).mean()
             self.opt.zero_grad(set_to_none=True)
             loss.backward()
             self.opt.step()

@@ -14,8 +14,10 @@ import argparse
 import h5py
 import numpy as np
 
+from policy.crowd.state import DIST_COL, HUMAN_RADIUS_COL
+
 BINS = (0.0, 1.0, 2.0, 3.5, np.inf)  # m: the LDS-01 reaches 3.5
-PX, PY, RADIUS, DIST = 6, 7, 10, 11  # joint-row columns (policy.crowd.state.joint_state)
+PX, PY = 6, 7  # joint-row columns (policy.crowd.state.joint_state)
 
 
 def main() -> None:
@@ -24,17 +26,18 @@ def main() -> None:
     ap.add_argument("--rows", type=int, default=200_000, help="the first N transitions of each file")
     ap.add_argument("--gate", type=float, default=0.6, help="m: a perceived row this close sees the human")
     args = ap.parse_args()
-    print("| dataset | " + " | ".join(f"{lo:g}–{hi:g} m" for lo, hi in zip(BINS, BINS[1:])) + " | nearest within 2 m | error within 2 m |")
+    bins = " | ".join(f"{lo:g}–{hi:g} m" for lo, hi in zip(BINS, BINS[1:]))
+    print(f"| dataset | {bins} | nearest within 2 m | error within 2 m |")
     print("|---" * (len(BINS) + 2) + "|")
     for path in args.datasets:
         with h5py.File(path) as f:
             true = f["observations"][: args.rows, -1]  # (N, H, 13) joint rows of the current frame
             perceived = f["perceived/observations"][: args.rows, -1]
-        real, shown = true[..., RADIUS] > 0, perceived[..., RADIUS] > 0
+        real, shown = true[..., HUMAN_RADIUS_COL] > 0, perceived[..., HUMAN_RADIUS_COL] > 0
         gap = np.hypot(*(true[:, :, None, c] - perceived[:, None, :, c] for c in (PX, PY)))  # (N, H, slots)
         nearest_row = np.where(shown[:, None, :], gap, np.inf).min(axis=2)  # (N, H)
         seen = nearest_row < args.gate
-        dist = true[..., DIST]
+        dist = true[..., DIST_COL]
         cells = []
         for lo, hi in zip(BINS, BINS[1:]):
             rows = real & (dist >= lo) & (dist < hi)

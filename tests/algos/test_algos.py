@@ -47,12 +47,12 @@ def _batch(n=64, h=6, seed=0):
     x = torch.randn(n, 3, h, 13, generator=g)
     return {
         "x": x,
-        "r": x[:, -1, 0, :6],
+        "robot": x[:, -1, 0, :6],
         "a": torch.randn(n, 2, generator=g) * 0.5,
         "rew": torch.randn(n, generator=g) * 0.1,
         "done": (torch.rand(n, generator=g) < 0.1).float(),
         "x2": x + 0.01,
-        "r2": x[:, -1, 0, :6] + 0.01,
+        "robot2": x[:, -1, 0, :6] + 0.01,
     }
 
 
@@ -62,13 +62,13 @@ def test_iql_updates_lower_their_losses(encoder):
     iql = IQL(IQLConfig(encoder=encoder, hidden=32, lr=2e-3))
     b = _batch(n=32)
     with torch.no_grad():
-        lp0 = iql.actor.log_prob(b["x"], b["r"], b["a"]).mean()
+        lp0 = iql.actor.log_prob(b["x"], b["robot"], b["a"]).mean()
     first = iql.update(b)
     for _ in range(60):
         last = iql.update(b)
     assert last["q_loss"] < 0.5 * first["q_loss"] and last["v_loss"] < first["v_loss"]
     with torch.no_grad():  # the weighted loss moves with the weights; the likelihood must rise
-        assert iql.actor.log_prob(b["x"], b["r"], b["a"]).mean() > lp0
+        assert iql.actor.log_prob(b["x"], b["robot"], b["a"]).mean() > lp0
     # The target network trails the online one by Polyak averaging, neither equal nor frozen.
     p, pt = next(iql.q.parameters()), next(iql.q_target.parameters())
     assert not torch.equal(p, pt) and not pt.requires_grad
@@ -215,15 +215,15 @@ def test_one_backward_gives_each_network_its_own_gradient():
     iql = IQL(IQLConfig(encoder=TINY_ST2, hidden=16))
     b, cfg = _batch(n=16), iql.cfg
     with torch.no_grad():
-        q_t = torch.min(*iql.q_target(b["x"], b["r"], b["a"]))
-        target = b["rew"] + (1.0 - b["done"]) * iql.gamma * iql.v(b["x2"], b["r2"])
-    adv = q_t - iql.v(b["x"], b["r"])
-    q1, q2 = iql.q(b["x"], b["r"], b["a"])
+        q_t = torch.min(*iql.q_target(b["x"], b["robot"], b["a"]))
+        target = b["rew"] + (1.0 - b["done"]) * iql.gamma * iql.v(b["x2"], b["robot2"])
+    adv = q_t - iql.v(b["x"], b["robot"])
+    q1, q2 = iql.q(b["x"], b["robot"], b["a"])
     losses = {
         "v": expectile_loss(adv, cfg.tau),
         "q": 0.5 * ((q1 - target).square().mean() + (q2 - target).square().mean()),
         "actor": -(
-            torch.exp(cfg.beta * adv.detach()).clamp(max=cfg.exp_clip) * iql.actor.log_prob(b["x"], b["r"], b["a"])
+            torch.exp(cfg.beta * adv.detach()).clamp(max=cfg.exp_clip) * iql.actor.log_prob(b["x"], b["robot"], b["a"])
         ).mean(),
     }
     nets = {"v": iql.v, "q": iql.q, "actor": iql.actor}
