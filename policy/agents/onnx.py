@@ -40,8 +40,12 @@ class Session:
     and ORT's own sessions do not pickle (nor may a worker on another node see the file)."""
 
     def __init__(self, model: bytes, threads: int, path: Path):
-        import onnxruntime as ort  # optional extra: pip install st2orl[onnx]
-
+        try:
+            import onnxruntime as ort  # optional extra; asked here, where an unpickling worker asks too
+        except ImportError:
+            raise UserError(
+                f"--policy {path}: running an ONNX policy needs onnxruntime; pip install 'st2orl[onnx]'"
+            ) from None
         self.model, self.threads, self.path = model, threads, path
         opts = ort.SessionOptions()
         opts.intra_op_num_threads, opts.inter_op_num_threads = threads, 1  # the --threads rule
@@ -73,12 +77,6 @@ class Session:
 
 def open_session(path: Path, threads: int = 1) -> tuple[Session, dict]:
     """(ONNX Runtime session, the export's description) of an exported policy, or one line saying why not."""
-    try:
-        import onnxruntime  # noqa: F401  optional extra: pip install st2orl[onnx]
-    except ImportError:
-        raise UserError(
-            f"--policy {path}: running an ONNX policy needs onnxruntime; pip install 'st2orl[onnx]'"
-        ) from None
     if not path.is_file():
         raise UserError(f"--policy {path}: no such ONNX file")
     session = Session(path.read_bytes(), threads, path)

@@ -2,6 +2,7 @@
 (the Waffle's unicycle head: tests/turtlebot_sim/test_export.py)."""
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -106,6 +107,20 @@ def test_an_onnx_policy_is_checked_against_the_world(exported, tmp_path):
     junk.write_bytes(b"not a model")
     with pytest.raises(UserError, match="not a readable ONNX model"):
         make_policy(str(junk), CrowdConfig())
+
+
+def test_an_onnx_policy_without_onnxruntime_is_one_line(exported, monkeypatch):
+    """Asked where the session is built, so a worker unpickling a policy without the extra says so too."""
+    import pickle
+
+    from policy.agents.onnx import open_session
+
+    session, _ = open_session(exported["st2orl"])
+    data = pickle.dumps(session)
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)  # `import onnxruntime` now raises ImportError
+    for build in (lambda: open_session(exported["st2orl"]), lambda: pickle.loads(data)):
+        with pytest.raises(UserError, match=r"needs onnxruntime; pip install 'st2orl\[onnx\]'"):
+            build()
 
 
 def test_a_perception_trained_policy_exports_with_its_mask(tmp_path):
