@@ -25,6 +25,7 @@ POLICIES = (
     "iql_lds",
     "bc_lds",
     "bc_laser",
+    "st2orl_laser",
 )
 CROWDS = (
     ("orca", "ORCA humans"),

@@ -1,9 +1,9 @@
 #!/bin/bash
 # every shipped policy x {orca, orca visible, sfm, sfm visible} x both scenarios, test cases 0-499; skips done cells
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 export OMP_NUM_THREADS=1
 out=results/human_models
-for P in orca st2orl iql bc cadrl lstm_rl sarl dsrnn st2orl_lds iql_lds bc_lds bc_laser; do
+for P in orca st2orl iql bc cadrl lstm_rl sarl dsrnn st2orl_lds iql_lds bc_lds bc_laser st2orl_laser; do
   for S in simple complex; do
     for M in orca sfm; do
       for V in "" _visible; do
