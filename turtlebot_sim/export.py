@@ -15,7 +15,6 @@ import torch
 from torch import nn
 
 from policy.agents import export
-from policy.agents.methods import METHODS, VALUE
 from policy.util.errors import UserError
 from turtlebot_sim.options import DEFAULT_OFFSET
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION
@@ -24,7 +23,7 @@ from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL
 def unicycle(action: torch.Tensor, yaw: torch.Tensor, v_pref: float, speed_scale: float, offset: float) -> torch.Tensor:
     """What the harness does with an action, for tensors: the norm clipped to v_pref (as the worlds do),
     times the speed scale, then turtlebot_sim.adapter's offset-point law and the Waffle's limits."""
-    norm = torch.sqrt(action[..., 0] * action[..., 0] + action[..., 1] * action[..., 1])  # as ONNX's hypot
+    norm = export.hypot(action[..., 0], action[..., 1])
     keep = v_pref / torch.maximum(norm, torch.full_like(norm, v_pref)) * speed_scale
     vx, vy = action[..., 0] * keep, action[..., 1] * keep
     c, s = torch.cos(yaw), torch.sin(yaw)
@@ -56,11 +55,5 @@ def export_onnx(ckpt: dict, out: Path, speed_scale: float | None = None, offset:
             raise UserError(f"{flag}: must be a finite number > 0, got {value!r}")
     if speed_scale is None:
         return export.export_onnx(ckpt, out)
-    method = METHODS.get(ckpt["algo"])
-    if method is not None and method.acting == VALUE:
-        raise UserError(
-            f"--unicycle: a {ckpt['algo']} value network returns values, not a velocity; "
-            "export it without --unicycle (the lookahead picks the action)"
-        )
     head = UnicycleHead(float(ckpt["env_config"]["v_pref"]), speed_scale, offset)
     return export.export_onnx(ckpt, out, head)

@@ -45,8 +45,8 @@ from policy.util.io import atomic_write
 OPSET = 18
 
 
-def _hypot(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-    """hypot as ONNX has it (no overflow at room scale in float64)."""
+def hypot(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """hypot as ONNX has it (no overflow at room scale in float64); heads use it too."""
     return torch.sqrt(x * x + y * y)
 
 
@@ -55,7 +55,7 @@ def goal_axes(robot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     no float64 Atan); at the goal itself the direction is (1, 0), as arctan2(0, 0) = 0 gives."""
     to_goal = robot[..., GOAL] - robot[..., POS]
     dx, dy = to_goal[..., 0], to_goal[..., 1]
-    d = _hypot(dx, dy)
+    d = hypot(dx, dy)
     safe = torch.where(d > 0, d, torch.ones_like(d))
     return torch.where(d > 0, dx / safe, torch.ones_like(d)), dy / safe
 
@@ -68,7 +68,7 @@ def joint_rows(robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
     hvx, hvy, hr = humans[..., 2], humans[..., 3], humans[..., 4]
     one = torch.ones_like(rx)
     cols = [
-        _hypot(gx - px, gy - py) * one,
+        hypot(gx - px, gy - py) * one,
         v_pref * one,
         0 * one,
         r * one,
@@ -79,7 +79,7 @@ def joint_rows(robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
         hvx * c + hvy * s,
         hvy * c - hvx * s,
         hr,
-        _hypot(rx, ry),
+        hypot(rx, ry),
         r + hr,
     ]
     return torch.stack(cols, dim=-1)
@@ -96,7 +96,7 @@ def ego_rows(obs: torch.Tensor, robot: torch.Tensor) -> torch.Tensor:
     wx, wy = px * c - py * s + shift[..., 0], px * s + py * c + shift[..., 1]
     wvx, wvy = vx * c - vy * s, vx * s + vy * c
     moved = torch.stack(
-        [wx * cn + wy * sn, wy * cn - wx * sn, wvx * cn + wvy * sn, wvy * cn - wvx * sn, o[..., 10], _hypot(wx, wy)],
+        [wx * cn + wy * sn, wy * cn - wx * sn, wvx * cn + wvy * sn, wvy * cn - wvx * sn, o[..., 10], hypot(wx, wy)],
         dim=-1,
     ).float()
     robot_now = obs[:, -1:, :, :6].expand(-1, obs.shape[1], -1, -1)
@@ -162,6 +162,11 @@ def graph_for(ckpt: dict, head: nn.Module | None = None):
             f"--policy: a checkpoint of {ckpt['algo']!r} with a {ckpt['network'].get('class')!r}, "
             f"not one of {', '.join(METHODS)}; export a checkpoint that `st2orl train` wrote"
         )
+    if head is not None and method.acting not in (ACTOR, RECURRENT):
+        raise UserError(
+            f"--{head.name}: a {ckpt['algo']} value network returns values, not a velocity; "
+            f"export it without --{head.name} (the lookahead picks the action)"
+        )
     net = nets.build(ckpt["network"])
     net.load_state_dict(ckpt["network"]["state_dict"])
     h = int(ckpt["obs_spec"]["human_num"])
@@ -178,8 +183,6 @@ def graph_for(ckpt: dict, head: nn.Module | None = None):
     if method.acting == RECURRENT:
         example = (torch.zeros(2, 9), torch.zeros(2, h, 5), net.initial_hidden(2))
         return RecurrentGraph(net, head), example, ["robot", "humans", "hidden"], ["action", "hidden_out", *head_out]
-    if head is not None:
-        raise UserError(f"a {ckpt['algo']} value network returns values, not an action for a {head.name} head")
     return net.eval(), (torch.zeros(2, h, JOINT_DIM),), ["joint"], ["value"]
 
 

@@ -21,7 +21,7 @@ from policy.agents.lookahead import ValuePolicy
 from policy.agents.methods import ACTOR, METHODS, RECURRENT, VALUE, sensor_name
 from policy.crowd.config import MAX_HUMANS, SCENARIOS, CrowdConfig
 from policy.crowd.state import FRAMES, CrowdState, seen_radius
-from policy.util.errors import UserError, first_line
+from policy.util.errors import UserError, first_line, is_number
 
 METADATA = "st2orl"  # the metadata key that policy.agents.export writes
 
@@ -112,10 +112,6 @@ def _description(meta: str, session: Session, path: Path) -> dict:
     return info
 
 
-def _number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x)
-
-
 def _check_values(info: dict, path: Path) -> None:
     """The description's values, by type and range: they size the worlds and the metrics of the run."""
     env = info["env_config"]
@@ -140,13 +136,13 @@ def _check_values(info: dict, path: Path) -> None:
             f"a count in 1..{MAX_HUMANS}",
         ),
         *(
-            (f"env_config.{k}", env.get(k), _number(env.get(k)) and env[k] > 0, "a number > 0")
+            (f"env_config.{k}", env.get(k), is_number(env.get(k)) and env[k] > 0, "a number > 0")
             for k in ("dt", "radius", "v_pref")
         ),
         *(
             ()
             if info["acting"] != VALUE
-            else (("gamma", info["gamma"], _number(info["gamma"]) and 0 < info["gamma"] <= 1, "in (0, 1]"),)
+            else (("gamma", info["gamma"], is_number(info["gamma"]) and 0 < info["gamma"] <= 1, "in (0, 1]"),)
         ),
     )
     for key, value, ok, what in checks:

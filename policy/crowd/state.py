@@ -14,6 +14,7 @@ import numpy as np
 ROBOT_DIM, HUMAN_DIM = 6, 7
 JOINT_DIM = ROBOT_DIM + HUMAN_DIM  # 13
 FRAMES = 3
+HUMAN_PX, HUMAN_PY, HUMAN_VX, HUMAN_VY = 6, 7, 8, 9  # joint-row columns: the human in the robot-goal frame
 HUMAN_RADIUS_COL, DIST_COL, RADIUS_SUM_COL = 10, 11, 12  # joint-row columns; a human not seen has radius 0 there
 # The columns of CrowdState.robot, so that no module indexes the robot's state by number.
 POS, VEL, RADIUS, GOAL, V_PREF, THETA = slice(0, 2), slice(2, 4), 4, slice(5, 7), 7, 8

@@ -53,16 +53,12 @@ import numpy as np
 from filterpy.kalman import IMMEstimator, KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
-from policy.util.errors import UserError
+from policy.util.errors import UserError, is_number
 
 
 def _check(cls: str, name: str, value, ok: bool, allowed: str) -> None:
     if not ok:
         raise UserError(f"{cls}.{name} must be {allowed}, got {value!r}")
-
-
-def _finite(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _int(x) -> bool:
@@ -77,13 +73,13 @@ class DetectorConfig:
 
     def __post_init__(self):
         c = "DetectorConfig"
-        _check(c, "sigma", self.sigma, _finite(self.sigma) and self.sigma >= 0, ">= 0")
-        _check(c, "miss_prob", self.miss_prob, _finite(self.miss_prob) and 0 <= self.miss_prob <= 1, "in [0, 1]")
+        _check(c, "sigma", self.sigma, is_number(self.sigma) and self.sigma >= 0, ">= 0")
+        _check(c, "miss_prob", self.miss_prob, is_number(self.miss_prob) and 0 <= self.miss_prob <= 1, "in [0, 1]")
         _check(
             c,
             "max_range",
             self.max_range,
-            self.max_range is None or (_finite(self.max_range) and self.max_range > 0),
+            self.max_range is None or (is_number(self.max_range) and self.max_range > 0),
             "None or > 0",
         )
 
@@ -135,17 +131,17 @@ class TrackerConfig:
         _check(c, "model", self.model, self.model in MODELS, f"one of {', '.join(MODELS)}")
         for name in ("dt", "process_noise", "meas_sigma", "init_vel_sigma", "gate", "placeholder_distance"):
             v = getattr(self, name)
-            _check(c, name, v, _finite(v) and v > 0, "> 0")
+            _check(c, name, v, is_number(v) and v > 0, "> 0")
         js = self.imm_jump_sigma
         _check(
             c,
             "imm_jump_sigma",
             js,
-            isinstance(js, tuple) and len(js) == 2 and all(_finite(x) for x in js) and 0 < js[0] < js[1],
+            isinstance(js, tuple) and len(js) == 2 and all(is_number(x) for x in js) and 0 < js[0] < js[1],
             "a tuple (quiet, manoeuvre) with 0 < quiet < manoeuvre",
         )
         p = self.imm_manoeuvre_prob
-        _check(c, "imm_manoeuvre_prob", p, _finite(p) and 0 < p < 1, "in (0, 1)")
+        _check(c, "imm_manoeuvre_prob", p, is_number(p) and 0 < p < 1, "in (0, 1)")
         _check(c, "max_coast", self.max_coast, _int(self.max_coast) and self.max_coast >= 0, "an int >= 0")
         oc = self.occluded_coast
         _check(c, "occluded_coast", oc, _int(oc) and oc >= 0, "an int >= 0")
@@ -314,7 +310,7 @@ class Tracker:
 
     def __init__(self, num_slots: int, radius: float, config: TrackerConfig = TrackerConfig()):
         _check("Tracker", "num_slots", num_slots, _int(num_slots) and num_slots >= 1, "an int >= 1")
-        _check("Tracker", "radius", radius, _finite(radius) and radius > 0, "> 0")
+        _check("Tracker", "radius", radius, is_number(radius) and radius > 0, "> 0")
         self.num_slots, self.radius, self.config = int(num_slots), float(radius), config
         self._R = config.meas_sigma**2 * np.eye(2)
         # One filter per slot, allocated once and re-initialised on birth.

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.util.errors import UserError
+from policy.util.errors import UserError, is_number
 from policy.util.io import atomic_write
 
 X_CHOICES = ("auto", "update", "transitions", "episode", "rollouts", "wall_s")
@@ -50,8 +50,8 @@ class RunLog:
         val = self.validation()
         if wanted == "auto":
             wanted = "update" if all("update" in r for r in val) else "transitions"
-        if not all(_is_number(r.get(wanted)) for r in val):
-            have = [k for k in X_AXES if all(_is_number(r.get(k)) for r in val)]
+        if not all(is_number(r.get(wanted)) for r in val):
+            have = [k for k in X_AXES if all(is_number(r.get(k)) for r in val)]
             raise UserError(
                 f"--x {wanted}: {self.path} has no {wanted} in its validation rows; it has {', '.join(have)}"
             )
@@ -78,12 +78,12 @@ class RunLog:
         phases: dict[str, set] = {}
         for r in self.rows:
             for k in r:
-                if _is_loss(k) and _is_number(r[k]):
+                if _is_loss(k) and is_number(r[k]):
                     phases.setdefault(k, set()).add(r.get("phase"))
         out: dict[str, tuple[list, list]] = {}
         for r in self.rows:
             for k, ph in phases.items():
-                if k in r and _is_number(r[k]) and _is_number(r.get(x)):
+                if k in r and is_number(r[k]) and is_number(r.get(x)):
                     name = f"{k} ({r.get('phase')})" if len(ph) > 1 else k
                     xs, ys = out.setdefault(name, ([], []))
                     xs.append(r[x])
@@ -97,10 +97,6 @@ class Curve:
 
     label: str
     runs: list[RunLog] = field(default_factory=list)
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def _is_loss(key: str) -> bool:
@@ -131,7 +127,7 @@ def read_log(path, label: str | None = None) -> RunLog:
     val = [r for r in rows if "val_success" in r]
     if not val:
         raise UserError(f"{path}: no validation row (val_success); not a training log, or its run validated never")
-    bad = next((i for i, r in enumerate(val) if not _is_number(r["val_success"])), None)
+    bad = next((i for i, r in enumerate(val) if not is_number(r["val_success"])), None)
     if bad is not None:
         raise UserError(f"{path}: validation row {bad + 1} has val_success {val[bad]['val_success']!r}, not a number")
     return RunLog(label or log_label(path), path, rows)

@@ -29,7 +29,7 @@ from itertools import product
 from pathlib import Path
 
 from policy.agents.methods import METHODS
-from policy.util.errors import UserError
+from policy.util.errors import UserError, is_number
 from policy.util.executor import LOCAL
 from policy.util.interrupt import CtrlC
 from policy.util.io import atomic_write, write_json
@@ -211,7 +211,7 @@ def seed_row(run: Path, seed: int) -> dict:
             "reward": m["reward_crowdnav_g0.99"],
             "efficiency": m["efficiency"],
         }
-        wrong = next((k for k, v in row.items() if not (v is None or _is_number(v))), None)
+        wrong = next((k for k, v in row.items() if not (v is None or is_number(v))), None)
         if wrong:
             raise TypeError(f"{wrong} is not a number")
         path = run / "log.jsonl"
@@ -225,10 +225,6 @@ def seed_row(run: Path, seed: int) -> dict:
         "selected_at": {k: best[k] for k in ("update", "episode", "env_steps") if k in best},
         "val_success": best.get("val_success"),
     }
-
-
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def collect_rows(specs: list[RunSpec], root: Path) -> dict:

@@ -1,6 +1,7 @@
 """The one exception a user can fix. The CLI prints its message on one line and exits 2; any other
 exception is a bug and keeps its traceback."""
 
+import math
 import pickle
 import re
 
@@ -14,6 +15,11 @@ class DatasetError(UserError):
 
     Here, not in policy.data, so that code which only reads features (deployment) need not import
     the dataset layer (h5py) to raise it."""
+
+
+def is_number(x) -> bool:
+    """A finite int or float, not a bool: what a number read from a file or a flag must be."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def check_count(flag: str, value: int, low: int = 1, high: int | None = None) -> None:

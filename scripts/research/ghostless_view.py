@@ -10,15 +10,11 @@ Then train on the copy with the shipped recipe; validation still runs through th
 from __future__ import annotations
 
 import argparse
-import shutil
 
-import h5py
 import numpy as np
+from view_copy import edit_perceived
 
-from policy.crowd.state import HUMAN_RADIUS_COL, RADIUS_SUM_COL
-
-PX, PY = 6, 7  # joint-row columns (policy.crowd.state.joint_state)
-CHUNK = 20_000  # transitions per read
+from policy.crowd.state import HUMAN_PX, HUMAN_PY, HUMAN_RADIUS_COL, RADIUS_SUM_COL
 
 
 def main() -> None:
@@ -27,26 +23,19 @@ def main() -> None:
     ap.add_argument("out")
     ap.add_argument("--gate", type=float, default=0.6, help="m: a perceived row this close to a human is real")
     args = ap.parse_args()
-    shutil.copyfile(args.dataset, args.out)
-    with h5py.File(args.out, "r+") as f:
-        for true_key, key in (
-            ("observations", "perceived/observations"),
-            ("next_observations", "perceived/next_observations"),
-        ):
-            rows, dropped, shown = f[key], 0, 0
-            for start in range(0, len(rows), CHUNK):
-                x, t = rows[start : start + CHUNK], f[true_key][start : start + CHUNK]  # (n, frames, H, 13) each
-                seen, real = x[..., HUMAN_RADIUS_COL] > 0, t[..., HUMAN_RADIUS_COL] > 0
-                gap = np.hypot(*(x[..., :, None, c] - t[..., None, :, c] for c in (PX, PY)))  # (n, frames, rows, H)
-                ghost = seen & ~(np.where(real[..., None, :], gap, np.inf) < args.gate).any(axis=-1)
-                x[..., RADIUS_SUM_COL] -= np.where(ghost, x[..., HUMAN_RADIUS_COL], 0)  # r + r_n becomes r
-                x[..., HUMAN_RADIUS_COL] = np.where(ghost, 0, x[..., HUMAN_RADIUS_COL])
-                rows[start : start + CHUNK] = x
-                dropped, shown = dropped + int(ghost.sum()), shown + int(seen.sum())
-            print(
-                f"{key}: {dropped:,} of {shown:,} seen rows ({dropped / shown:.2%}) had no human within {args.gate} m"
-            )
-        f.attrs["ghostless_view"] = f"gate {args.gate} m, of {args.dataset}"
+
+    def drop_ghosts(x: np.ndarray, true: np.ndarray) -> np.ndarray:
+        seen, real = x[..., HUMAN_RADIUS_COL] > 0, true[..., HUMAN_RADIUS_COL] > 0
+        # (n, frames, rows, H): each perceived row's distance to each true human of the same frame
+        gap = np.hypot(*(x[..., :, None, c] - true[..., None, :, c] for c in (HUMAN_PX, HUMAN_PY)))
+        ghost = seen & ~(np.where(real[..., None, :], gap, np.inf) < args.gate).any(axis=-1)
+        x[..., RADIUS_SUM_COL] -= np.where(ghost, x[..., HUMAN_RADIUS_COL], 0)  # r + r_n becomes r
+        x[..., HUMAN_RADIUS_COL] = np.where(ghost, 0, x[..., HUMAN_RADIUS_COL])
+        return np.array([ghost.sum(), seen.sum()])  # summed over the chunks
+
+    counts = edit_perceived(args.dataset, args.out, drop_ghosts, f"ghostless: gate {args.gate} m")
+    for key, (n, seen) in counts.items():
+        print(f"{key}: {n:,} of {seen:,} seen rows ({n / seen:.2%}) had no human within {args.gate} m")
 
 
 if __name__ == "__main__":

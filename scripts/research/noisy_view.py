@@ -12,15 +12,11 @@ noise: the frames of one stack are not a filtered track, as the stand-in's are.
 from __future__ import annotations
 
 import argparse
-import shutil
 
-import h5py
 import numpy as np
+from view_copy import edit_perceived
 
-from policy.crowd.state import DIST_COL, HUMAN_RADIUS_COL, RADIUS_SUM_COL
-
-PX, PY, VX, VY = 6, 7, 8, 9  # joint-row columns (policy.crowd.state.joint_state)
-CHUNK = 50_000  # transitions per read
+from policy.crowd.state import DIST_COL, HUMAN_PX, HUMAN_PY, HUMAN_RADIUS_COL, HUMAN_VX, HUMAN_VY
 
 
 def main() -> None:
@@ -31,21 +27,18 @@ def main() -> None:
     ap.add_argument("--vel", type=float, default=0.2, help="m/s (the stand-in's median velocity error 0.24 m/s)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    shutil.copyfile(args.dataset, args.out)
     rng = np.random.default_rng(args.seed)
-    with h5py.File(args.out, "r+") as f:
-        for key in ("perceived/observations", "perceived/next_observations"):
-            rows = f[key]
-            for start in range(0, len(rows), CHUNK):
-                x = rows[start : start + CHUNK]
-                seen = x[..., HUMAN_RADIUS_COL] > 0
-                for cols, sigma in (((PX, PY), args.pos), ((VX, VY), args.vel)):
-                    for c in cols:
-                        x[..., c] += np.where(seen, rng.normal(0.0, sigma, seen.shape), 0.0).astype(x.dtype)
-                x[..., DIST_COL] = np.where(seen, np.hypot(x[..., PX], x[..., PY]), x[..., DIST_COL])
-                assert np.all(x[..., RADIUS_SUM_COL] >= x[..., HUMAN_RADIUS_COL])  # radii untouched
-                rows[start : start + CHUNK] = x
-        f.attrs["noisy_view"] = f"pos {args.pos} m, vel {args.vel} m/s, seed {args.seed}, of {args.dataset}"
+
+    def add_noise(x: np.ndarray, _true: np.ndarray) -> int:
+        seen = x[..., HUMAN_RADIUS_COL] > 0
+        for cols, sigma in (((HUMAN_PX, HUMAN_PY), args.pos), ((HUMAN_VX, HUMAN_VY), args.vel)):
+            for c in cols:
+                x[..., c] += np.where(seen, rng.normal(0.0, sigma, seen.shape), 0.0).astype(x.dtype)
+        x[..., DIST_COL] = np.where(seen, np.hypot(x[..., HUMAN_PX], x[..., HUMAN_PY]), x[..., DIST_COL])
+        return int(seen.sum())
+
+    note = f"noisy: pos {args.pos} m, vel {args.vel} m/s, seed {args.seed}"
+    edit_perceived(args.dataset, args.out, add_noise, note, chunk=50_000)  # the draws follow the chunks
     print(f"{args.out}: perceived rows with N(0, {args.pos} m) positions and N(0, {args.vel} m/s) velocities")
 
 

@@ -15,10 +15,9 @@ import argparse
 import h5py
 import numpy as np
 
-from policy.crowd.state import DIST_COL, HUMAN_RADIUS_COL
+from policy.crowd.state import DIST_COL, HUMAN_PX, HUMAN_PY, HUMAN_RADIUS_COL, HUMAN_VX, HUMAN_VY
 
 BINS = (0.0, 1.0, 2.0, 3.5, np.inf)  # m: the LDS-01 reaches 3.5
-PX, PY, VX, VY = 6, 7, 8, 9  # joint-row columns (policy.crowd.state.joint_state)
 
 
 def main() -> None:
@@ -36,7 +35,7 @@ def main() -> None:
             true = f["observations"][: args.rows, -1]  # (N, H, 13) joint rows of the current frame
             perceived = f["perceived/observations"][: args.rows, -1]
         real, shown = true[..., HUMAN_RADIUS_COL] > 0, perceived[..., HUMAN_RADIUS_COL] > 0
-        gap = np.hypot(*(true[:, :, None, c] - perceived[:, None, :, c] for c in (PX, PY)))  # (N, H, slots)
+        gap = np.hypot(*(true[:, :, None, c] - perceived[:, None, :, c] for c in (HUMAN_PX, HUMAN_PY)))  # (N, H, slots)
         to_rows = np.where(shown[:, None, :], gap, np.inf)
         nearest_row, match = to_rows.min(axis=2), to_rows.argmin(axis=2)  # (N, H) each
         seen = nearest_row < args.gate
@@ -50,10 +49,10 @@ def main() -> None:
         hidden = (~seen[n, near] & (dist[n, near] < 2.0)).mean()
         near_seen = real & seen & (dist < 2.0)
         error = np.median(nearest_row[near_seen])
-        vel = [np.take_along_axis(perceived[..., c], match, axis=1) - true[..., c] for c in (VX, VY)]
+        vel = [np.take_along_axis(perceived[..., c], match, axis=1) - true[..., c] for c in (HUMAN_VX, HUMAN_VY)]
         vel_error = np.median(np.hypot(*vel)[near_seen])
         nearest_human = np.where(real[:, :, None], gap, np.inf).min(axis=1)  # (N, slots)
-        close = shown & (np.hypot(perceived[..., PX], perceived[..., PY]) < 2.0)
+        close = shown & (np.hypot(perceived[..., HUMAN_PX], perceived[..., HUMAN_PY]) < 2.0)
         ghosts = (nearest_human[close] >= args.gate).mean()
         tail = f"{hidden:.3f} | {error:.3f} m | {vel_error:.3f} m/s | {ghosts:.3f} of {close.sum():,}"
         print(f"| {path} | " + " | ".join(cells) + f" | {tail} |")
