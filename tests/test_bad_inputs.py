@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from policy.cli.args import count, range_arg
+from policy.cli.flags import count
 from policy.cli.main import build_parser, main
+from policy.cli.train import family_parser
 from policy.crowd.config import CrowdConfig
 from policy.data.collect import collect
 
@@ -18,6 +19,8 @@ BASE = {
     "render": ["--out", "{tmp}/r.png"],
     "collect": ["--out", "{tmp}/c.h5", "--transitions", "100", "--workers", "1"],
     "train": ["--dataset", "{ds}", "--out", "{tmp}/run", "--updates", "1"],
+    "train --algo cadrl": ["--out", "{tmp}/run", "--il-episodes", "1", "--episodes", "0"],
+    "train --algo dsrnn": ["--out", "{tmp}/run", "--env-steps", "480"],  # one rollout
     "stats": ["{ds}"],
     "export-minari": ["{ds}", "--root", "{tmp}/minari"],
     "deploy": ["--episodes", "1"],
@@ -32,6 +35,8 @@ OUTPUTS = {
         "render": ".png",
         "collect": ".h5",
         "train": "",
+        "train --algo cadrl": "",
+        "train --algo dsrnn": "",
         "export": ".onnx",
         "sweep": "",
         "plot": ".png",
@@ -60,7 +65,7 @@ def _bad_values(action: argparse.Action, command: str) -> list[str]:
         return ["abc", "2.5", "-1"]
     if action.type is int:
         return ["abc", "-1"]
-    if action.type in (float, range_arg):
+    if action.type is float or getattr(action.type, "__name__", None) == "float":  # float, or float | None
         return ["abc", "nan", "-1"]
     if dest == "id":
         return ["noslash", "bad id/x-v0", "../../x-v0"]
@@ -77,8 +82,13 @@ def _bad_values(action: argparse.Action, command: str) -> list[str]:
 
 def _cases():
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    for command, parser in sub.choices.items():
+    parsers = {c: p for c, p in sub.choices.items() if c != "train"}  # train's flags are its families'
+    parsers |= {"train": family_parser("st2orl")}
+    parsers |= {f"train --algo {a}": family_parser(a) for a in ("cadrl", "dsrnn")}
+    for command, parser in parsers.items():
         for action in parser._actions:
+            if command.startswith("train --algo") and action.dest == "algo":
+                continue
             for value in _bad_values(action, command):
                 flag = action.option_strings[0] if action.option_strings else None
                 yield pytest.param(command, flag, value, id=f"{command} {flag or action.dest}={value}")
@@ -107,9 +117,7 @@ def _argv(command, flag, value, fill):
     if flag in base:  # the base gives it: override in place
         i = base.index(flag)
         base = base[:i] + base[i + 2 :]
-    if flag == "--episodes" and command == "train":  # an online-only flag: with --algo cadrl
-        base = ["--algo", "cadrl", "--out", fill["tmp"] + "/run"]
-    return [command, *base, flag, value]
+    return [*command.split(), *base, flag, value]
 
 
 def _files(folder):

@@ -99,3 +99,28 @@ def test_shipped_evaluation_reproduces_its_first_cases(name, tmp_path, capsys):
         if not same:
             differ.append(f"case {w['case']}: {w} -> { {key: g[key] for key in w} }")
     assert not differ, f"{name}: {len(differ)} of {CASES} cases no longer as committed:\n" + "\n".join(differ)
+
+
+@pytest.mark.parametrize("cmd", sorted(CHECKPOINTS.glob("*.cmd")), ids=lambda p: p.stem)
+def test_each_cmds_train_line_parses_to_its_checkpoints_config(cmd):
+    """The last `st2orl train` line of each `.cmd` (the one that made the checkpoint) still parses under
+    the generated flags, into the very config the checkpoint records (fields added since take defaults)."""
+    from dataclasses import asdict
+
+    from policy.agents.checkpoint import read_checkpoint
+    from policy.cli.main import build_parser
+    from policy.cli.train import train_config
+
+    lines = [line for line in cmd.read_text().splitlines() if line.startswith("st2orl train ")]
+    ck = read_checkpoint(cmd.with_suffix(".pt"))
+    made = asdict(train_config(build_parser().parse_args(shlex.split(lines[-1])[1:])))
+    recorded = next(ck[k] for k in ("train", "value_rl", "ppo") if k in ck)
+    if "ppo" in ck:  # trained when DS-RNN's gamma was per 0.25 s step (0.99); per second it is 0.99 ** 4
+        recorded = {**recorded, "gamma": recorded["gamma"] ** 4}
+    for key, value in recorded.items():
+        if key == "obs":
+            assert {k: made["obs"][k] for k in value} == value
+        elif key == "gamma":
+            assert made[key] == pytest.approx(value, rel=1e-12)
+        else:
+            assert made[key] == value, key

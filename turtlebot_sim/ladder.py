@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import SUCCESS
-from policy.perception.tracker import DetectorConfig
+from policy.perception.centres import DetectorConfig
 from policy.runner.rollout import evaluate
 from policy.util.executor import LOCAL, Executor
 from turtlebot_sim.episode import deploy_summary

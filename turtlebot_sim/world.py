@@ -60,9 +60,10 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import swept_surface_distance
 from policy.crowd.state import CrowdState
 from policy.crowd.world import CrowdWorld
+from policy.perception.centres import DetectorConfig
 from policy.perception.laser import LaserConfig
 from policy.perception.sensor import Sensor, SensorConfig
-from policy.perception.tracker import DetectorConfig, TrackerConfig
+from policy.perception.tracker import TrackerConfig
 from policy.util.errors import UserError
 from turtlebot_sim import adapter, bodies
 from turtlebot_sim.adapter import AdapterConfig

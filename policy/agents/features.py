@@ -24,6 +24,7 @@ import numpy as np
 
 from policy.crowd.state import DIST_COL, FRAMES, HUMAN_RADIUS_COL, JOINT_DIM, POS, ROBOT_DIM, goal_axes
 from policy.util.errors import DatasetError
+from policy.util.settings import setting
 
 ROBOT_VEL_COLS = (4, 5)
 # The goal frame's lateral columns (robot vy, human py, human vy). A scene mirrored about the robot->goal
@@ -34,11 +35,23 @@ CONSTANT_COLS = (1, 2, 3, 10, 12)  # v_pref, theta, robot radius, human radius, 
 
 @dataclass(frozen=True)
 class ObsSpec:
-    frames: int = 1
-    robot_velocity: bool = False
-    ego_history: bool = True
+    frames: int = setting(1, "frames of the stack the policy sees", choices=(1, 2, 3))
+    robot_velocity: bool = setting(
+        False, "let the policy see the robot's own velocity (then it copies its previous action; learning_notes.md)"
+    )
+    ego_history: bool = setting(
+        True,
+        "past frames relative to the past robot positions (the paper's stack) instead of the current one",
+        flag="--raw-history",
+        negate=True,
+    )
     sort_humans: bool = True
-    mask_unseen: bool = False
+    mask_unseen: bool = setting(
+        False,
+        "learn from what the dataset's sensor showed (a dataset from `collect --perception tracker` or laser), "
+        "ignore the humans it did not see, and validate through that sensor",
+        flag="--perceived",
+    )
 
     @classmethod
     def from_dict(cls, d: dict) -> ObsSpec:

@@ -17,17 +17,18 @@ from dataclasses import dataclass, field
 import torch
 
 from policy.crowd.config import CrowdConfig
-from policy.crowd.reward import step_discount
+from policy.crowd.reward import GAMMA_HELP, step_discount
 from policy.nets import GaussianPolicy, TwinQ, VNet
 from policy.util.errors import UserError
+from policy.util.settings import setting
 
 
 @dataclass
 class IQLConfig:
-    tau: float = 0.8  # the paper's expectile
-    beta: float = 100.0  # the paper's inverse temperature
-    exp_clip: float = 100.0  # CORL's clip of exp(beta * advantage)
-    gamma: float = 0.9  # the paper's, per second of travel (`step_discount`: 0.9 ** 0.25 per 0.25 s step)
+    tau: float = setting(0.8, "IQL expectile (default {default}, the paper's)")
+    beta: float = setting(100.0, "IQL inverse temperature (default {default}, the paper's)")
+    exp_clip: float = setting(100.0, "clip of exp(beta * advantage) (default {default}, CORL's)")
+    gamma: float = setting(0.9, GAMMA_HELP + "; default {default}, the paper's")  # 0.9 ** 0.25 per 0.25 s step
     polyak: float = 0.005  # CORL's target update rate
     lr: float = 5e-4
     batch_size: int = 128
@@ -36,14 +37,14 @@ class IQLConfig:
     actor_lr_decay: int = 0  # > 0: the actor's lr falls to 0 by a cosine over this many updates (the IQL authors')
 
     def __post_init__(self):
-        for flag, value, ok, bound in (
-            ("--tau", self.tau, 0 < self.tau < 1, "in (0, 1)"),
-            ("--beta", self.beta, self.beta > 0, "> 0"),
-            ("--exp-clip", self.exp_clip, self.exp_clip > 0, "> 0"),
-            ("--gamma", self.gamma, 0 < self.gamma < 1, "in (0, 1)"),
+        for name, value, ok, bound in (
+            ("tau", self.tau, 0 < self.tau < 1, "in (0, 1)"),
+            ("beta", self.beta, self.beta > 0, "> 0"),
+            ("exp_clip", self.exp_clip, self.exp_clip > 0, "> 0"),
+            ("gamma", self.gamma, 0 < self.gamma < 1, "in (0, 1)"),
         ):
             if not ok:  # NaN fails every comparison, so it lands here too
-                raise UserError(f"{flag}: must be {bound}, got {value}")
+                raise UserError(f"{name}: must be {bound}, got {value}")
         if self.actor_lr_decay < 0:
             raise UserError(f"actor_lr_decay: updates >= 0, got {self.actor_lr_decay}")
 

@@ -9,5 +9,5 @@ from policy.util.errors import UserError, check_count
 def check_online(eval_cases: int, gamma: float, seed: int) -> None:
     check_count("eval_cases", eval_cases, 1, SEED_CAPACITY["val"])
     if not 0 < gamma < 1:  # NaN fails too
-        raise UserError(f"--gamma: must be in (0, 1), got {gamma}")
-    check_count("--seed", seed, 0, 1999)
+        raise UserError(f"gamma: must be in (0, 1), got {gamma}")
+    check_count("seed", seed, 0, 1999)

@@ -30,42 +30,45 @@ import torch
 from policy.agents.learned import RecurrentPolicy
 from policy.algos.online import check_online
 from policy.crowd.config import CrowdConfig, train_seed
-from policy.crowd.reward import COLLISION, SUCCESS, step_discount
+from policy.crowd.reward import COLLISION, GAMMA_HELP, SUCCESS, step_discount
 from policy.crowd.state import from_goal_frame, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.nets.dsrnn import DSRNN
 from policy.runner.rollout import batch_states
 from policy.util.errors import UserError, check_count
+from policy.util.settings import setting
 
 REWARDS = ("paper", "dsrnn")
 
 
 @dataclass
 class PPOConfig:
-    env_steps: int = 1_000_000  # the paper's Efficiency budget (Reward 0.905 / Efficiency 0.090)
+    env_steps: int = setting(  # the paper's Efficiency budget (Reward 0.905 / Efficiency 0.090)
+        1_000_000, "environment transitions to train for (default {default}, the paper's budget)"
+    )
     n_envs: int = 16  # the authors' help text: 16 processes
     n_steps: int = 30  # the authors' rollout and sequence length
     epochs: int = 5
     minibatches: int = 2
     lr: float = 3e-4  # the authors' 4e-5 is for 1e7 steps; see docs/deviations.md
     adam_eps: float = 1e-5
-    gamma: float = 0.99**4  # per second (`step_discount`): the authors' 0.99 per 0.25 s step, exactly
+    gamma: float = setting(0.99**4, GAMMA_HELP + "; default {default}, the authors' 0.99 per 0.25 s step")
     gae_lambda: float = 0.95
     clip: float = 0.2
     value_coef: float = 0.5
     entropy_coef: float = 0.0
     max_grad_norm: float = 0.5
     reward: str = "paper"  # paper: eq. 5 | dsrnn: the DS-RNN authors' (+10 / -20 / discomfort / 2 x progress)
-    eval_every: int = 50_000  # env steps between validation runs
-    eval_cases: int = 100
-    seed: int = 0
+    eval_every: int = setting(50_000, "env steps between validation runs")
+    eval_cases: int = setting(100, "validation cases 0..N-1 behind each selection")
+    seed: int = setting(0, "network initialisation, the rollouts and their episodes")
     save_every_s: float = 120.0
     net: dict = field(default_factory=dict)  # DSRNN kwargs beyond human_num
 
     def __post_init__(self):
         for flag, value, low in (
-            ("--env-steps", self.env_steps, 1),
-            ("--eval-every", self.eval_every, 1),
+            ("env_steps", self.env_steps, 1),
+            ("eval_every", self.eval_every, 1),
             ("n_envs", self.n_envs, 1),
             ("n_steps", self.n_steps, 1),
             ("epochs", self.epochs, 1),

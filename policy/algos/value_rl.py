@@ -25,24 +25,30 @@ import torch
 from policy.agents.lookahead import LOOKAHEADS, ValuePolicy
 from policy.algos.online import check_online
 from policy.crowd.config import CrowdConfig
-from policy.crowd.reward import COLLISION, SUCCESS, step_discount
+from policy.crowd.reward import COLLISION, GAMMA_HELP, SUCCESS, step_discount
 from policy.crowd.state import CrowdState, joint_state
 from policy.nets import VALUE_NETS
 from policy.util.errors import UserError, check_count
+from policy.util.settings import setting
 
 
 @dataclass
 class ValueRLConfig:
     algo: str = "sarl"
-    lookahead: str = "query_env"
-    gamma: float = 0.9
-    il_episodes: int = 3_000
+    lookahead: str = setting(
+        "query_env",
+        "how the lookahead predicts the humans in training: the world's true next step (query_env, CrowdNav's) or "
+        "constant velocity (cv)",
+        choices=LOOKAHEADS,
+    )
+    gamma: float = setting(0.9, GAMMA_HELP + "; default {default}, CrowdNav's")
+    il_episodes: int = setting(3_000, "ORCA demonstration episodes")
     il_epochs: int = 50
     il_lr: float = 0.01
     il_safety_space: float = 0.15
-    rl_episodes: int = 10_000
+    rl_episodes: int = setting(10_000, "RL episodes after imitation", flag="--episodes")
     rl_lr: float = 1e-3
-    train_batches: int = 100  # value updates after each RL episode
+    train_batches: int = setting(100, "value updates (batch 100) after each RL episode")
     batch_size: int = 100
     capacity: int = 100_000
     target_update: int = 50  # episodes between target-network copies
@@ -50,24 +56,24 @@ class ValueRLConfig:
     eps_end: float = 0.1
     eps_decay: int = 4_000
     lockstep: int = 10  # episodes sampled together
-    eval_every: int = 1_000  # RL episodes between validation runs
-    eval_cases: int = 100
-    seed: int = 0
+    eval_every: int = setting(1_000, "RL episodes between validation runs")
+    eval_cases: int = setting(100, "validation cases 0..N-1 behind each selection")
+    seed: int = setting(0, "network initialisation, exploration and the training episodes")
     save_every_s: float = 120.0
 
     def __post_init__(self):
         if self.algo not in VALUE_NETS:
             raise UserError(f"--algo: unknown {self.algo!r}; choose one of {', '.join(VALUE_NETS)}")
         if self.lookahead not in LOOKAHEADS:
-            raise UserError(f"--lookahead: unknown {self.lookahead!r}; choose one of {', '.join(LOOKAHEADS)}")
-        for flag, value, low in (
-            ("--il-episodes", self.il_episodes, 1),
-            ("--episodes", self.rl_episodes, 0),
-            ("--train-batches", self.train_batches, 1),
-            ("--il-epochs", self.il_epochs, 1),
-            ("--eval-every", self.eval_every, 1),
+            raise UserError(f"lookahead: unknown {self.lookahead!r}; choose one of {', '.join(LOOKAHEADS)}")
+        for name, value, low in (
+            ("il_episodes", self.il_episodes, 1),
+            ("rl_episodes", self.rl_episodes, 0),
+            ("train_batches", self.train_batches, 1),
+            ("il_epochs", self.il_epochs, 1),
+            ("eval_every", self.eval_every, 1),
         ):
-            check_count(flag, value, low)
+            check_count(name, value, low)
         check_online(self.eval_cases, self.gamma, self.seed)
 
     def epsilon(self, episode: int) -> float:

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from policy.agents.methods import SHIPPED
+from policy.cli.flags import add_settings, command_line, count, given, given_flags
 from policy.crowd.config import HUMAN_MODELS, MAX_HUMANS, PERCEPTIONS, SCENARIOS, CrowdConfig
 from policy.util.errors import UserError
 from policy.util.executor import BACKENDS, Executor
@@ -21,25 +22,24 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 class Parser(argparse.ArgumentParser):
-    """Every `st2orl` parser: defaults in --help, and a mistake in one line."""
+    """Every `st2orl` parser: defaults in --help, and a mistake in one line.
+
+    `delegate`: a function (args, namespace) -> (namespace, unknown) that parses in this parser's place
+    (`st2orl train` hands its arguments to the parser of --algo's family)."""
+
+    delegate = None
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", HelpFormatter)  # --help shows defaults
         super().__init__(*args, **kwargs)
 
+    def parse_known_args(self, args=None, namespace=None):
+        if self.delegate is None:
+            return super().parse_known_args(args, namespace)
+        return self.delegate(list(sys.argv[1:] if args is None else args), namespace)
+
     def error(self, message):  # one line instead of argparse's usage block
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
-def count(text: str) -> int:
-    """argparse type of an integer flag that also takes 5e5 or 500_000."""
-    try:
-        value = float(text.replace("_", ""))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not value.is_integer():
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
-    return int(value)
 
 
 def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
@@ -192,102 +192,64 @@ def add_perception_arg(p, what: str = "") -> None:
     )
 
 
-def range_arg(text: str) -> float | None:
-    """argparse type of --laser-range: metres, or none for an unlimited (ideal) laser."""
-    if text.lower() == "none":
-        return None
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected metres or none, got {text!r}") from None
-
-
 def add_detector_args(p) -> None:
-    """The sensor of tracker perception (`policy.perception.tracker.DetectorConfig`) and the laser's
-    (`policy.perception.laser.LaserConfig`)."""
-    p.add_argument("--miss-prob", type=float, default=0.0, help="tracker perception: detection miss probability")
-    p.add_argument(
-        "--max-range", type=float, default=None, help="tracker perception: detection range, m (the LDS reaches 3.5)"
-    )
-    g = p.add_argument_group("laser perception (the LDS-01: 360 beams, 0.12-3.5 m, 10 mm / 3.5 % noise)")
-    g.add_argument(
-        "--laser-range", type=range_arg, default=LASER_DEFAULTS["range_max"], metavar="M", help="m, or none: unlimited"
-    )
-    g.add_argument(
-        "--laser-body",
-        choices=("legs", "disc"),
-        default=LASER_DEFAULTS["body"],
-        help="what of a person the scan cuts: two shins at 0.132 m, or the 0.3 m body disc",
-    )
-    g.add_argument("--laser-beams", type=count, default=LASER_DEFAULTS["beams"], help="beams per scan")
-    g.add_argument("--no-laser-noise", action="store_true", help="exact ranges (no range noise)")
+    """The sensor of tracker perception (`policy.perception.centres.DetectorConfig`) and the laser's
+    (`policy.perception.laser.LaserConfig`), their flags generated from the two configs."""
+    from policy.perception.centres import DetectorConfig
+    from policy.perception.laser import LaserConfig
 
-
-# The laser flags, their LaserConfig fields and defaults (kept here so that parsing imports no numpy).
-LASER_FLAGS = (("--laser-range", "range_max"), ("--laser-body", "body"), ("--laser-beams", "beams"))
-LASER_DEFAULTS = {"range_max": 3.5, "body": "legs", "beams": 360, "noise": True}
+    add_settings(p, DetectorConfig)
+    add_settings(
+        p.add_argument_group("laser perception (the LDS-01: 360 beams, 0.12-3.5 m, 10 mm / 3.5 % noise)"), LaserConfig
+    )
 
 
 def detector_flags(args) -> list[str]:
-    """The sensor flags (tracker and laser) this run moves from their defaults."""
-    return _tracker_flags(args) + _laser_flags(args)
+    """The sensor flags (tracker and laser) this command line gave."""
+    from policy.perception.centres import DetectorConfig
+    from policy.perception.laser import LaserConfig
 
-
-def _tracker_flags(args) -> list[str]:
-    given = (("--miss-prob", args.miss_prob, 0.0), ("--max-range", args.max_range, None))
-    return [flag for flag, value, default in given if value != default]
-
-
-def _laser_flags(args) -> list[str]:
-    moved = [flag for flag, field in LASER_FLAGS if getattr(args, field_dest(flag)) != LASER_DEFAULTS[field]]
-    return moved + (["--no-laser-noise"] if args.no_laser_noise else [])
-
-
-def field_dest(flag: str) -> str:
-    return flag.lstrip("-").replace("-", "_")
+    return given_flags(args, DetectorConfig) + given_flags(args, LaserConfig)
 
 
 def detector_config(args):
-    from policy.perception.tracker import DetectorConfig  # lazy: the tracker's filterpy and scipy (over a second)
+    from policy.perception.centres import DetectorConfig
 
-    return DetectorConfig(miss_prob=args.miss_prob, max_range=args.max_range)
+    return DetectorConfig(**given(args, DetectorConfig))
 
 
 def laser_config(args):
-    from policy.perception.laser import LaserConfig  # lazy: numpy
+    from policy.perception.laser import LaserConfig
 
-    fields = {field: getattr(args, field_dest(flag)) for flag, field in LASER_FLAGS}
-    return LaserConfig(**fields, noise=not args.no_laser_noise)
+    return LaserConfig(**given(args, LaserConfig))
 
 
 def sensor_config(args):
     """The run's `SensorConfig` from --perception and its sensor's flags."""
-    from policy.perception.sensor import SensorConfig  # lazy: as detector_config
+    from policy.perception.centres import DetectorConfig
+    from policy.perception.laser import LaserConfig
+    from policy.perception.sensor import SensorConfig  # lazy: the tracker's filterpy and scipy (over a second)
 
-    if args.perception == "truth" and (given := _tracker_flags(args)):
-        raise UserError(f"{given[0]}: a setting of the tracker's sensor; add --perception tracker")
-    if args.perception != "laser" and (given := _laser_flags(args)):
-        raise UserError(f"{given[0]}: a setting of the laser; add --perception laser")
-    if args.perception == "laser" and (given := _tracker_flags(args)):
-        raise UserError(f"{given[0]}: a setting of the tracker perception's centre sensor; the laser's are --laser-*")
+    centre, laser = given_flags(args, DetectorConfig), given_flags(args, LaserConfig)
+    if args.perception == "truth" and centre:
+        raise UserError(f"{centre[0]}: a setting of the tracker's sensor; add --perception tracker")
+    if args.perception != "laser" and laser:
+        raise UserError(f"{laser[0]}: a setting of the laser; add --perception laser")
+    if args.perception == "laser" and centre:
+        raise UserError(f"{centre[0]}: a setting of the tracker perception's centre sensor; the laser's are --laser-*")
     return SensorConfig(args.perception, detector_config(args), laser=laser_config(args))
 
 
 def sensor_flags(sensor: dict | None) -> list[str]:
     """The command-line flags of a `SensorConfig.to_dict()` (none for the truth): `sensor_config`'s inverse."""
+    from policy.perception.centres import DetectorConfig
+    from policy.perception.laser import LaserConfig
+
     if not sensor or sensor["perception"] == "truth":
         return []
     if sensor["perception"] == "laser":
-        laser = {**LASER_DEFAULTS, **sensor.get("laser", {})}
-        out = ["--perception", "laser"]
-        for flag, field in LASER_FLAGS:
-            if laser[field] != LASER_DEFAULTS[field]:
-                out += [flag, "none" if laser[field] is None else str(laser[field])]
-        return out + ([] if laser["noise"] else ["--no-laser-noise"])
-    d, given = sensor["detector"], (("--max-range", "max_range", None), ("--miss-prob", "miss_prob", 0.0))
-    return ["--perception", sensor["perception"]] + [
-        a for flag, key, default in given if d[key] != default for a in (flag, str(d[key]))
-    ]
+        return ["--perception", "laser", *command_line(LaserConfig, sensor.get("laser", {}))]
+    return ["--perception", sensor["perception"], *command_line(DetectorConfig, sensor["detector"])]
 
 
 def add_backend_args(p) -> None:

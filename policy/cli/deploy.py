@@ -20,7 +20,6 @@ from policy.cli.args import (
     add_perception_arg,
     add_threads_arg,
     add_world_args,
-    count,
     detector_config,
     detector_flags,
     executor,
@@ -29,6 +28,7 @@ from policy.cli.args import (
     scenario_config,
     sensor_config,
 )
+from policy.cli.flags import count
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY
 from policy.util.errors import UserError, check_count
 from policy.util.threads import usable_cores

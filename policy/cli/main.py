@@ -16,29 +16,10 @@ import sys
 
 from policy.cli import data, deploy, evaluate, plot, replay, train
 from policy.cli.args import Parser
+from policy.cli.flags import user_message
 from policy.util.errors import UserError
 from policy.util.interrupt import SIGNALS, signals_as_ctrl_c
 from policy.util.threads import use_threads
-
-# Config classes name their fields; a user typed the flag. Messages that start with a field say the flag.
-FIELD_FLAGS = {
-    "time_limit": "--time-limit",
-    "human_num": "--humans",
-    "safety_space": "--safety-space",
-    "DetectorConfig.miss_prob": "--miss-prob",
-    "DetectorConfig.max_range": "--max-range",
-    "CameraConfig.width": "--width",
-    "CameraConfig.height": "--height",
-    "DeployConfig.frames_per_step": "--frames-per-step",
-}
-
-
-def user_message(e: UserError) -> str:
-    msg = str(e)
-    for field, flag in FIELD_FLAGS.items():
-        if msg.startswith(field):
-            return flag + msg[len(field) :]
-    return msg
 
 
 def build_parser() -> Parser:
@@ -72,7 +53,7 @@ def _main(argv) -> int:
     except UserError as e:
         if os.environ.get("ST2ORL_DEBUG"):
             raise
-        print(f"{_name(args)}: error: {user_message(e)}", file=sys.stderr)
+        print(f"{_name(args)}: error: {user_message(str(e))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:
         print(f"{_name(args)}: interrupted" + (f"; {e}" if str(e) else ""), file=sys.stderr)

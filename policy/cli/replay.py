@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from policy.cli.args import count
+from policy.cli.flags import count
 from policy.crowd.config import SCENARIOS
 from policy.util.errors import UserError
 from turtlebot_sim.options import ROBOT_VELOCITIES

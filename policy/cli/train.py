@@ -4,178 +4,66 @@ Its imports are lazy, as every command's (`policy.cli`)."""
 
 from __future__ import annotations
 
+import functools
 import sys
 from pathlib import Path
 
-from policy.agents.methods import LEARNED, METHODS, trained
-from policy.cli.args import Parser, add_backend_args, add_threads_arg, count, executor
+from policy.agents.methods import LEARNED, METHODS
+from policy.cli.args import Parser, add_backend_args, add_threads_arg, executor
+from policy.cli.flags import add_settings, count, given
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
 from policy.util.errors import UserError, check_count
 
-ONLINE, PPO_ALGOS = trained("value"), trained("ppo")
+
+def train_config(args):
+    """The config that `st2orl train` runs these arguments with: a TrainConfig (offline), ValueRLConfig
+    or PPOConfig, each field the flag generated from it or the field's default."""
+    how = METHODS[args.algo].training
+    if how == "ppo":
+        from policy.algos.ppo import PPOConfig
+
+        return PPOConfig(**given(args, PPOConfig))
+    if how == "value":
+        from policy.algos.value_rl import ValueRLConfig
+
+        return ValueRLConfig(algo=args.algo, **given(args, ValueRLConfig))
+    from policy.agents.features import ObsSpec
+    from policy.algos.iql import IQLConfig
+    from policy.training.offline import TrainConfig
+    from policy.util.threads import DEFAULT_THREADS
+
+    run = given(args, TrainConfig)
+    obs = ObsSpec(**{"frames": OFFLINE_FRAMES[args.algo], **given(args, ObsSpec)})
+    learner = given(args, IQLConfig)  # none for bc: its parser has no IQL flags
+    if args.actor_lr_decay:
+        learner["actor_lr_decay"] = run.get("updates", TrainConfig.updates)
+    if args.temporal_pos:
+        learner["encoder"] = {"kind": "st2", "frames": obs.frames, "temporal_pos": True}
+    threads = args.threads or DEFAULT_THREADS
+    return TrainConfig(algo=args.algo, obs=obs.to_dict(), learner=learner, threads=threads, **run)
 
 
 def cmd_train(args):
-    if args.algo in ONLINE + PPO_ALGOS:
-        return _train_online(args)
-    from policy.agents.features import ObsSpec
-    from policy.training.offline import TrainConfig, train
-    from policy.util.threads import DEFAULT_THREADS
+    cfg, how = train_config(args), METHODS[args.algo].training
+    if how == "offline":
+        from policy.training.offline import train
 
-    if args.dataset is None:
-        raise UserError(f"--algo {args.algo} learns offline: give --dataset FILE.h5 (from `st2orl collect`)")
-    online_only = [
-        f
-        for f, v in (
-            ("--episodes", args.episodes),
-            ("--il-episodes", args.il_episodes),
-            ("--train-batches", args.train_batches),
-            ("--lookahead", args.lookahead),
-            ("--scenario", args.scenario),
-            ("--env-steps", args.env_steps),
-        )
-        if v is not None
-    ]
-    if online_only:
-        raise UserError(
-            f"{online_only[0]}: a setting of the online methods ({', '.join(ONLINE + PPO_ALGOS)}); "
-            f"--algo {args.algo} takes its scenario from --dataset"
-        )
-    frames = args.frames or (1 if args.algo == "iql" else 3)  # the IQL baseline reads the current frame
-    obs = ObsSpec(
-        frames=frames, robot_velocity=args.robot_velocity, ego_history=not args.raw_history, mask_unseen=args.perceived
-    )
-    updates = 20_000 if args.updates is None else args.updates
-    learner = {
-        k: v
-        for k, v in (
-            ("beta", args.beta),
-            ("tau", args.tau),
-            ("gamma", args.gamma),
-            ("exp_clip", args.exp_clip),
-            ("actor_lr_decay", updates if args.actor_lr_decay else None),
-        )
-        if v is not None
-    }
-    if learner and args.algo == "bc":  # --actor-ema applies to BC too
-        raise UserError(f"--{next(iter(learner)).replace('_', '-')}: an IQL setting; --algo bc has none")
-    if args.temporal_pos:
-        if args.algo == "iql":
-            raise UserError("--temporal-pos: a setting of the ST2 encoder; --algo iql reads one frame with an MLP")
-        learner["encoder"] = {"kind": "st2", "frames": frames, "temporal_pos": True}
-    given = {
-        k: v
-        for k, v in (
-            ("eval_every", args.eval_every),
-            ("eval_cases", args.eval_cases),
-            ("actor_ema", args.actor_ema),
-            ("also_true", args.also_true or None),
-            ("augment", args.augment),
-        )
-        if v is not None
-    }
-    cfg = TrainConfig(
-        algo=args.algo,
-        seed=args.seed,
-        updates=updates,
-        obs=obs.to_dict(),
-        learner=learner,
-        threads=args.threads or DEFAULT_THREADS,
-        **given,
-    )
-    path = train(cfg, args.dataset, args.out, resume=args.resume, force=args.force, device=args.device)
-    print(f"best validation checkpoint -> {path}")
-
-
-def _train_online(args):
-    offline_only = [
-        f
-        for f, v in (
-            ("--dataset", args.dataset),
-            ("--updates", args.updates),
-            ("--actor-ema", args.actor_ema),
-            ("--frames", args.frames),
-            ("--beta", args.beta),
-            ("--tau", args.tau),
-            ("--exp-clip", args.exp_clip),
-            ("--augment", args.augment),
-        )
-        if v is not None
-    ]
-    offline_only += [
-        f
-        for f, v in (
-            ("--robot-velocity", args.robot_velocity),
-            ("--raw-history", args.raw_history),
-            ("--actor-lr-decay", args.actor_lr_decay),
-            ("--temporal-pos", args.temporal_pos),
-            ("--perceived", args.perceived),
-            ("--also-true", args.also_true),
-        )
-        if v
-    ]
-    if offline_only:
-        raise UserError(
-            f"{offline_only[0]}: a setting of the offline methods; --algo {args.algo} "
-            "collects its own experience (give --scenario)"
-        )
-    if args.device != "cpu":
-        raise UserError(f"--device {args.device}: the online methods train on cpu")
-    value_only = (
-        ("--episodes", args.episodes),
-        ("--il-episodes", args.il_episodes),
-        ("--train-batches", args.train_batches),
-        ("--lookahead", args.lookahead),
-    )
-    ppo_only = (("--env-steps", args.env_steps),)
-    wrong = [f for f, v in (ppo_only if args.algo in ONLINE else value_only) if v is not None]
-    if wrong:
-        kind = f"value-network methods ({', '.join(ONLINE)})" if args.algo in PPO_ALGOS else "PPO method (dsrnn)"
-        raise UserError(f"{wrong[0]}: a setting of the {kind}, not of --algo {args.algo}")
-    env = CrowdConfig(scenario=args.scenario or "simple")
-    if args.algo in PPO_ALGOS:
-        from policy.algos.ppo import PPOConfig
+        path = train(cfg, args.dataset, args.out, resume=args.resume, force=args.force, device=args.device)
+    elif how == "ppo":
         from policy.training.ppo import train_ppo
 
-        given = {
-            k: v
-            for k, v in (
-                ("env_steps", args.env_steps),
-                ("eval_every", args.eval_every),
-                ("eval_cases", args.eval_cases),
-                ("gamma", args.gamma),
-            )
-            if v is not None
-        }
-        ppo = PPOConfig(seed=args.seed, **given)
-        rollout = ppo.n_envs * ppo.n_steps
-        if ppo.env_steps % rollout:
+        rollout = cfg.n_envs * cfg.n_steps
+        if cfg.env_steps % rollout:
             print(
-                f"st2orl train: --env-steps {ppo.env_steps:,}: training stops after whole rollouts of {rollout} "
-                f"steps, at {-(-ppo.env_steps // rollout) * rollout:,}",
+                f"st2orl train: --env-steps {cfg.env_steps:,}: training stops after whole rollouts of {rollout} "
+                f"steps, at {-(-cfg.env_steps // rollout) * rollout:,}",
                 file=sys.stderr,
             )
-        path = train_ppo(ppo, env, args.out, resume=args.resume, force=args.force)
+        path = train_ppo(cfg, CrowdConfig(scenario=args.scenario), args.out, resume=args.resume, force=args.force)
     else:
-        from policy.algos.value_rl import ValueRLConfig
         from policy.training.value_rl import train_value
 
-        given = {
-            k: v
-            for k, v in (
-                ("rl_episodes", args.episodes),
-                ("il_episodes", args.il_episodes),
-                ("train_batches", args.train_batches),
-                ("eval_every", args.eval_every),
-                ("eval_cases", args.eval_cases),
-                ("lookahead", args.lookahead),
-                ("gamma", args.gamma),
-            )
-            if v is not None
-        }
-        path = train_value(
-            ValueRLConfig(algo=args.algo, seed=args.seed, **given), env, args.out, resume=args.resume, force=args.force
-        )
+        path = train_value(cfg, CrowdConfig(scenario=args.scenario), args.out, resume=args.resume, force=args.force)
     print(f"best validation checkpoint -> {path}")
 
 
@@ -195,10 +83,8 @@ def cmd_sweep(args):
     check_count("--episodes", args.episodes, 1, SEED_CAPACITY["test"])
     check_out_folder(Path(args.out))
     sweep = Sweep(specs, args.out, args.data, args.episodes, slots, threads, ex)
-    parser = Parser(prog="st2orl")
-    _add_train(parser.add_subparsers(dest="command", required=True, parser_class=Parser))
     for spec in specs:  # every run's flags checked (and its dataset found) before the first starts
-        _, unknown = parser.parse_known_args(spec.train_argv(sweep.root, sweep.data, threads))
+        _, unknown = family_parser(spec.algo).parse_known_args(spec.train_argv(sweep.root, sweep.data, threads)[1:])
         if unknown:
             raise UserError(f"--axis: st2orl train has no {unknown[0]}")
         data = sweep.data / f"{spec.scenario}.h5"
@@ -215,126 +101,108 @@ def cmd_sweep(args):
     print(f"per-seed rows -> {sweep.root / 'sweep.json'}; table -> {sweep.root / 'table.md'}")
 
 
-def _add_train(sub) -> None:
-    p = sub.add_parser(
-        "train",
-        help="train ST2-ORL, IQL or BC offline on a dataset, or CADRL, LSTM-RL, SARL or "
-        "DS-RNN online in the 2D world; selected on validation cases",
+OFFLINE_FRAMES = {"st2orl": 3, "bc": 3, "iql": 1}  # the IQL baseline reads the current frame
+FAMILIES = {"offline": "the offline methods", "value": "the value-network methods", "ppo": "the PPO method"}
+
+
+def parse_train(args: list[str], namespace=None):
+    """`st2orl train`'s arguments: --algo first, then the flags of its trainer family alone
+    (`family_parser`), so that a flag of another family is unknown rather than refused by hand."""
+    peek = Parser(prog="st2orl train", add_help=False)
+    peek.add_argument("--algo", choices=LEARNED, default="st2orl")
+    algo = peek.parse_known_args(args)[0].algo
+    namespace, unknown = family_parser(algo).parse_known_args(args, namespace)
+    if unknown:
+        peek.exit(2, f"st2orl train: error: {_not_a_flag(unknown, algo)} (see st2orl train --algo {algo} --help)\n")
+    return namespace, unknown
+
+
+def _not_a_flag(unknown: list[str], algo: str) -> str:
+    flag = next((u.split("=")[0] for u in unknown if u.startswith("-")), None)
+    if flag is None:
+        return f"unrecognized arguments: {' '.join(unknown)}"
+    owners = [a for a in LEARNED if flag in family_parser(a)._option_string_actions]
+    where = f"a setting of {', '.join(owners)}, not of --algo {algo}" if owners else f"not a flag of --algo {algo}"
+    return f"{flag}: {where}"
+
+
+@functools.cache
+def family_parser(algo: str) -> Parser:
+    """The parser of `st2orl train --algo ALGO`: the run's flags and those of ALGO's configs."""
+    how = METHODS[algo].training
+    family = lambda h: [m for m in LEARNED if METHODS[m].training == h]  # noqa: E731
+    others = ", ".join(f"`st2orl train --algo {family(h)[0]} --help`" for h in FAMILIES if h != how)
+    p = Parser(
+        prog="st2orl train",
+        description=f"{FAMILIES[how]} ({', '.join(family(how))}); the other families' flags: {others}",
     )
     p.add_argument(
         "--algo",
         choices=LEARNED,
         default="st2orl",
         help="; ".join(
-            f"{how}: " + ", ".join(f"{m.name} ({m.label})" for m in METHODS.values() if m.training == how)
-            for how in ("offline", "value", "ppo")
+            f"{h}: " + ", ".join(f"{m.name} ({m.label})" for m in METHODS.values() if m.training == h) for h in FAMILIES
         ),
     )
     p.add_argument("--out", required=True, help="run folder: log.jsonl, policy.pt (best on validation), resume.pt")
-    p.add_argument("--seed", type=int, default=0, help="network initialisation and sampling")
-    p.add_argument(
-        "--eval-every",
-        type=count,
-        help="between validation runs: updates offline "
-        "(default 2500), RL episodes for the value methods (default 1000), env steps for dsrnn "
-        "(default 50000)",
-    )
-    p.add_argument(
-        "--eval-cases",
-        type=count,
-        help="validation cases 0..N-1 (seeds 0..N-1, never a test case or a training episode) behind each "
-        "selection (default 500 offline, 100 online)",
-    )
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     g.add_argument("--force", action="store_true", help="start over in a non-empty --out")
-    g = p.add_argument_group("offline methods")
+    g = p.add_argument_group(f"{FAMILIES[how]} (--algo {algo})")
+    if how == "offline":
+        _offline_flags(g, algo)
+        p.set_defaults(actor_lr_decay=False, temporal_pos=False)
+    else:
+        from policy.algos.ppo import PPOConfig
+        from policy.algos.value_rl import ValueRLConfig
+
+        g.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple", help="the 2D world to train in")
+        add_settings(g, PPOConfig if how == "ppo" else ValueRLConfig)
+    add_threads_arg(p)
+    p.set_defaults(func=cmd_train, command="train")
+    return p
+
+
+def _offline_flags(g, algo: str) -> None:
+    from policy.agents.features import ObsSpec
+    from policy.algos.iql import IQLConfig
+    from policy.training.offline import TrainConfig
+
     g.add_argument(
         "--dataset",
         nargs="+",
+        required=True,
         help="FILE.h5 from `st2orl collect`; several of one scenario among different crowd sizes train one "
         "policy on all of them (validated among the first one's crowd)",
     )
-    g.add_argument("--updates", type=count, help="gradient updates (batch 128; default 20000)")
-    g.add_argument(
-        "--frames", type=int, choices=(1, 2, 3), help="frames of the stack the policy sees (default: 3, and 1 for iql)"
-    )
-    g.add_argument(
-        "--robot-velocity",
-        action="store_true",
-        help="let the policy see the robot's own velocity "
-        "(it then copies its previous action; see docs/learning_notes.md)",
-    )
-    g.add_argument(
-        "--raw-history",
-        action="store_true",
-        help="past frames relative to the past robot positions (the paper's stack) instead of the current one",
-    )
-    g.add_argument(
-        "--temporal-pos",
-        action="store_true",
-        help="ST2: add a learned embedding of each frame's place in the stack (not in the paper, whose "
-        "temporal attention and mean cannot tell the frames' order)",
-    )
-    g.add_argument(
-        "--perceived",
-        action="store_true",
-        help="learn from what the dataset's sensor showed (a dataset from `collect --perception tracker`), "
-        "ignore the humans it did not see, and validate through that sensor",
-    )
-    g.add_argument(
-        "--also-true",
-        action="store_true",
-        help="with --perceived: learn from the true stacks too (every transition twice: as the sensor "
-        "showed it and as it was)",
-    )
-    g.add_argument(
-        "--augment",
-        choices=("none", "mirror"),
-        help="mirror: each batch row mirrored about the robot->goal axis with probability 1/2 (the crowd moves "
-        "mirror-equivariantly and the reward reads distances only: a mirrored transition is one of the same world)",
-    )
-    g.add_argument("--beta", type=float, help="IQL inverse temperature (default: the paper's 100)")
-    g.add_argument("--tau", type=float, help="IQL expectile (default: the paper's 0.8)")
-    g.add_argument(
-        "--gamma",
-        type=float,
-        help="discount per second of travel (one step of dt discounts gamma ** (dt * v_pref), CrowdNav's rule); "
-        "defaults: 0.9 for the offline methods (the paper's) and the value methods (CrowdNav's), "
-        "0.99 ** 4 = 0.961 for dsrnn (the authors' 0.99 per 0.25 s step)",
-    )
-    g.add_argument("--exp-clip", type=float, help="clip of exp(beta * advantage) (default 100, as CORL)")
-    g.add_argument(
-        "--actor-lr-decay",
-        action="store_true",
-        help="IQL: the actor's learning rate falls to 0 by a "
-        "cosine over --updates (the IQL authors' schedule; then --updates cannot grow on --resume)",
-    )
-    g.add_argument(
-        "--actor-ema",
-        type=float,
-        help="validate and ship an exponential moving average of the "
-        "actor's weights with this decay (e.g. 0.999; default: the trained weights)",
-    )
+    add_settings(g, TrainConfig)
+    add_settings(g, ObsSpec, defaults={"frames": OFFLINE_FRAMES[algo]})
+    if algo != "bc":
+        add_settings(g, IQLConfig)
+        g.add_argument(
+            "--actor-lr-decay",
+            action="store_true",
+            help="the actor's learning rate falls to 0 by a cosine over --updates (the IQL authors' schedule; "
+            "then --updates cannot grow on --resume)",
+        )
+    if algo != "iql":  # the IQL baseline's encoder is an MLP of one frame
+        g.add_argument(
+            "--temporal-pos",
+            action="store_true",
+            help="ST2: add a learned embedding of each frame's place in the stack (not in the paper, whose "
+            "temporal attention and mean cannot tell the frames' order)",
+        )
     g.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
-    g = p.add_argument_group("online methods (their authors' schedules by default)")
-    g.add_argument("--scenario", choices=sorted(SCENARIOS), help="the 2D world to train in (default simple)")
-    g.add_argument("--episodes", type=count, help="RL episodes after imitation (default 10000)")
-    g.add_argument("--il-episodes", type=count, help="ORCA demonstration episodes (default 3000)")
-    g.add_argument("--train-batches", type=count, help="value updates (batch 100) after each RL episode (default 100)")
-    g.add_argument(
-        "--lookahead",
-        choices=("query_env", "cv"),
-        help="how the lookahead predicts the humans "
-        "in training: the world's true next step (default, CrowdNav's) or constant velocity",
+
+
+def _add_train(sub) -> None:
+    p = sub.add_parser(
+        "train",
+        add_help=False,  # --help is the family parser's
+        help="train ST2-ORL, IQL or BC offline on a dataset, or CADRL, LSTM-RL, SARL or "
+        "DS-RNN online in the 2D world; selected on validation cases",
     )
-    g.add_argument(
-        "--env-steps",
-        type=count,
-        help="dsrnn: environment transitions to train for (default 1000000, the paper's budget)",
-    )
-    add_threads_arg(p)
-    p.set_defaults(func=cmd_train)
+    p.delegate = parse_train
 
 
 def add_commands(sub) -> None:

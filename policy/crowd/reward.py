@@ -72,6 +72,9 @@ def crowdnav_reward(event: str, d_min: float, dt: float, discomfort_dist: float 
     return 0.0
 
 
+GAMMA_HELP = "discount per second of travel (one step of dt discounts gamma ** (dt * v_pref), CrowdNav's rule)"
+
+
 def step_discount(gamma: float, dt: float, v_pref: float) -> float:
     """The discount of one step for a gamma per second of travel at v_pref: gamma^(dt * v_pref).
 

@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from policy.util.errors import UserError
+from policy.util.settings import setting
 
 BODIES = ("legs", "disc")  # what of a human the laser sees: two shins at scan height, or the 0.3 m body disc
 # Beam count bounds: at 8 (45 deg apart) a 0.3 m body within 0.78 m still always spans a beam, fewer
@@ -41,19 +42,28 @@ NEAR_BAND = 0.5  # m
 
 @dataclass(frozen=True)
 class LaserConfig:
-    beams: int = 360  # one per degree (LDS-01)
+    beams: int = setting(360, "beams per scan (the LDS-01: one per degree)", flag="--laser-beams")
     rate_hz: float = 5.0  # 300 rpm; recorded here, when to scan is the world's choice
     range_min: float = 0.12  # m, no return below
-    range_max: float | None = 3.5  # m, no return beyond; None = unlimited (an ideal laser)
-    noise: bool = True  # the spec's range precision (NEAR_SIGMA, FAR_SIGMA_FRACTION)
-    body: str = "legs"  # BODIES
+    range_max: float | None = setting(
+        3.5, "m, no return beyond; none: an unlimited (ideal) laser", flag="--laser-range"
+    )
+    noise: bool = setting(  # the spec's range precision (NEAR_SIGMA, FAR_SIGMA_FRACTION)
+        True, "exact ranges (no range noise)", flag="--no-laser-noise", negate=True
+    )
+    body: str = setting(
+        "legs",
+        "what of a person the scan cuts: two shins at 0.132 m, or the 0.3 m body disc",
+        flag="--laser-body",
+        choices=BODIES,
+    )
     height: float = SCAN_HEIGHT  # m over the floor, base_scan's
 
     def __post_init__(self):
         b = self.beams
         if not (isinstance(b, (int, np.integer)) and not isinstance(b, bool) and MIN_BEAMS <= b <= MAX_BEAMS):
             raise UserError(
-                f"--laser-beams: must be an integer in {MIN_BEAMS}..{MAX_BEAMS} (45 deg to 0.1 deg apart), got {b!r}"
+                f"LaserConfig.beams: must be an integer in {MIN_BEAMS}..{MAX_BEAMS} (45 to 0.1 deg apart), got {b!r}"
             )
         if not (_is_number(self.rate_hz) and self.rate_hz > 0):
             raise UserError(f"LaserConfig.rate_hz: must be a finite number of scans/s > 0, got {self.rate_hz!r}")
@@ -62,13 +72,13 @@ class LaserConfig:
         rmax = self.range_max
         if rmax is not None and not (_is_number(rmax) and rmax > self.range_min):
             raise UserError(
-                f"--laser-range: must be a finite number > the minimum range {self.range_min} m, "
+                f"LaserConfig.range_max: must be a finite number > the minimum range {self.range_min} m, "
                 f"or none for an unlimited laser, got {rmax!r}"
             )
         if not isinstance(self.noise, (bool, np.bool_)):
             raise UserError(f"LaserConfig.noise: must be true or false, got {self.noise!r}")
         if self.body not in BODIES:
-            raise UserError(f"--laser-body: unknown {self.body!r}; choose one of {', '.join(BODIES)}")
+            raise UserError(f"LaserConfig.body: unknown {self.body!r}; choose one of {', '.join(BODIES)}")
         if not (_is_number(self.height) and self.height > 0):
             raise UserError(f"LaserConfig.height: must be a finite number > 0 (m), got {self.height!r}")
 

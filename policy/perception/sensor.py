@@ -25,9 +25,10 @@ import numpy as np
 
 from policy.crowd.config import PERCEPTIONS
 from policy.crowd.state import GOAL, POS, VEL, facing
+from policy.perception.centres import DetectorConfig, detect
 from policy.perception.detector import ScanDetectorConfig, detect_people
 from policy.perception.laser import Gait, LaserConfig, LegConfig, cast, circles, measure, scan_pose, shadowed
-from policy.perception.tracker import DetectorConfig, Tracker, TrackerConfig, detect, tracking_errors
+from policy.perception.tracker import Tracker, TrackerConfig, tracking_errors
 from policy.util.errors import UserError
 
 PERCEPTION_STREAM = 1

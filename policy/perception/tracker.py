@@ -65,42 +65,6 @@ def _int(x) -> bool:
     return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
 
 
-@dataclass(frozen=True)
-class DetectorConfig:
-    sigma: float = 0.05  # m, std of Gaussian position noise per axis
-    miss_prob: float = 0.0  # probability a pedestrian is not detected
-    max_range: float | None = None  # m; the LDS reaches 3.5 m; None = unlimited
-
-    def __post_init__(self):
-        c = "DetectorConfig"
-        _check(c, "sigma", self.sigma, is_number(self.sigma) and self.sigma >= 0, ">= 0")
-        _check(c, "miss_prob", self.miss_prob, is_number(self.miss_prob) and 0 <= self.miss_prob <= 1, "in [0, 1]")
-        _check(
-            c,
-            "max_range",
-            self.max_range,
-            self.max_range is None or (is_number(self.max_range) and self.max_range > 0),
-            "None or > 0",
-        )
-
-
-def detect(true_xy: np.ndarray, robot_xy: np.ndarray, config: DetectorConfig, rng: np.random.Generator) -> np.ndarray:
-    """Noisy detections (M, 2) of the pedestrians at `true_xy` (N, 2), shuffled.
-
-    Range is judged on the true position.  The rng draws the same amount for
-    any config, so changing miss_prob or range does not reshuffle the noise.
-    """
-    true_xy = np.asarray(true_xy, dtype=float).reshape(-1, 2)
-    n = len(true_xy)
-    noisy = true_xy + rng.normal(0.0, config.sigma, size=(n, 2))
-    keep = rng.random(n) >= config.miss_prob
-    if config.max_range is not None:
-        dist = np.linalg.norm(true_xy - np.asarray(robot_xy, dtype=float), axis=1)
-        keep &= dist <= config.max_range
-    out = noisy[keep]
-    return out[rng.permutation(len(out))]
-
-
 MODELS = ("cv", "ca", "imm")
 
 

@@ -31,7 +31,8 @@ from policy.nets import keep_freed_memory
 from policy.perception.sensor import SensorConfig
 from policy.runner.rollout import evaluate
 from policy.training.run import Run
-from policy.util.errors import UserError
+from policy.util.errors import UserError, check_count
+from policy.util.settings import setting
 from policy.util.threads import DEFAULT_THREADS, check_threads, usable_cores, use_threads
 
 ALGOS = ("st2orl", "iql", "bc")
@@ -42,37 +43,46 @@ RESUME_VERSION = 3  # 3: the Run's state (counters, log, a cut-short validation)
 @dataclass
 class TrainConfig:
     algo: str = "st2orl"
-    updates: int = 20_000
-    seed: int = 0
-    eval_every: int = 2_500
-    eval_cases: int = 500  # validation cases 0..N-1 (seeds 0-499): a standard error of about 1 point
+    updates: int = setting(20_000, "gradient updates (batch 128)")
+    seed: int = setting(0, "network initialisation and sampling")
+    eval_every: int = setting(2_500, "updates between validation runs")
+    eval_cases: int = setting(  # a standard error of about 1 point
+        500, "validation cases 0..N-1 (seeds 0..N-1, never a test case or a training episode) behind each selection"
+    )
     save_every_s: float = 120.0
     threads: int = DEFAULT_THREADS  # part of the run: the count changes the numbers in the last bits
-    actor_ema: float = 0.0  # > 0: validate and ship an exponential moving average of the actor
-    also_true: bool = False  # with obs mask_unseen: learn from the true stacks as well (every row twice)
-    augment: str = "none"  # mirror: each batch row mirrored about the robot->goal axis with probability 1/2
+    actor_ema: float = setting(
+        0.0, "> 0: validate and ship an exponential moving average of the actor's weights with this decay (e.g. 0.999)"
+    )
+    also_true: bool = setting(
+        False,
+        "with --perceived: learn from the true stacks too (every transition twice: as the sensor showed it and as "
+        "it was)",
+    )
+    augment: str = setting(
+        "none",
+        "mirror: each batch row mirrored about the robot->goal axis with probability 1/2 (the crowd moves "
+        "mirror-equivariantly and the reward reads distances only: a mirrored transition is one of the same world)",
+        choices=AUGMENTS,
+    )
     obs: dict = field(default_factory=lambda: ObsSpec(frames=3).to_dict())  # iql reads frames=1
     learner: dict = field(default_factory=dict)  # overrides of the algorithm's config
 
     def __post_init__(self):
         if self.algo not in ALGOS:
             raise UserError(f"--algo: unknown {self.algo!r}; choose one of {', '.join(ALGOS)}")
-        if self.updates < 1:
-            raise UserError(f"--updates: must be >= 1, got {self.updates}")
-        if self.eval_every < 1:
-            raise UserError(f"--eval-every: must be >= 1, got {self.eval_every}")
-        if self.seed < 0:
-            raise UserError(f"--seed: must be >= 0, got {self.seed}")
+        check_count("updates", self.updates)
+        check_count("eval_every", self.eval_every)
+        check_count("seed", self.seed, 0)
         check_threads(self.threads)
         if not 0 <= self.actor_ema < 1:
-            raise UserError(f"--actor-ema: a decay in [0, 1), got {self.actor_ema}")
+            raise UserError(f"actor_ema: a decay in [0, 1), got {self.actor_ema}")
         (BCConfig if self.algo == "bc" else IQLConfig)(**self.learner)  # its checks, before any file is made
         if self.augment not in AUGMENTS:
-            raise UserError(f"--augment: unknown {self.augment!r}; choose one of {', '.join(AUGMENTS)}")
+            raise UserError(f"augment: unknown {self.augment!r}; choose one of {', '.join(AUGMENTS)}")
         if self.also_true and not self.obs.get("mask_unseen"):
-            raise UserError("--also-true: mixes the true stacks into perceived training; add --perceived")
-        if not 1 <= self.eval_cases <= SEED_CAPACITY["val"]:
-            raise UserError(f"--eval-cases: 1..{SEED_CAPACITY['val']} validation cases, got {self.eval_cases}")
+            raise UserError("also_true: mixes the true stacks into perceived training; add --perceived")
+        check_count("eval_cases", self.eval_cases, 1, SEED_CAPACITY["val"])
 
 
 def make_learner(cfg: TrainConfig, env: CrowdConfig):

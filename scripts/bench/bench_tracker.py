@@ -31,14 +31,13 @@ from policy.agents.orca import OrcaPolicy
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.state import CrowdState
 from policy.crowd.world import CrowdWorld
+from policy.perception.centres import DetectorConfig, detect
 from policy.perception.sensor import PERCEPTION_STREAM
 from policy.perception.tracker import (
-    DetectorConfig,
     IMMModel,
     KalmanModel,
     Tracker,
     TrackerConfig,
-    detect,
     initial_covariance,
     kinematic,
     tracking_errors,

@@ -40,9 +40,9 @@ import torch
 from policy.agents.make import make_policy
 from policy.crowd.config import SCENARIOS, CrowdConfig
 from policy.crowd.world import CrowdWorld
+from policy.perception.centres import DetectorConfig
 from policy.perception.laser import LaserConfig
 from policy.perception.sensor import SensorConfig
-from policy.perception.tracker import DetectorConfig
 from policy.runner.rollout import evaluate
 from policy.util.io import write_json
 from turtlebot_sim.quiet import import_pybullet_quietly

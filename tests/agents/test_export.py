@@ -126,8 +126,8 @@ def test_an_onnx_policy_without_onnxruntime_is_one_line(exported, monkeypatch):
 def test_a_perception_trained_policy_exports_with_its_mask(tmp_path):
     """Rows the tracker does not hold reach the graph with radius 0: it plays the checkpoint's cases."""
     from policy.crowd.world import CrowdWorld
+    from policy.perception.centres import DetectorConfig
     from policy.perception.sensor import SensorConfig
-    from policy.perception.tracker import DetectorConfig
 
     out = tmp_path / "lds.onnx"
     info = export_onnx(read_checkpoint("policy/checkpoints/st2orl_lds_simple.pt"), out)

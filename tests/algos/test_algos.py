@@ -311,8 +311,9 @@ def test_temporal_pos_trains_an_encoder_that_knows_the_frames_order(tiny, tmp_pa
     x, r = torch.randn(2, 3, 6, 13), torch.randn(2, 6)
     assert not torch.allclose(enc(x, r), enc(x.flip(1), r))  # the frames' order now changes the state
     capsys.readouterr()
-    assert main(["train", "--algo", "iql", "--temporal-pos", "--dataset", str(tiny), "--out", str(tmp_path / "i")]) == 2
-    assert "--temporal-pos: a setting of the ST2 encoder" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # the IQL baseline's MLP has no frames to embed: the flag is not its
+        main(["train", "--algo", "iql", "--temporal-pos", "--dataset", str(tiny), "--out", str(tmp_path / "i")])
+    assert "--temporal-pos: a setting of st2orl, bc, not of --algo iql" in capsys.readouterr().err
 
 
 def test_force_leaves_no_file_of_the_previous_run(tmp_path):
@@ -379,8 +380,8 @@ def test_sigterm_saves_like_ctrl_c(tiny, tmp_path):
 @pytest.mark.parametrize(("algo", "perception"), [("st2orl", "tracker"), ("iql", "tracker"), ("st2orl", "laser")])
 def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo, perception, tmp_path, capsys):
     from policy.agents.make import make_policy
+    from policy.perception.centres import DetectorConfig
     from policy.perception.sensor import SensorConfig
-    from policy.perception.tracker import DetectorConfig
     from policy.util.errors import DatasetError
 
     if perception == "laser":

@@ -69,13 +69,6 @@ def test_cli_typo_is_one_line_exit_2():
         (["evaluate", "--json", "/no/such/dir/m.json", "--episodes", "1"], "does not exist"),
         (["evaluate", "--safety-space", "-1", "--episodes", "1"], "--safety-space"),
         (["render", "--out", "x.txt"], ".png"),
-        (["train", "--algo", "dsrnn", "--out", "r", "--episodes", "5"], "--episodes: a setting of the value-network"),
-        (["train", "--algo", "sarl", "--out", "r", "--env-steps", "5"], "--env-steps: a setting of the PPO method"),
-        (
-            ["train", "--algo", "st2orl", "--dataset", "d.h5", "--out", "r", "--env-steps", "5"],
-            "--env-steps: a setting",
-        ),
-        (["train", "--algo", "dsrnn", "--out", "r", "--dataset", "d.h5"], "--dataset: a setting of the offline"),
         (["evaluate", "--policy", "st2orl", "--lookahead", "cv", "--episodes", "1"], "--lookahead: only the value"),
         (["render", "--policy", "orca", "bc", "--lookahead", "cv", "--out", "x.png"], "--lookahead: only the value"),
         (["deploy", "--policy", "orca", "--lookahead", "cv", "--episodes", "1"], "--lookahead: only the value"),
@@ -91,7 +84,6 @@ def test_cli_typo_is_one_line_exit_2():
         (["evaluate", "--policy", "sarl", "--nearest", "4", "--episodes", "1"], "--nearest: --lookahead query_env"),
         (["deploy", "--max-range", "3.5", "--episodes", "1"], "--max-range: a setting of the tracker's sensor"),
         (["collect", "--max-range", "3.5", "--out", "c.h5"], "--max-range: a setting of the tracker's sensor"),
-        (["train", "--algo", "cadrl", "--out", "r", "--perceived"], "--perceived: a setting of the offline"),
         (["train", "--dataset", "d.h5", "--out", "r", "--also-true"], "--also-true: mixes the true stacks"),
         (["evaluate", "--perception", "tracker", "--miss-prob", "2", "--episodes", "1"], "--miss-prob must be in"),
         (["evaluate", "--laser-range", "3", "--episodes", "1"], "--laser-range: a setting of the laser"),
@@ -111,6 +103,44 @@ def test_user_errors_are_one_line(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--algo", "dsrnn", "--out", "r", "--episodes", "5"], "--episodes: a setting of cadrl, lstm_rl, sarl, not of"),
+        (["--algo", "sarl", "--out", "r", "--env-steps", "5"], "--env-steps: a setting of dsrnn, not of --algo sarl"),
+        (["--algo", "st2orl", "--dataset", "d.h5", "--out", "r", "--env-steps", "5"], "--env-steps: a setting of"),
+        (["--algo", "dsrnn", "--out", "r", "--dataset", "d.h5"], "--dataset: a setting of st2orl, iql, bc, not of"),
+        (["--algo", "cadrl", "--out", "r", "--perceived"], "--perceived: a setting of st2orl, iql, bc, not of"),
+        (["--algo", "bc", "--dataset", "d.h5", "--out", "r", "--beta", "3"], "--beta: a setting of st2orl, iql, not"),
+        (["--algo", "bc", "--out", "r"], "the following arguments are required: --dataset"),
+        (["--dataset", "d.h5", "--out", "r", "--nope"], "--nope: not a flag of --algo st2orl"),
+    ],
+)
+def test_a_flag_of_another_trainer_family_is_unknown_to_train(argv, needle, capsys):
+    """`st2orl train` parses only --algo's family's flags, generated from its configs: the rest are unknown."""
+    with pytest.raises(SystemExit) as stop:
+        main(["train", *argv])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--dataset", "d.h5", "--out", "r", "--tau", "2"], "--tau: must be in (0, 1), got 2.0"),
+        (["--dataset", "d.h5", "--out", "r", "--updates", "0"], "--updates: must be >= 1, got 0"),
+        (["--algo", "sarl", "--out", "r", "--gamma", "1.5"], "--gamma: must be in (0, 1), got 1.5"),
+        (["--algo", "dsrnn", "--out", "r", "--env-steps", "0"], "--env-steps: must be >= 1, got 0"),
+        (["--dataset", "d.h5", "--out", "r", "--eval-cases", "5000"], "--eval-cases: must be in 1..1000"),
+    ],
+)
+def test_a_configs_check_names_the_flag(argv, needle, capsys):
+    """Configs validate with their field names (`tau: ...`); the CLI says each as the flag generated from it."""
+    assert main(["train", *argv]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_evaluate_with_the_lds_sensor(tmp_path):
@@ -213,12 +243,22 @@ def test_a_signal_while_the_handlers_are_put_in_place_is_an_interrupt(monkeypatc
     assert capsys.readouterr().err == "st2orl: interrupted\n"
 
 
-def test_the_laser_flags_are_its_config_and_their_inverse():
-    """The parser's laser defaults are LaserConfig's, and `sensor_flags` gives back the flags of a run."""
-    from policy.cli.args import LASER_DEFAULTS, sensor_config, sensor_flags
+def test_the_sensor_flags_are_their_configs_and_their_inverse():
+    """The sensor flags are generated from DetectorConfig and LaserConfig (a flag not given leaves the
+    config's default), and `sensor_flags` gives back the flags of a run."""
+    from policy.cli.args import sensor_config, sensor_flags
+    from policy.perception.centres import DetectorConfig
     from policy.perception.laser import LaserConfig
 
-    assert {k: getattr(LaserConfig(), k) for k in LASER_DEFAULTS} == LASER_DEFAULTS
-    for flags in ([], ["--laser-range", "none", "--no-laser-noise"], ["--laser-body", "disc", "--laser-beams", "720"]):
-        args = build_parser().parse_args(["evaluate", "--perception", "laser", *flags])
-        assert sensor_flags(sensor_config(args).to_dict()) == ["--perception", "laser", *flags]
+    args = build_parser().parse_args(["evaluate", "--perception", "laser"])
+    assert sensor_config(args).laser == LaserConfig() and sensor_config(args).detector == DetectorConfig()
+    for perception, flags in (
+        ("laser", []),
+        ("laser", ["--laser-range", "none", "--no-laser-noise"]),
+        ("laser", ["--laser-beams", "720", "--laser-body", "disc"]),
+        ("tracker", ["--miss-prob", "0.1", "--max-range", "3.5"]),
+    ):
+        args = build_parser().parse_args(["evaluate", "--perception", perception, *flags])
+        assert sensor_flags(sensor_config(args).to_dict()) == ["--perception", perception, *flags]
+    args = build_parser().parse_args(["evaluate", "--perception", "laser", "--laser-range", "none"])
+    assert sensor_config(args).laser.range_max is None

@@ -256,8 +256,8 @@ def test_a_damaged_part_is_one_line_on_resume(tmp_path, monkeypatch, damage):
 
 
 def test_a_sensor_adds_its_stacks_and_leaves_the_true_ones(reference, tmp_path):
+    from policy.perception.centres import DetectorConfig
     from policy.perception.sensor import SensorConfig
-    from policy.perception.tracker import DetectorConfig
     from policy.util.errors import DatasetError
 
     lds = SensorConfig("tracker", DetectorConfig(miss_prob=0.1, max_range=3.5))

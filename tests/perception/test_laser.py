@@ -239,26 +239,27 @@ def test_circles_are_two_legs_per_human_or_the_disc():
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "flag"),
+    ("kwargs", "field"),
     [
-        ({"beams": 7}, "--laser-beams"),
-        ({"beams": 3601}, "--laser-beams"),
-        ({"beams": 360.0}, "--laser-beams"),
-        ({"beams": True}, "--laser-beams"),
+        ({"beams": 7}, "LaserConfig.beams"),
+        ({"beams": 3601}, "LaserConfig.beams"),
+        ({"beams": 360.0}, "LaserConfig.beams"),
+        ({"beams": True}, "LaserConfig.beams"),
         ({"rate_hz": 0.0}, "LaserConfig.rate_hz"),
         ({"rate_hz": math.inf}, "LaserConfig.rate_hz"),
-        ({"range_max": 0.1}, "--laser-range"),
-        ({"range_max": math.nan}, "--laser-range"),
-        ({"body": "torso"}, "--laser-body"),
+        ({"range_max": 0.1}, "LaserConfig.range_max"),
+        ({"range_max": math.nan}, "LaserConfig.range_max"),
+        ({"body": "torso"}, "LaserConfig.body"),
         ({"range_min": -0.1}, "range_min"),
         ({"noise": "yes"}, "noise"),
         ({"height": 0.0}, "height"),
     ],
 )
-def test_bad_laser_configs_are_refused_in_one_line_naming_the_flag(kwargs, flag):
+def test_bad_laser_configs_are_refused_in_one_line_naming_the_field(kwargs, field):
+    """The config names its field; the CLI says a field that has a flag as the flag (tests/cli/test_cli.py)."""
     with pytest.raises(UserError) as err:
         LaserConfig(**kwargs)
-    assert flag in str(err.value) and "\n" not in str(err.value)
+    assert field in str(err.value) and "\n" not in str(err.value)
 
 
 @pytest.mark.parametrize(("kwargs", "field"), [({"radius": 0.0}, "radius"), ({"step_width": 0.05}, "step_width")])

@@ -5,9 +5,9 @@ import pytest
 
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.world import CrowdWorld
+from policy.perception.centres import DetectorConfig
 from policy.perception.laser import LaserConfig
 from policy.perception.sensor import Sensor, SensorConfig, perceive
-from policy.perception.tracker import DetectorConfig
 from policy.util.errors import UserError
 
 CFG = CrowdConfig(scenario="complex", time_limit=10.0)

@@ -2,13 +2,8 @@ import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from policy.perception.tracker import (
-    DetectorConfig,
-    Tracker,
-    TrackerConfig,
-    detect,
-    tracking_errors,
-)
+from policy.perception.centres import DetectorConfig, detect
+from policy.perception.tracker import Tracker, TrackerConfig, tracking_errors
 
 DT = 0.25
 RADIUS = 0.3

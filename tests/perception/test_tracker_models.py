@@ -5,15 +5,8 @@ import pytest
 
 from policy.crowd.config import CrowdConfig, case_seed
 from policy.crowd.world import CrowdWorld
-from policy.perception.tracker import (
-    DetectorConfig,
-    Tracker,
-    TrackerConfig,
-    detect,
-    kinematic,
-    make_filter,
-    tracking_errors,
-)
+from policy.perception.centres import DetectorConfig, detect
+from policy.perception.tracker import Tracker, TrackerConfig, kinematic, make_filter, tracking_errors
 
 DT = 0.25
 RADIUS = 0.3

@@ -5,7 +5,7 @@ import pytest
 
 from policy.agents.make import make_policy
 from policy.crowd.config import CrowdConfig
-from policy.perception.tracker import DetectorConfig
+from policy.perception.centres import DetectorConfig
 from turtlebot_sim.workers import deploy_jobs, evaluate_deploy, run_jobs
 from turtlebot_sim.world import DeployConfig
 
