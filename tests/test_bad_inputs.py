@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from policy.cli.deploy import harness_parser
 from policy.cli.flags import count
 from policy.cli.main import build_parser, main
 from policy.cli.train import family_parser
@@ -82,8 +83,9 @@ def _bad_values(action: argparse.Action, command: str) -> list[str]:
 
 def _cases():
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    parsers = {c: p for c, p in sub.choices.items() if c != "train"}  # train's flags are its families'
-    parsers |= {"train": family_parser("st2orl")}
+    parsers = {c: p for c, p in sub.choices.items() if p.delegate is None}
+    parsers |= {c: harness_parser(c) for c in ("deploy", "sim2sim")}  # built when they run
+    parsers |= {"train": family_parser("st2orl")}  # train's flags are its families'
     parsers |= {f"train --algo {a}": family_parser(a) for a in ("cadrl", "dsrnn")}
     for command, parser in parsers.items():
         for action in parser._actions:

@@ -44,6 +44,7 @@ import math
 from dataclasses import dataclass, fields
 
 from policy.util.errors import UserError
+from policy.util.settings import setting
 from turtlebot_sim.options import DEFAULT_OFFSET, DEFAULT_TURN_FIRST
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION
 
@@ -112,14 +113,20 @@ def limit_unicycle(
 class AdapterConfig:
     """Adapter constants (TurtleBot3 Waffle defaults); all numbers must be > 0."""
 
-    offset: float = DEFAULT_OFFSET  # m, look-ahead of the tracked point
+    offset: float = setting(
+        DEFAULT_OFFSET,
+        "m, distance of the adapter's tracked point ahead of the axle (its only gain: omega = lateral speed / offset)",
+        flag="--adapter-offset",
+    )
     max_v: float = MAX_LINEAR
     max_omega: float = MAX_ANGULAR
     max_wheel: float = MAX_WHEEL_SPEED  # per wheel
     wheel_radius: float = WHEEL_RADIUS
     separation: float = WHEEL_SEPARATION
     allow_reverse: bool = True
-    turn_first: float | None = DEFAULT_TURN_FIRST  # rad: heading error above which it turns in place; None: never
+    turn_first: float | None = setting(
+        DEFAULT_TURN_FIRST, "rad: turn in place while the heading error to the command exceeds this (default: never)"
+    )
 
     def __post_init__(self):
         for f in fields(self):

@@ -65,6 +65,7 @@ from policy.perception.laser import LaserConfig
 from policy.perception.sensor import Sensor, SensorConfig
 from policy.perception.tracker import TrackerConfig
 from policy.util.errors import UserError
+from policy.util.settings import setting
 from turtlebot_sim import adapter, bodies
 from turtlebot_sim.adapter import AdapterConfig
 from turtlebot_sim.camera import Camera, CameraConfig
@@ -95,13 +96,25 @@ class DeployConfig:
     """How the PyBullet world runs a policy; the scenario itself is a `CrowdConfig`."""
 
     perception: str = "truth"  # PERCEPTIONS: truth | tracker | laser
-    speed_mode: str = "similarity"  # similarity | real (see the module docstring)
-    physics_hz: int = DEFAULT_PHYSICS_HZ
-    solver_iterations: int = DEFAULT_SOLVER_ITERATIONS  # PyBullet's constraint-solver iterations per step
+    speed_mode: str = setting(
+        "similarity",
+        "similarity: crowd slowed by k = speed fraction x 0.26 / v_pref; real: 1 m/s humans",
+        choices=SPEED_MODES,
+    )
+    physics_hz: int = setting(DEFAULT_PHYSICS_HZ, "PyBullet steps per real second")
+    solver_iterations: int = setting(DEFAULT_SOLVER_ITERATIONS, "PyBullet constraint-solver iterations per step")
     control_steps: int | None = None  # physics steps per model step; None: from the speed mode
     adapter_steps: int | None = None  # physics steps between adapter updates; None: ADAPTER_HZ at any rate
-    robot_velocity: str = DEFAULT_ROBOT_VELOCITY  # the robot's velocity in the state (ROBOT_VELOCITIES)
-    speed_fraction: float = DEFAULT_SPEED_FRACTION  # similarity: v_pref maps to this share of the top speed
+    robot_velocity: str = setting(
+        DEFAULT_ROBOT_VELOCITY,
+        "the robot's own velocity in the policy's state: odometry's mean over the last step, or the holonomic "
+        "command (as in the 2D world)",
+        choices=ROBOT_VELOCITIES,
+    )
+    speed_fraction: float = setting(
+        DEFAULT_SPEED_FRACTION,
+        "similarity: v_pref maps to this share of the Waffle's 0.26 m/s, leaving the wheels headroom to turn at speed",
+    )
     wheel_ramp: bool = True  # limit wheel acceleration so the tyres do not slip
     adapter: AdapterConfig = AdapterConfig()
     detector: DetectorConfig = DetectorConfig()

@@ -7,13 +7,14 @@ command's (`policy.cli`): no module-level import of pybullet (via turtlebot_sim.
 
 from __future__ import annotations
 
-import math
+import functools
 import re
 import sys
 import time
 from pathlib import Path
 
 from policy.cli.args import (
+    Parser,
     add_backend_args,
     add_case_args,
     add_detector_args,
@@ -28,20 +29,13 @@ from policy.cli.args import (
     scenario_config,
     sensor_config,
 )
-from policy.cli.flags import count
+from policy.cli.flags import add_settings, count, given
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY
 from policy.util.errors import UserError, check_count
 from policy.util.threads import usable_cores
 from turtlebot_sim.options import (
     CAMERA_NAMES,
     DEFAULT_OFFSET,
-    DEFAULT_PHYSICS_HZ,
-    DEFAULT_ROBOT_VELOCITY,
-    DEFAULT_SOLVER_ITERATIONS,
-    DEFAULT_SPEED_FRACTION,
-    DEFAULT_TURN_FIRST,
-    ROBOT_VELOCITIES,
-    SPEED_MODES,
 )
 from turtlebot_sim.quiet import import_pybullet_quietly
 
@@ -57,60 +51,18 @@ def _add_deploy_args(p):
         help="processes for the PyBullet cases, one PyBullet client each (the episodes are the same for any number)",
     )
     add_backend_args(p)
-    p.add_argument(
-        "--speed-mode",
-        choices=SPEED_MODES,
-        default="similarity",
-        help="similarity: crowd slowed by k = speed fraction x 0.26 / v_pref; real: 1 m/s humans",
-    )
     add_detector_args(p)
     p.add_argument("--urdf", default=None, help="robot URDF (default: the packaged turtlebot3_waffle.urdf)")
+    import_pybullet_quietly()  # turtlebot_sim.world's: the harness's parsers are built when they run
+    from turtlebot_sim.adapter import AdapterConfig
+    from turtlebot_sim.world import DeployConfig
+
     g = p.add_argument_group("the robot's control (defaults: docs/deviations.md)")
-    g.add_argument("--physics-hz", type=count, default=DEFAULT_PHYSICS_HZ, help="PyBullet steps per real second")
-    g.add_argument(
-        "--solver-iterations",
-        type=count,
-        default=DEFAULT_SOLVER_ITERATIONS,
-        help="PyBullet constraint-solver iterations per step",
-    )
-    g.add_argument(
-        "--robot-velocity",
-        choices=ROBOT_VELOCITIES,
-        default=DEFAULT_ROBOT_VELOCITY,
-        help="the robot's own velocity in the policy's state: odometry's mean over the last step, "
-        "or the holonomic command (as in the 2D world)",
-    )
-    g.add_argument(
-        "--speed-fraction",
-        type=float,
-        default=DEFAULT_SPEED_FRACTION,
-        help="similarity: v_pref maps to this share of the Waffle's 0.26 m/s, leaving the wheels "
-        "headroom to turn at speed",
-    )
-    g.add_argument(
-        "--adapter-offset",
-        type=float,
-        default=DEFAULT_OFFSET,
-        help="m, distance of the adapter's tracked point ahead of the axle (its only gain: "
-        "omega = lateral speed / offset)",
-    )
-    g.add_argument(
-        "--turn-first",
-        type=float,
-        default=DEFAULT_TURN_FIRST,
-        help="rad: turn in place while the heading error to the command exceeds this (default: never)",
-    )
+    add_settings(g, DeployConfig)
+    add_settings(g, AdapterConfig)
 
 
-def _check_control_args(args) -> None:
-    if not (math.isfinite(args.adapter_offset) and args.adapter_offset > 0):
-        raise UserError(f"--adapter-offset: must be a finite number > 0, got {args.adapter_offset}")
-    if not (math.isfinite(args.speed_fraction) and 0 < args.speed_fraction <= 1):
-        raise UserError(f"--speed-fraction: must be in (0, 1], got {args.speed_fraction}")
-    if args.turn_first is not None and not 0 < args.turn_first <= math.pi:
-        raise UserError(f"--turn-first: must be in (0, pi] rad, got {args.turn_first}")
-    check_count("--physics-hz", args.physics_hz, 1)
-    check_count("--solver-iterations", args.solver_iterations, 1)
+def _check_workers(args) -> None:
     check_count("--workers", args.workers, 1, usable_cores())  # more processes than cores only share them
     if 1 <= args.episodes < args.workers:
         print(
@@ -132,16 +84,11 @@ def _deploy_config(
     from turtlebot_sim.camera import CameraConfig
     from turtlebot_sim.world import DeployConfig
 
-    _check_control_args(args)
-    adapter = AdapterConfig(offset=args.adapter_offset, turn_first=args.turn_first)
+    _check_workers(args)
     return DeployConfig(
         perception=perception,
-        speed_mode=args.speed_mode,
-        physics_hz=args.physics_hz,
-        solver_iterations=args.solver_iterations,
-        robot_velocity=args.robot_velocity,
-        speed_fraction=args.speed_fraction,
-        adapter=adapter,
+        **given(args, DeployConfig),
+        adapter=AdapterConfig(**given(args, AdapterConfig)),
         detector=detector_config(args),
         laser=laser_config(args),
         camera=CameraConfig(name=camera, width=width, height=height),
@@ -313,7 +260,7 @@ def cmd_sim2sim(args):
     elapsed = time.perf_counter() - t0
     table = sim2sim_table(results, "rung" if args.ladder else "world")
     print(
-        f"{policy.name}, {cfg.scenario}, {args.phase} cases 0..{args.episodes - 1}, speed mode {args.speed_mode}, "
+        f"{policy.name}, {cfg.scenario}, {args.phase} cases 0..{args.episodes - 1}, speed mode {base.speed_mode}, "
         f"{args.workers} worker(s), {elapsed / 60:.1f} min"
     )
     print(table)
@@ -334,7 +281,7 @@ def cmd_sim2sim(args):
                 "scenario": cfg.scenario,
                 "phase": args.phase,
                 "episodes": args.episodes,
-                "speed_mode": args.speed_mode,
+                "speed_mode": base.speed_mode,
                 "workers": args.workers,
                 "elapsed_s": elapsed,
                 "deploy": base.to_dict(),
@@ -372,31 +319,18 @@ def cmd_export(args):
     )
 
 
+HARNESS = {
+    "deploy": "run a policy on the PyBullet TurtleBot3 Waffle (headless)",
+    "sim2sim": "the same test cases in 2D, PyBullet + truth and PyBullet + tracker (or laser) "
+    "(--ladder: seven rungs that each add one thing)",
+}
+
+
 def add_commands(sub):
-    """Register the harness's subcommands on the `st2orl` subparsers."""
-    p = sub.add_parser("deploy", help="run a policy on the PyBullet TurtleBot3 Waffle (headless)")
-    _add_deploy_args(p)
-    add_perception_arg(p)
-    p.add_argument("--video", help="MP4 of the first episode (test case 0)")
-    p.add_argument("--camera", choices=CAMERA_NAMES, default="topdown", help="video viewpoint")
-    p.add_argument("--width", type=int, default=640, help="video width, pixels")
-    p.add_argument("--height", type=int, default=480, help="video height, pixels")
-    p.add_argument(
-        "--frames-per-step",
-        type=int,
-        default=3,
-        help="video frames per model step (the video plays in model time: fps = this / dt)",
-    )
-    p.add_argument("--no-overlay", action="store_true", help="no time/event/distance text on the video")
-    p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
-    p.add_argument(
-        "--bag",
-        metavar="OUT",
-        help="also a ROS 2 bag of the run (rosbag2 folder, MCAP storage; every case in its own time range): "
-        "/tf, /odom, /cmd_vel, /goal_pose, the humans as markers, /scan with the laser, the camera with "
-        "--video (needs pip install 'st2orl[ros]')",
-    )
-    p.set_defaults(func=cmd_deploy)
+    """Register the harness's subcommands on the `st2orl` subparsers. deploy's and sim2sim's flags come
+    from DeployConfig, whose module loads PyBullet (a second): their parsers are built when they run."""
+    for name, help in HARNESS.items():
+        sub.add_parser(name, help=help, add_help=False).delegate = functools.partial(_parse_harness, name)
 
     p = sub.add_parser(
         "export",
@@ -426,11 +360,40 @@ def add_commands(sub):
     p.add_argument("--offset", type=float, default=DEFAULT_OFFSET, help="with --unicycle: the adapter's offset (m)")
     p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser(
-        "sim2sim",
-        help="the same test cases in 2D, PyBullet + truth and PyBullet + tracker (or laser) "
-        "(--ladder: seven rungs that each add one thing)",
-    )
+
+def _parse_harness(name: str, args: list[str], namespace=None):
+    return harness_parser(name).parse_known_args(args, namespace)
+
+
+@functools.cache
+def harness_parser(name: str) -> Parser:
+    """The parser of `st2orl deploy` or `st2orl sim2sim`."""
+    if name == "deploy":
+        p = Parser(prog="st2orl deploy", description=HARNESS["deploy"])
+        _add_deploy_args(p)
+        add_perception_arg(p)
+        p.add_argument("--video", help="MP4 of the first episode (test case 0)")
+        p.add_argument("--camera", choices=CAMERA_NAMES, default="topdown", help="video viewpoint")
+        p.add_argument("--width", type=int, default=640, help="video width, pixels")
+        p.add_argument("--height", type=int, default=480, help="video height, pixels")
+        p.add_argument(
+            "--frames-per-step",
+            type=int,
+            default=3,
+            help="video frames per model step (the video plays in model time: fps = this / dt)",
+        )
+        p.add_argument("--no-overlay", action="store_true", help="no time/event/distance text on the video")
+        p.add_argument("--h264", action="store_true", help="browser-playable H.264 instead of mp4v")
+        p.add_argument(
+            "--bag",
+            metavar="OUT",
+            help="also a ROS 2 bag of the run (rosbag2 folder, MCAP storage; every case in its own time range): "
+            "/tf, /odom, /cmd_vel, /goal_pose, the humans as markers, /scan with the laser, the camera with "
+            "--video (needs pip install 'st2orl[ros]')",
+        )
+        p.set_defaults(func=cmd_deploy)
+        return p
+    p = Parser(prog="st2orl sim2sim", description=HARNESS["sim2sim"])
     _add_deploy_args(p)
     p.add_argument(
         "--ladder",
@@ -441,7 +404,7 @@ def add_commands(sub):
     p.add_argument(
         "--bag",
         metavar="PREFIX",
-        help="also a ROS 2 bag of each PyBullet row, PREFIX_<row> (as deploy --bag; needs pip install 'st2orl[ros]')",
+        help="also a ROS 2 bag of each PyBullet row, PREFIX_<row> (as deploy --bag; pip install 'st2orl[ros]')",
     )
     p.add_argument(
         "--perception",
@@ -450,3 +413,4 @@ def add_commands(sub):
         help="the third row's perception (without --ladder): the tracker's centre sensor or the laser",
     )
     p.set_defaults(func=cmd_sim2sim)
+    return p
