@@ -5,15 +5,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from policy.algos.iql import adam
-from policy.nets import GaussianPolicy
+from policy.nets import EncoderConfig, GaussianPolicy, ST2Config, encoder_config
 
 
 @dataclass
 class BCConfig:
     lr: float = 5e-4  # the paper's learning rate for every network
     batch_size: int = 128  # the paper's batch
-    encoder: dict = field(default_factory=lambda: {"kind": "st2"})
+    encoder: EncoderConfig = field(default_factory=ST2Config)  # a learner override's {"kind": ...} dict is read too
     hidden: int = 256
+
+    def __post_init__(self):
+        self.encoder = encoder_config(self.encoder)
 
 
 class BC:

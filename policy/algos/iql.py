@@ -18,7 +18,7 @@ import torch
 
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import GAMMA_HELP, step_discount
-from policy.nets import GaussianPolicy, TwinQ, VNet
+from policy.nets import EncoderConfig, GaussianPolicy, ST2Config, TwinQ, VNet, encoder_config
 from policy.util.errors import UserError
 from policy.util.settings import setting
 
@@ -32,11 +32,12 @@ class IQLConfig:
     polyak: float = 0.005  # CORL's target update rate
     lr: float = 5e-4
     batch_size: int = 128
-    encoder: dict = field(default_factory=lambda: {"kind": "st2"})
+    encoder: EncoderConfig = field(default_factory=ST2Config)  # a learner override's {"kind": ...} dict is read too
     hidden: int = 256
     actor_lr_decay: int = 0  # > 0: the actor's lr falls to 0 by a cosine over this many updates (the IQL authors')
 
     def __post_init__(self):
+        self.encoder = encoder_config(self.encoder)
         for name, value, ok, bound in (
             ("tau", self.tau, 0 < self.tau < 1, "in (0, 1)"),
             ("beta", self.beta, self.beta > 0, "> 0"),

@@ -40,7 +40,7 @@ def train_config(args):
     if args.temporal_pos:
         learner["encoder"] = {"kind": "st2", "frames": obs.frames, "temporal_pos": True}
     threads = args.threads or DEFAULT_THREADS
-    return TrainConfig(algo=args.algo, obs=obs.to_dict(), learner=learner, threads=threads, **run)
+    return TrainConfig(algo=args.algo, obs=obs, learner=learner, threads=threads, **run)
 
 
 def cmd_train(args):

@@ -8,10 +8,10 @@ from __future__ import annotations
 from torch import nn
 
 from policy.nets.dsrnn import DSRNN
-from policy.nets.heads import ENCODERS, GaussianPolicy, QNet, TwinQ, VNet, build_encoder
-from policy.nets.mlp import MLPEncoder, mlp
+from policy.nets.heads import ENCODERS, EncoderConfig, GaussianPolicy, QNet, TwinQ, VNet, build_encoder, encoder_config
+from policy.nets.mlp import MLPConfig, MLPEncoder, mlp
 from policy.nets.perf import keep_freed_memory
-from policy.nets.st2 import AxialBlock, ST2Encoder, attend
+from policy.nets.st2 import AxialBlock, ST2Config, ST2Encoder, attend
 from policy.nets.value import VALUE_NETS, CADRLValue, LSTMValue, SARLValue
 
 NETS: dict[str, type[nn.Module]] = {
@@ -35,6 +35,10 @@ __all__ = [
     "CADRLValue",
     "DSRNN",
     "ENCODERS",
+    "EncoderConfig",
+    "MLPConfig",
+    "ST2Config",
+    "encoder_config",
     "GaussianPolicy",
     "LSTMValue",
     "MLPEncoder",

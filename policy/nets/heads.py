@@ -12,31 +12,43 @@ import torch
 from torch import nn
 from torch.distributions import Independent, Normal
 
-from policy.nets.mlp import MLPEncoder, mlp
-from policy.nets.st2 import ST2Encoder
+from policy.nets.mlp import MLPConfig, MLPEncoder, mlp
+from policy.nets.st2 import ST2Config, ST2Encoder
 
 ENCODERS = {"st2": ST2Encoder, "mlp": MLPEncoder}
+EncoderConfig = ST2Config | MLPConfig
+EncoderSpec = EncoderConfig | dict | None  # a config, a checkpoint's {"kind": ..., **kwargs}, or None: ST2's defaults
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # CORL's IQL
+
+
+def encoder_config(spec: EncoderSpec) -> EncoderConfig:
+    """A typed encoder config from itself, a spec {"kind": ..., **kwargs} (a checkpoint's, a learner's
+    override) or None (ST2's defaults)."""
+    if spec is None or isinstance(spec, (ST2Config, MLPConfig)):
+        return spec or ST2Config()
+    kwargs = dict(spec)
+    kind = kwargs.pop("kind", "st2")
+    if kind not in ENCODERS:
+        raise ValueError(f"encoder kind {kind!r}: choose one of {', '.join(ENCODERS)}")
+    return {"st2": ST2Config, "mlp": MLPConfig}[kind](**kwargs)
 
 
 def build_encoder(kind: str, **kwargs) -> nn.Module:
     """kind in {"st2", "mlp"}; kwargs go to the encoder's constructor."""
-    return ENCODERS[kind](**kwargs)
+    return ENCODERS[kind](**encoder_config({"kind": kind, **kwargs}).kwargs())
 
 
-def _encoder(spec: dict | None) -> tuple[nn.Module, dict]:
-    """Build from {"kind": ..., **kwargs}; also return the spec with every default filled in,
-    so a checkpoint's config does not depend on later changes of the defaults."""
-    spec = dict(spec or {"kind": "st2"})
-    kind = spec.pop("kind")
-    enc = build_encoder(kind, **spec)
-    return enc, {"kind": kind, **enc.config}
+def _encoder(spec: EncoderSpec) -> tuple[nn.Module, dict]:
+    """Build from a config or {"kind": ..., **kwargs}; also return the spec with every default filled
+    in, so a checkpoint's config does not depend on later changes of the defaults."""
+    cfg = encoder_config(spec)
+    return ENCODERS[cfg.kind](**cfg.kwargs()), {"kind": cfg.kind, **cfg.kwargs()}
 
 
 class _Net(nn.Module):
     """Encoder + ReLU MLP head with n_hidden layers of `hidden` units ("2-layer MLP" as in IQL)."""
 
-    def __init__(self, in_extra: int, out_dim: int, encoder: dict | None, hidden: int, n_hidden: int, **config):
+    def __init__(self, in_extra: int, out_dim: int, encoder: EncoderSpec, hidden: int, n_hidden: int, **config):
         super().__init__()
         self.encoder, enc_spec = _encoder(encoder)
         self.config = dict(**config, encoder=enc_spec, hidden=hidden, n_hidden=n_hidden)
@@ -46,7 +58,7 @@ class _Net(nn.Module):
 class GaussianPolicy(_Net):
     """pi(a|s) = N(mean(s), diag(exp(log_std))); mean raw (no tanh), log_std state-independent."""
 
-    def __init__(self, act_dim: int = 2, encoder: dict | None = None, hidden: int = 256, n_hidden: int = 2):
+    def __init__(self, act_dim: int = 2, encoder: EncoderSpec = None, hidden: int = 256, n_hidden: int = 2):
         super().__init__(0, act_dim, encoder, hidden, n_hidden, act_dim=act_dim)
         self.log_std = nn.Parameter(torch.zeros(act_dim))
 
@@ -72,7 +84,7 @@ class GaussianPolicy(_Net):
 class QNet(_Net):
     """Q(s, a) = f([encoder(s), a]) -> (B,)."""
 
-    def __init__(self, act_dim: int = 2, encoder: dict | None = None, hidden: int = 256, n_hidden: int = 2):
+    def __init__(self, act_dim: int = 2, encoder: EncoderSpec = None, hidden: int = 256, n_hidden: int = 2):
         super().__init__(act_dim, 1, encoder, hidden, n_hidden, act_dim=act_dim)
 
     def forward(self, x: torch.Tensor, r: torch.Tensor | None, a: torch.Tensor) -> torch.Tensor:
@@ -82,7 +94,7 @@ class QNet(_Net):
 class VNet(_Net):
     """V(s) = f(encoder(s)) -> (B,)."""
 
-    def __init__(self, encoder: dict | None = None, hidden: int = 256, n_hidden: int = 2):
+    def __init__(self, encoder: EncoderSpec = None, hidden: int = 256, n_hidden: int = 2):
         super().__init__(0, 1, encoder, hidden, n_hidden)
 
     def forward(self, x: torch.Tensor, r: torch.Tensor | None = None) -> torch.Tensor:
@@ -92,7 +104,7 @@ class VNet(_Net):
 class TwinQ(nn.Module):
     """Two independent QNets (own encoders); forward returns (q1, q2), each (B,)."""
 
-    def __init__(self, act_dim: int = 2, encoder: dict | None = None, hidden: int = 256, n_hidden: int = 2):
+    def __init__(self, act_dim: int = 2, encoder: EncoderSpec = None, hidden: int = 256, n_hidden: int = 2):
         super().__init__()
         self.q1, self.q2 = (QNet(act_dim, encoder, hidden, n_hidden) for _ in range(2))
         self.config = dict(self.q1.config)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
+from typing import ClassVar
+
 import torch
 from torch import nn
 
@@ -18,6 +21,24 @@ def mlp(sizes: list[int] | tuple[int, ...], out_act: type[nn.Module] | None = No
     return nn.Sequential(*layers)
 
 
+@dataclass(frozen=True)
+class MLPConfig:
+    """MLPEncoder's settings: its constructor's keyword arguments, and a checkpoint's encoder spec."""
+
+    kind: ClassVar[str] = "mlp"
+    n_humans: int
+    n_features: int = 13
+    robot_dim: int = 6
+    hidden: tuple[int, ...] = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "hidden", tuple(self.hidden))  # a spec read from JSON holds a list
+
+    def kwargs(self) -> dict:
+        """The constructor's keyword arguments, JSON-serialisable."""
+        return {**asdict(self), "hidden": list(self.hidden)}
+
+
 class MLPEncoder(nn.Module):
     """(B, T, H, F) + (B, R) -> (B, out_dim) from the current frame x[:, -1] only.
 
@@ -25,12 +46,11 @@ class MLPEncoder(nn.Module):
     to the heads' MLPs. Non-empty hidden adds ReLU layers here.
     """
 
-    def __init__(
-        self, n_humans: int, n_features: int = 13, robot_dim: int = 6, hidden: list[int] | tuple[int, ...] = ()
-    ):
+    def __init__(self, **kwargs):
         super().__init__()
-        hidden = list(hidden)
-        self.config = dict(n_humans=n_humans, n_features=n_features, robot_dim=robot_dim, hidden=hidden)
+        cfg = MLPConfig(**kwargs)
+        n_humans, n_features, robot_dim, hidden = cfg.n_humans, cfg.n_features, cfg.robot_dim, list(cfg.hidden)
+        self.config = cfg.kwargs()
         self.robot_dim = robot_dim
         in_dim = n_humans * n_features + robot_dim
         self.net = mlp([in_dim, *hidden], out_act=nn.ReLU) if hidden else nn.Identity()

@@ -19,6 +19,8 @@ it against F.scaled_dot_product_attention on the same Q/K/V).
 from __future__ import annotations
 
 import math
+from dataclasses import asdict, astuple, dataclass
+from typing import ClassVar
 
 import torch
 import torch.nn.functional as F
@@ -118,6 +120,26 @@ class AxialBlock(nn.Module):
         return self.ff2(torch.relu(self.ff1(self.norm(f)))) + f  # eq. 20
 
 
+@dataclass(frozen=True)
+class ST2Config:
+    """ST2Encoder's settings: its constructor's keyword arguments, and a checkpoint's encoder spec."""
+
+    kind: ClassVar[str] = "st2"
+    n_features: int = 13
+    robot_dim: int = 6
+    d: int = 32
+    heads: int = 4
+    d_ff: int = 64
+    frames: int = 3
+    temporal_pos: bool = False
+    mask_col: int | None = None  # the unseen-row flag's column (ObsSpec.mask_unseen); None: every row is seen
+
+    def kwargs(self) -> dict:
+        """The constructor's keyword arguments, JSON-serialisable; a mask of None is left out, so that a
+        checkpoint saved before masks existed has the same spec."""
+        return {k: v for k, v in asdict(self).items() if not (k == "mask_col" and v is None)}
+
+
 class ST2Encoder(nn.Module):
     """(B, T, H, F) joint states + (B, R) robot state -> (B, d + R), eqs. 14-33.
 
@@ -136,28 +158,11 @@ class ST2Encoder(nn.Module):
     the pooled part is 0.
     """
 
-    def __init__(
-        self,
-        n_features: int = 13,
-        robot_dim: int = 6,
-        d: int = 32,
-        heads: int = 4,
-        d_ff: int = 64,
-        frames: int = 3,
-        temporal_pos: bool = False,
-        mask_col: int | None = None,
-    ):
+    def __init__(self, **kwargs):
         super().__init__()
-        self.config = dict(
-            n_features=n_features,
-            robot_dim=robot_dim,
-            d=d,
-            heads=heads,
-            d_ff=d_ff,
-            frames=frames,
-            temporal_pos=temporal_pos,
-            **({} if mask_col is None else {"mask_col": mask_col}),  # old checkpoints' config unchanged
-        )
+        cfg = ST2Config(**kwargs)
+        n_features, robot_dim, d, heads, d_ff, frames, temporal_pos, mask_col = astuple(cfg)
+        self.config = cfg.kwargs()
         self.mask_col = mask_col
         self.robot_dim, self.out_dim = robot_dim, d + robot_dim
         self.embed = nn.Linear(n_features, d)  # f_p

@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 import json
 import sys
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +27,7 @@ from policy.crowd.config import SEED_CAPACITY, CrowdConfig
 from policy.crowd.state import HUMAN_RADIUS_COL, to_goal_frame
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import OfflineDataset, dataset_header, load_dataset
-from policy.nets import keep_freed_memory
+from policy.nets import MLPConfig, ST2Config, keep_freed_memory
 from policy.perception.sensor import SensorConfig
 from policy.runner.rollout import evaluate
 from policy.training.run import Run
@@ -65,8 +65,8 @@ class TrainConfig:
         "mirror-equivariantly and the reward reads distances only: a mirrored transition is one of the same world)",
         choices=AUGMENTS,
     )
-    obs: dict = field(default_factory=lambda: ObsSpec(frames=3).to_dict())  # iql reads frames=1
-    learner: dict = field(default_factory=dict)  # overrides of the algorithm's config
+    obs: ObsSpec = field(default_factory=lambda: ObsSpec(frames=3))  # iql reads frames=1
+    learner: dict = field(default_factory=dict)  # overrides of the algorithm's config (IQLConfig's or BCConfig's)
 
     def __post_init__(self):
         if self.algo not in ALGOS:
@@ -80,7 +80,7 @@ class TrainConfig:
         (BCConfig if self.algo == "bc" else IQLConfig)(**self.learner)  # its checks, before any file is made
         if self.augment not in AUGMENTS:
             raise UserError(f"augment: unknown {self.augment!r}; choose one of {', '.join(AUGMENTS)}")
-        if self.also_true and not self.obs.get("mask_unseen"):
+        if self.also_true and not self.obs.mask_unseen:
             raise UserError("also_true: mixes the true stacks into perceived training; add --perceived")
         check_count("eval_cases", self.eval_cases, 1, SEED_CAPACITY["val"])
 
@@ -88,15 +88,12 @@ class TrainConfig:
 def make_learner(cfg: TrainConfig, env: CrowdConfig):
     """ST2-ORL = IQL + ST2 encoders; IQL = IQL + the flattened current frame; BC = BC + ST2.
     On perceived stacks (`mask_unseen`) the ST2 encoders ignore the rows not seen."""
-    spec = ObsSpec(**cfg.obs)
-    if cfg.algo == "iql":
-        encoder = {"kind": "mlp", "n_humans": env.human_num, "robot_dim": 0}
-    else:
-        encoder = {"kind": "st2", "frames": spec.frames}
-    learner = {"encoder": encoder, **cfg.learner}
-    if spec.mask_unseen and learner["encoder"]["kind"] == "st2":
-        learner["encoder"] = {**learner["encoder"], "mask_col": HUMAN_RADIUS_COL}
-    return BC(BCConfig(**learner)) if cfg.algo == "bc" else IQL(IQLConfig(**learner), env)
+    spec = cfg.obs
+    encoder = MLPConfig(n_humans=env.human_num, robot_dim=0) if cfg.algo == "iql" else ST2Config(frames=spec.frames)
+    learner = (BCConfig if cfg.algo == "bc" else IQLConfig)(**{"encoder": encoder, **cfg.learner})
+    if spec.mask_unseen and isinstance(learner.encoder, ST2Config):
+        learner.encoder = replace(learner.encoder, mask_col=HUMAN_RADIUS_COL)
+    return BC(learner) if cfg.algo == "bc" else IQL(learner, env)
 
 
 class Batches:
@@ -199,7 +196,7 @@ def train(
         raise UserError(f"--resume: no checkpoint in {out} (resume.pt missing); start without --resume")
     paths = [dataset] if isinstance(dataset, (str, Path)) else list(dataset)
     # before anything is created: a bad dataset leaves nothing behind
-    stacks = ("both" if cfg.also_true else "perceived") if cfg.obs.get("mask_unseen") else "true"
+    stacks = ("both" if cfg.also_true else "perceived") if cfg.obs.mask_unseen else "true"
     check_mixable(paths, [dataset_header(p, observations=stacks) for p in paths], cfg.algo)  # before GiBs load
     datasets = [load_dataset(p, observations=stacks) for p in paths]
     digests = [d.sha256 for d in datasets]  # of the bytes loaded
@@ -281,7 +278,7 @@ def _train(
         print(
             f"train {cfg.algo}: {threads} torch thread(s) (--threads; at most {usable_cores()} here)", file=sys.stderr
         )
-    spec = ObsSpec(**cfg.obs)
+    spec = cfg.obs
     sensor = SensorConfig.from_dict(datasets[0].attrs["sensor"]) if spec.mask_unseen else None
     batches = Batches(datasets, env, spec, device, cfg.augment)
     transitions = batches.n // (2 if cfg.also_true else 1)  # the Efficiency's count: both views are one transition

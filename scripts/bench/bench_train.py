@@ -34,6 +34,7 @@ import numpy as np
 import torch
 from bench_nets import NaiveST2, broadcast_attend  # a sibling, as above
 
+from policy.agents.features import ObsSpec
 from policy.algos.iql import expectile_loss
 from policy.crowd.config import CrowdConfig
 from policy.nets import (
@@ -391,9 +392,7 @@ def main():
     print(f"{'algo':<8} {'scenario':<8} {'now':>8} {'previous':>9} {'speed-up':>9}   (naive MHA, speed-up)")
     for scenario, h in (("simple", 6), ("complex", 9)):
         for algo, frames in (("st2orl", 3), ("iql", 1), ("bc", 3)):
-            cfg = TrainConfig(
-                algo=algo, obs={"frames": frames, "robot_velocity": False, "ego_history": True, "sort_humans": True}
-            )
+            cfg = TrainConfig(algo=algo, obs=ObsSpec(frames=frames))
             torch.manual_seed(0)
             b = batch(h, frames)
             now = make_learner(cfg, CrowdConfig(human_num=h))

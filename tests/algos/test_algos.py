@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from policy.agents.features import ObsSpec
 from policy.agents.make import make_policy
 from policy.algos.iql import IQL, IQLConfig, expectile_loss
 from policy.algos.ppo import PPOConfig
@@ -397,7 +398,7 @@ def test_perceived_training_masks_validates_through_the_sensor_and_says_so(algo,
         updates=4,
         eval_every=4,
         eval_cases=3,
-        obs={"frames": 3 if algo == "st2orl" else 1, "mask_unseen": True},
+        obs=ObsSpec(frames=3 if algo == "st2orl" else 1, mask_unseen=True),
         also_true=algo == "st2orl",  # both views: twice the rows, the same dataset
         learner={"encoder": encoder, "hidden": 8},
     )
