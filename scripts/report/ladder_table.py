@@ -22,22 +22,17 @@ def main():
     files = [Path(a) for a in sys.argv[1:]] or [
         ROOT / f"results/ladder_{p}_{s}.json" for p in POLICIES for s in ("simple", "complex")
     ]
-    header = None
-    for f in files:
-        if not f.exists():
-            continue
-        d = json.loads(f.read_text())
-        rungs = list(d["results"])
-        if header is None:
-            header = rungs
-            print("| policy | scenario | cases | " + " | ".join(rungs) + " | wall (workers) |")
-            print("|---|---|---|" + "---|" * len(rungs) + "---|")
-        row = " | ".join(cells(d["results"][r]) for r in rungs)
+    ladders = [json.loads(f.read_text()) for f in files if f.exists()]
+    # every rung any ladder ran, in order: a ladder run before the laser's rung 7 shows "–" there
+    rungs = list(dict.fromkeys(r for d in ladders for r in d["results"]))
+    print("| policy | scenario | cases | " + " | ".join(rungs) + " | wall (workers) |")
+    print("|---|---|---|" + "---|" * len(rungs) + "---|")
+    for d in ladders:
+        row = " | ".join(cells(d["results"][r]) if r in d["results"] else "–" for r in rungs)
         print(
             f"| {d['policy']} | {d['scenario']} | {d['phase']} 0–{d['episodes'] - 1} | {row} "
             f"| {d['elapsed_s'] / 60:.1f} min ({d['workers']}) |"
         )
-
 
 if __name__ == "__main__":
     main()
