@@ -23,7 +23,7 @@ def test_no_committed_block_drifts_from_its_json():
 def test_a_hand_edited_number_is_caught_and_rewritten():
     readme = (ROOT / "README.md").read_text()
     assert "<!-- tables: python scripts/report/results_table.py -->" in readme
-    edited = readme.replace("| ST2-ORL | 98.4% |", "| ST2-ORL | 99.9% |", 1)
+    edited = readme.replace("| ST2-ORL | 98.8% |", "| ST2-ORL | 99.9% |", 1)
     assert edited != readme
     fixed, changed = report.render(edited)
     assert changed == ["tables"] and fixed == readme

@@ -46,7 +46,7 @@ def test_plot_one_log_writes_a_png_and_prints_the_pick(tmp_path, capsys):
     assert main(["plot", str(CHECKPOINTS / "st2orl_complex.log.jsonl"), "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == PNG_MAGIC
     text = capsys.readouterr().out
-    assert "st2orl_complex: picked update 25,000 (val_success 0.948" in text and f"figure -> {out}" in text
+    assert "st2orl_complex: picked update 25,000 (val_success 0.960" in text and f"figure -> {out}" in text
     assert main(["plot", str(CHECKPOINTS / "st2orl_complex.log.jsonl"), "--out", str(out)]) == 0
     assert "(replaced the previous file)" in capsys.readouterr().out
     assert sorted(p.name for p in tmp_path.iterdir()) == ["curves.png"]  # no temp file left
