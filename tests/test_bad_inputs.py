@@ -62,7 +62,7 @@ def _bad_values(action: argparse.Action, command: str) -> list[str]:
         return ["{tmp}/missing.pt" if dest == "policy" else "{tmp}/missing.h5", "{tmp}", "{junk}"]
     if action.choices:
         return ["bogus"]
-    if action.type is count:
+    if action.type is count or getattr(action.type, "__name__", None) == "count":  # int, or int | None
         return ["abc", "2.5", "-1"]
     if action.type is int:
         return ["abc", "-1"]

@@ -7,7 +7,7 @@ import sys
 
 from policy.agents.methods import SHIPPED
 from policy.cli.flags import add_settings, command_line, count, given, given_flags
-from policy.crowd.config import HUMAN_MODELS, MAX_HUMANS, PERCEPTIONS, SCENARIOS, CrowdConfig
+from policy.crowd.config import PERCEPTIONS, SCENARIOS, CrowdConfig
 from policy.util.errors import UserError
 from policy.util.executor import BACKENDS, Executor
 
@@ -68,7 +68,7 @@ def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
         default=None,
         help="default: the checkpoint's own scenario, else simple",
     )
-    add_humans_arg(p)
+    add_settings(p, CrowdConfig)
     p.add_argument(
         "--nearest",
         type=count,
@@ -77,29 +77,7 @@ def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
         help="the policy perceives only the K humans nearest the robot (default: all); among more humans "
         "than it was trained with, K = that count shows it a crowd of the size it knows",
     )
-    p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
-    p.add_argument(
-        "--robot-visible", action="store_true", help="humans react to the robot (ORCA: an agent; sfm: a repulsion)"
-    )
-    p.add_argument(
-        "--human-model",
-        choices=HUMAN_MODELS,
-        default="orca",
-        help="what moves the humans: orca (the training crowd) or sfm (social force, PySocialForce's model "
-        "and defaults); the same spawns and goals either way",
-    )
     p.add_argument("--safety-space", type=float, default=0.2, help="ORCA robot's safety space (m)")
-
-
-def add_humans_arg(p) -> None:
-    p.add_argument(
-        "--humans",
-        type=count,
-        default=None,
-        help=f"humans in the crowd (default: the scenario's, {SCENARIOS['simple']} simple and "
-        f"{SCENARIOS['complex']} complex; at most {MAX_HUMANS}); a set-based policy reads any number, an MLP "
-        "(iql) only its own",
-    )
 
 
 def scenario_config(args) -> CrowdConfig:
@@ -108,13 +86,7 @@ def scenario_config(args) -> CrowdConfig:
 
     specs = args.policy if isinstance(args.policy, list) else [args.policy]
     scenario = args.scenario or next((s for s in map(policy_scenario, specs) if s), "simple")
-    return CrowdConfig(
-        scenario=scenario,
-        human_num=args.humans,
-        time_limit=args.time_limit,
-        robot_visible=args.robot_visible,
-        human_model=args.human_model,
-    )
+    return CrowdConfig(scenario=scenario, **given(args, CrowdConfig))
 
 
 def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):

@@ -10,25 +10,18 @@ import sys
 from policy.cli.args import (
     add_backend_args,
     add_detector_args,
-    add_humans_arg,
     add_perception_arg,
-    count,
     executor,
     sensor_config,
 )
-from policy.crowd.config import HUMAN_MODELS, SCENARIOS, CrowdConfig
+from policy.cli.flags import add_settings, count, given
+from policy.crowd.config import SCENARIOS, CrowdConfig
 
 
 def cmd_collect(args):
     from policy.data.collect import BATCH, collect, plural, usable_workers
 
-    cfg = CrowdConfig(
-        scenario=args.scenario,
-        human_num=args.humans,
-        time_limit=args.time_limit,
-        robot_visible=args.robot_visible,
-        human_model=args.human_model,
-    )
+    cfg = CrowdConfig(scenario=args.scenario, **given(args, CrowdConfig))
     used = usable_workers(args.workers, args.transitions, BATCH, executor(args))
     if used < args.workers and args.workers > (os.cpu_count() or 1):
         print(
@@ -84,7 +77,7 @@ def cmd_export_minari(args):
 def add_commands(sub) -> None:
     p = sub.add_parser("collect", help="Algorithm 1: ORCA + N(0, 0.1) noise transitions to HDF5")
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple")
-    add_humans_arg(p)
+    add_settings(p, CrowdConfig)
     add_backend_args(p)
     p.add_argument("--transitions", type=count, default=500_000, help="capacity N (the paper: 5e5)")
     p.add_argument("--out", required=True, help="FILE.h5")
@@ -95,14 +88,6 @@ def add_commands(sub) -> None:
         help="worker processes (at most the CPU count is used); the file is the same for any number",
     )
     p.add_argument("--seed", type=int, default=0, help="the collection's seed (>= 0): episodes and noise")
-    p.add_argument("--time-limit", type=float, default=CrowdConfig.time_limit, help="seconds")
-    p.add_argument("--robot-visible", action="store_true", help="humans react to the robot")
-    p.add_argument(
-        "--human-model",
-        choices=HUMAN_MODELS,
-        default="orca",
-        help="what moves the humans: orca (the paper's crowd) or sfm (social force); recorded in the dataset",
-    )
     add_perception_arg(p, "also store what this sensor shows along the same episodes (perceived/...)")
     add_detector_args(p)
     g = p.add_mutually_exclusive_group()

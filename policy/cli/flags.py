@@ -28,8 +28,6 @@ _TYPES = {int: count, float: float, str: str}
 # a flag. Each generated flag enters here as its parser is built; these few are the fields behind
 # hand-written flags of evaluate, collect and deploy.
 FIELD_FLAGS = {
-    "time_limit": "--time-limit",
-    "human_num": "--humans",
     "safety_space": "--safety-space",
     "CameraConfig.width": "--width",
     "CameraConfig.height": "--height",
@@ -43,7 +41,7 @@ def _none_or(kind):
     def parse(text: str):
         return None if text.lower() == "none" else _TYPES[kind](text)
 
-    parse.__name__ = kind.__name__  # argparse names the type in its "invalid float value" message
+    parse.__name__ = _TYPES[kind].__name__  # argparse names the type in its "invalid float value" message
     return parse
 
 

@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 
 from policy.util.errors import UserError
+from policy.util.settings import setting
 
 SCENARIOS = {"simple": 6, "complex": 9}  # scenario -> default number of humans (paper, Sec. IV-A)
 # Placing N humans costs ~N^2 draws (the spawn rule tries up to 1,000 per human against every other):
@@ -21,16 +22,28 @@ HUMAN_MODELS = ("orca", "sfm")  # what moves the humans: ORCA (the training crow
 @dataclass(frozen=True)
 class CrowdConfig:
     scenario: str = "simple"
-    human_num: int | None = None  # None: the scenario's paper value
+    human_num: int | None = setting(
+        None,
+        f"humans in the crowd (default: the scenario's, {SCENARIOS['simple']} simple and {SCENARIOS['complex']} "
+        f"complex; at most {MAX_HUMANS}); a set-based policy reads any number, an MLP (iql) only its own",
+        flag="--humans",
+    )
     dt: float = 0.25
-    time_limit: float = 50.0  # longer than CrowdNav's 25 s; see docs/deviations.md
+    time_limit: float = setting(50.0, "seconds")  # longer than CrowdNav's 25 s; see docs/deviations.md
     radius: float = 0.3  # robot and humans
     v_pref: float = 1.0  # the preferred speed of the robot and of every human alike (CrowdNav: 1 m/s for both)
     circle_radius: float = 4.0
     square_width: float = 10.0
     discomfort_dist: float = 0.2
-    robot_visible: bool = False  # invisible, as in every CrowdNav result and the paper
-    human_model: str = "orca"  # policy.crowd.crowd (ORCA) or policy.crowd.social_force (sfm)
+    robot_visible: bool = setting(  # invisible, as in every CrowdNav result and the paper
+        False, "humans react to the robot (ORCA: an agent; sfm: a repulsion)"
+    )
+    human_model: str = setting(  # policy.crowd.crowd (ORCA) or policy.crowd.social_force (sfm)
+        "orca",
+        "what moves the humans: orca (the training crowd) or sfm (social force, PySocialForce's model and "
+        "defaults); the same spawns and goals either way",
+        choices=HUMAN_MODELS,
+    )
     crowdnav_discomfort: bool = False  # scale the danger reward by 0.5 * dt as CrowdNav does
     # Human ORCA, CrowdNav's orca.py defaults.
     neighbor_dist: float = 10.0
@@ -42,7 +55,7 @@ class CrowdConfig:
         if self.scenario not in SCENARIOS:
             raise UserError(f"scenario: unknown {self.scenario!r}; choose one of {sorted(SCENARIOS)}")
         if self.human_model not in HUMAN_MODELS:
-            raise UserError(f"--human-model: unknown {self.human_model!r}; choose one of {', '.join(HUMAN_MODELS)}")
+            raise UserError(f"human_model: unknown {self.human_model!r}; choose one of {', '.join(HUMAN_MODELS)}")
         if self.human_num is None:
             object.__setattr__(self, "human_num", SCENARIOS[self.scenario])
         if not isinstance(self.human_num, int) or self.human_num < 1:

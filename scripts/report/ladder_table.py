@@ -34,5 +34,6 @@ def main():
             f"| {d['elapsed_s'] / 60:.1f} min ({d['workers']}) |"
         )
 
+
 if __name__ == "__main__":
     main()

@@ -126,7 +126,7 @@ def test_old_configs_read_as_orca_and_stay_unchanged():
 
 
 def test_unknown_model_refused_in_one_line(capsys):
-    with pytest.raises(UserError, match="--human-model: unknown 'helbing'; choose one of orca, sfm"):
+    with pytest.raises(UserError, match="human_model: unknown 'helbing'; choose one of orca, sfm"):
         CrowdConfig(human_model="helbing")
     with pytest.raises(SystemExit) as e:
         main(["evaluate", "--human-model", "helbing"])
