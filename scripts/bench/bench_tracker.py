@@ -44,7 +44,7 @@ from policy.perception.tracker import (
 )
 from policy.runner.rollout import run_episodes
 
-TARGET = (0.05, 0.15)  # m, m/s (model units): issue 12's tracker target
+TARGET = (0.05, 0.15)  # m, m/s (model units): the tracker's target RMSE
 BASE = "cv q=1 (deploy before)"
 
 

@@ -1,4 +1,4 @@
-"""Every shipped policy among other crowd sizes than it was trained with (issue 20, part 3).
+"""Every shipped policy among other crowd sizes than it was trained with.
 
     python scripts/research/crowd_sizes.py [--sizes 3 6 9 12 18] [--episodes 500] [--json results/crowd_sizes.json]
                                   [--policies ...] [--scenarios ...]   # a part, e.g. one per process

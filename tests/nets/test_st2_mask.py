@@ -1,4 +1,4 @@
-"""The masked ST2 encoder (issue 20): rows the sensor does not see change nothing."""
+"""The masked ST2 encoder: rows the sensor does not see change nothing."""
 
 import pytest
 import torch

@@ -13,7 +13,7 @@ RADIUS = 0.3
 ROBOT = np.zeros(2)
 GOAL = np.array([5.0, 0.0])
 WARMUP = 12  # steps: confirmation plus velocity convergence
-TARGET = (0.05, 0.15)  # m, m/s: issue 12's tracker target at sigma 0.05 m
+TARGET = (0.05, 0.15)  # m, m/s: the tracker's target RMSE at sigma 0.05 m
 
 # (start, velocity, step of the change, velocity after): lanes 3 m apart, so association is easy and
 # the errors are the filter's. Changes like ORCA's: a 90-degree turn, a turn back, a stop-and-go.
