@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from policy.cli.deploy import harness_parser
-from policy.cli.flags import count
+from policy.cli.flags import count, metres
 from policy.cli.main import build_parser, main
 from policy.cli.train import family_parser
 from policy.crowd.config import CrowdConfig
@@ -66,7 +66,7 @@ def _bad_values(action: argparse.Action, command: str) -> list[str]:
         return ["abc", "2.5", "-1"]
     if action.type is int:
         return ["abc", "-1"]
-    if action.type is float or getattr(action.type, "__name__", None) == "float":  # float, or float | None
+    if action.type in (float, metres) or getattr(action.type, "__name__", None) == "float":  # or float | None
         return ["abc", "nan", "-1"]
     if dest == "id":
         return ["noslash", "bad id/x-v0", "../../x-v0"]

@@ -208,6 +208,7 @@ def test_a_hangup_under_nohup_is_ignored(tmp_path):
     d = tmp_path / "out"
     d.mkdir()
     argv = COMMANDS["collect"][0].format(d=d, w=2, tiny=None).split()
+    argv[argv.index("--transitions") + 1] = "400000"  # still running 1.5 s after the hangup on a fast machine
     log = (tmp_path / "stderr").open("w")
     p = subprocess.Popen(
         [sys.executable, "-m", "policy", *argv],

@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from policy.util.errors import UserError
+from policy.util.errors import SettingError
 from policy.util.settings import setting
 from turtlebot_sim.options import DEFAULT_OFFSET, DEFAULT_TURN_FIRST
 from turtlebot_sim.waffle import MAX_ANGULAR, MAX_LINEAR, MAX_WHEEL_SPEED, WHEEL_RADIUS, WHEEL_SEPARATION
@@ -135,10 +135,10 @@ class AdapterConfig:
             value = getattr(self, f.name)
             ok = isinstance(value, (int, float)) and not isinstance(value, bool)
             if not (ok and math.isfinite(value) and value > 0):
-                raise UserError(f"AdapterConfig.{f.name} must be a finite number > 0, got {value!r}")
+                raise SettingError(AdapterConfig, f.name, f"must be a finite number > 0, got {value!r}")
         t = self.turn_first
         if t is not None and not (isinstance(t, (int, float)) and not isinstance(t, bool) and 0 < t <= math.pi):
-            raise UserError(f"AdapterConfig.turn_first must be None or in (0, pi] rad, got {t!r}")
+            raise SettingError(AdapterConfig, "turn_first", f"must be none (never) or in (0, pi] rad, got {t!r}")
 
 
 def unicycle_command(config: AdapterConfig, vx: float, vy: float, yaw: float) -> tuple[float, float]:

@@ -14,7 +14,8 @@ import cv2
 import numpy as np
 import pybullet as p
 
-from policy.util.errors import UserError
+from policy.util.errors import SettingError, UserError
+from policy.util.settings import setting
 from turtlebot_sim.options import CAMERA_NAMES
 
 
@@ -23,8 +24,8 @@ class CameraConfig:
     """Camera intrinsics and placement. Lengths in metres, angles in radians."""
 
     name: str = "topdown"
-    width: int = 320  # pixels
-    height: int = 240  # pixels
+    width: int = setting(320, flag="--width")  # pixels; its flag is deploy's, written there (the video's)
+    height: int = setting(240, flag="--height")  # pixels
     fov: float = math.radians(60.0)  # vertical field of view
     near: float = 0.05
     far: float = 30.0
@@ -43,7 +44,9 @@ class CameraConfig:
 
     def __post_init__(self):
         if self.name not in CAMERA_NAMES:
-            raise UserError(f"CameraConfig.name: unknown camera {self.name!r}; valid names: {', '.join(CAMERA_NAMES)}")
+            raise SettingError(
+                CameraConfig, "name", f"unknown camera {self.name!r}; valid names: {', '.join(CAMERA_NAMES)}"
+            )
         for field in ("width", "height"):
             value = getattr(self, field)
             if (
@@ -52,25 +55,27 @@ class CameraConfig:
                 or not 16 <= value <= 4096
                 or value % 2
             ):  # video encoders need even sizes; past 4096 an offscreen frame is a GiB
-                raise UserError(f"CameraConfig.{field} must be an even number of pixels in 16..4096, got {value!r}")
+                raise SettingError(CameraConfig, field, f"must be an even number of pixels in 16..4096, got {value!r}")
         if not 0.0 < self.fov < math.pi:
-            raise UserError(f"CameraConfig.fov must be in (0, pi) radians, got {self.fov!r}")
+            raise SettingError(CameraConfig, "fov", f"must be in (0, pi) radians, got {self.fov!r}")
         if not 0.0 < self.near < self.far:
             raise UserError(
                 f"CameraConfig.near/far must satisfy 0 < near < far, got near={self.near!r} far={self.far!r}"
             )
         if len(self.topdown_centre) != 2:
-            raise UserError(f"CameraConfig.topdown_centre must be (x, y), got {self.topdown_centre!r}")
+            raise SettingError(CameraConfig, "topdown_centre", f"must be (x, y), got {self.topdown_centre!r}")
         if not 5.0 <= self.topdown_height <= 1000.0:
-            raise UserError(f"CameraConfig.topdown_height must be in 5..1000 m, got {self.topdown_height!r}")
+            raise SettingError(CameraConfig, "topdown_height", f"must be in 5..1000 m, got {self.topdown_height!r}")
         if not 0.5 <= self.topdown_half_extent <= 100.0:
-            raise UserError(f"CameraConfig.topdown_half_extent must be in 0.5..100 m, got {self.topdown_half_extent!r}")
+            raise SettingError(
+                CameraConfig, "topdown_half_extent", f"must be in 0.5..100 m, got {self.topdown_half_extent!r}"
+            )
         if self.chase_distance <= 0.0:
-            raise UserError(f"CameraConfig.chase_distance must be > 0, got {self.chase_distance!r}")
+            raise SettingError(CameraConfig, "chase_distance", f"must be > 0, got {self.chase_distance!r}")
         if self.chase_height <= 0.0:
-            raise UserError(f"CameraConfig.chase_height must be > 0, got {self.chase_height!r}")
+            raise SettingError(CameraConfig, "chase_height", f"must be > 0, got {self.chase_height!r}")
         if self.chase_lookahead < 0.0:
-            raise UserError(f"CameraConfig.chase_lookahead must be >= 0, got {self.chase_lookahead!r}")
+            raise SettingError(CameraConfig, "chase_lookahead", f"must be >= 0, got {self.chase_lookahead!r}")
 
 
 class Camera:

@@ -64,7 +64,7 @@ from policy.perception.centres import DetectorConfig
 from policy.perception.laser import LaserConfig
 from policy.perception.sensor import Sensor, SensorConfig
 from policy.perception.tracker import TrackerConfig
-from policy.util.errors import UserError
+from policy.util.errors import SettingError, UserError
 from policy.util.settings import setting
 from turtlebot_sim import adapter, bodies
 from turtlebot_sim.adapter import AdapterConfig
@@ -121,7 +121,7 @@ class DeployConfig:
     tracker: TrackerConfig = SensorConfig.tracker  # process noise 1 (policy.perception.sensor says why)
     laser: LaserConfig = LaserConfig()  # perception laser: the LDS-01 (ray cast against the leg bodies)
     camera: CameraConfig = CameraConfig()
-    frames_per_step: int = 3  # video frames per model step, when recording (12 fps at dt 0.25)
+    frames_per_step: int = setting(3, flag="--frames-per-step")  # video frames per model step (12 fps at dt 0.25)
     overlay: bool = True  # time, event and min distance on video frames
     tracker_warmup: int | None = None  # tracker updates on the still crowd before t = 0; None: confirm - 1
     urdf_path: str | None = None  # None: bodies.WAFFLE_URDF
@@ -129,31 +129,36 @@ class DeployConfig:
 
     def __post_init__(self):
         if self.speed_mode not in SPEED_MODES:
-            raise UserError(
-                f"DeployConfig.speed_mode: unknown {self.speed_mode!r}; choose one of {', '.join(SPEED_MODES)}"
+            raise SettingError(
+                DeployConfig, "speed_mode", f"unknown {self.speed_mode!r}; choose one of {', '.join(SPEED_MODES)}"
             )
         for name in ("physics_hz", "solver_iterations", "frames_per_step"):
             if not _positive_int(getattr(self, name)):
-                raise UserError(f"DeployConfig.{name} must be an int >= 1, got {getattr(self, name)!r}")
+                raise SettingError(DeployConfig, name, f"must be an int >= 1, got {getattr(self, name)!r}")
         if self.adapter_steps is not None and not _positive_int(self.adapter_steps):
-            raise UserError(f"DeployConfig.adapter_steps must be None or an int >= 1, got {self.adapter_steps!r}")
+            raise SettingError(
+                DeployConfig, "adapter_steps", f"must be None or an int >= 1, got {self.adapter_steps!r}"
+            )
         if self.robot_velocity not in ROBOT_VELOCITIES:
-            raise UserError(
-                f"DeployConfig.robot_velocity: unknown {self.robot_velocity!r}; "
-                f"choose one of {', '.join(ROBOT_VELOCITIES)}"
+            raise SettingError(
+                DeployConfig,
+                "robot_velocity",
+                f"unknown {self.robot_velocity!r}; choose one of {', '.join(ROBOT_VELOCITIES)}",
             )
         if self.control_steps is not None and not _positive_int(self.control_steps):
-            raise UserError(f"DeployConfig.control_steps must be None or an int >= 1, got {self.control_steps!r}")
+            raise SettingError(
+                DeployConfig, "control_steps", f"must be None or an int >= 1, got {self.control_steps!r}"
+            )
         self.sensor  # noqa: B018  (SensorConfig checks perception, detector, tracker and warm-up)
         for name, cls in (("adapter", AdapterConfig), ("camera", CameraConfig)):
             if not isinstance(getattr(self, name), cls):
-                raise UserError(f"DeployConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+                raise SettingError(DeployConfig, name, f"must be a {cls.__name__}, got {getattr(self, name)!r}")
         f = self.speed_fraction
         if not (isinstance(f, (int, float)) and not isinstance(f, bool) and 0 < f <= 1):
-            raise UserError(f"DeployConfig.speed_fraction must be in (0, 1], got {f!r}")
+            raise SettingError(DeployConfig, "speed_fraction", f"must be in (0, 1], got {f!r}")
         h = self.pedestrian_height
         if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
-            raise UserError(f"DeployConfig.pedestrian_height must be a finite number > 0, got {h!r}")
+            raise SettingError(DeployConfig, "pedestrian_height", f"must be a finite number > 0, got {h!r}")
 
     @property
     def sensor(self) -> SensorConfig:

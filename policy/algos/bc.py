@@ -8,7 +8,7 @@ from policy.algos.iql import adam
 from policy.nets import EncoderConfig, GaussianPolicy, ST2Config, encoder_config
 
 
-@dataclass
+@dataclass(frozen=True)
 class BCConfig:
     lr: float = 5e-4  # the paper's learning rate for every network
     batch_size: int = 128  # the paper's batch
@@ -16,7 +16,7 @@ class BCConfig:
     hidden: int = 256
 
     def __post_init__(self):
-        self.encoder = encoder_config(self.encoder)
+        object.__setattr__(self, "encoder", encoder_config(self.encoder))  # frozen: set once, here
 
 
 class BC:

@@ -19,11 +19,11 @@ import torch
 from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import GAMMA_HELP, step_discount
 from policy.nets import EncoderConfig, GaussianPolicy, ST2Config, TwinQ, VNet, encoder_config
-from policy.util.errors import UserError
+from policy.util.errors import SettingError, UserError
 from policy.util.settings import setting
 
 
-@dataclass
+@dataclass(frozen=True)
 class IQLConfig:
     tau: float = setting(0.8, "IQL expectile (default {default}, the paper's)")
     beta: float = setting(100.0, "IQL inverse temperature (default {default}, the paper's)")
@@ -37,7 +37,7 @@ class IQLConfig:
     actor_lr_decay: int = 0  # > 0: the actor's lr falls to 0 by a cosine over this many updates (the IQL authors')
 
     def __post_init__(self):
-        self.encoder = encoder_config(self.encoder)
+        object.__setattr__(self, "encoder", encoder_config(self.encoder))  # frozen: set once, here
         for name, value, ok, bound in (
             ("tau", self.tau, 0 < self.tau < 1, "in (0, 1)"),
             ("beta", self.beta, self.beta > 0, "> 0"),
@@ -45,7 +45,7 @@ class IQLConfig:
             ("gamma", self.gamma, 0 < self.gamma < 1, "in (0, 1)"),
         ):
             if not ok:  # NaN fails every comparison, so it lands here too
-                raise UserError(f"{name}: must be {bound}, got {value}")
+                raise SettingError(IQLConfig, name, f"must be {bound}, got {value}")
         if self.actor_lr_decay < 0:
             raise UserError(f"actor_lr_decay: updates >= 0, got {self.actor_lr_decay}")
 

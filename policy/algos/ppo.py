@@ -66,7 +66,7 @@ class PPOConfig:
     net: dict = field(default_factory=dict)  # DSRNN kwargs beyond human_num
 
     def __post_init__(self):
-        for flag, value, low in (
+        for name, value, low in (
             ("env_steps", self.env_steps, 1),
             ("eval_every", self.eval_every, 1),
             ("n_envs", self.n_envs, 1),
@@ -74,10 +74,10 @@ class PPOConfig:
             ("epochs", self.epochs, 1),
             ("minibatches", self.minibatches, 1),
         ):
-            check_count(flag, value, low)
+            check_count(name, value, low, config=PPOConfig)
         if self.minibatches > self.n_envs:
             raise UserError(f"minibatches ({self.minibatches}) cannot exceed n_envs ({self.n_envs})")
-        check_online(self.eval_cases, self.gamma, self.seed)
+        check_online(self)
         if self.reward not in REWARDS:
             raise UserError(f"reward: unknown {self.reward!r}; choose one of {', '.join(REWARDS)}")
 

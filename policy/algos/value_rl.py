@@ -28,7 +28,7 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import COLLISION, GAMMA_HELP, SUCCESS, step_discount
 from policy.crowd.state import CrowdState, joint_state
 from policy.nets import VALUE_NETS
-from policy.util.errors import UserError, check_count
+from policy.util.errors import SettingError, UserError, check_count
 from policy.util.settings import setting
 
 
@@ -65,7 +65,9 @@ class ValueRLConfig:
         if self.algo not in VALUE_NETS:
             raise UserError(f"--algo: unknown {self.algo!r}; choose one of {', '.join(VALUE_NETS)}")
         if self.lookahead not in LOOKAHEADS:
-            raise UserError(f"lookahead: unknown {self.lookahead!r}; choose one of {', '.join(LOOKAHEADS)}")
+            raise SettingError(
+                ValueRLConfig, "lookahead", f"unknown {self.lookahead!r}; choose one of {', '.join(LOOKAHEADS)}"
+            )
         for name, value, low in (
             ("il_episodes", self.il_episodes, 1),
             ("rl_episodes", self.rl_episodes, 0),
@@ -73,8 +75,8 @@ class ValueRLConfig:
             ("il_epochs", self.il_epochs, 1),
             ("eval_every", self.eval_every, 1),
         ):
-            check_count(name, value, low)
-        check_online(self.eval_cases, self.gamma, self.seed)
+            check_count(name, value, low, config=ValueRLConfig)
+        check_online(self)
 
     def epsilon(self, episode: int) -> float:
         if episode < self.eps_decay:

@@ -3,6 +3,9 @@
 Each command imports what it runs inside its `cmd_*` function, so that building the parser
 (every command, `--help`, a typo) stays cheap, without torch, h5py or PyBullet; those imports are
 lazy for that reason only (`tests/test_contracts.py` finds no circle, function-level imports included).
+The parsers whose flags are generated from configs that live beside torch or PyBullet (`train`'s
+families, `deploy`, `sim2sim`) are built only when their command runs, and then load what those
+configs' modules load (`st2orl train --help`: torch, about 2 s).
 """
 
 import os

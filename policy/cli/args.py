@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from policy.agents.methods import SHIPPED
-from policy.cli.flags import add_settings, command_line, count, given, given_flags
+from policy.cli.flags import add_settings, command_line, count, given, given_flags, metres
 from policy.crowd.config import PERCEPTIONS, SCENARIOS, CrowdConfig
 from policy.util.errors import UserError
 from policy.util.executor import BACKENDS, Executor
@@ -25,9 +25,11 @@ class Parser(argparse.ArgumentParser):
     """Every `st2orl` parser: defaults in --help, and a mistake in one line.
 
     `delegate`: a function (args, namespace) -> (namespace, unknown) that parses in this parser's place
-    (`st2orl train` hands its arguments to the parser of --algo's family)."""
+    (`st2orl train` hands its arguments to the parser of --algo's family); `hint`: the help a mistake
+    points to, where it is not `PROG --help`."""
 
     delegate = None
+    hint = None
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", HelpFormatter)  # --help shows defaults
@@ -39,7 +41,7 @@ class Parser(argparse.ArgumentParser):
         return self.delegate(list(sys.argv[1:] if args is None else args), namespace)
 
     def error(self, message):  # one line instead of argparse's usage block
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        self.exit(2, f"{self.prog}: error: {message} (see {self.hint or self.prog + ' --help'})\n")
 
 
 def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
@@ -77,7 +79,7 @@ def add_world_args(p, several: bool = False, query_env: bool = True) -> None:
         help="the policy perceives only the K humans nearest the robot (default: all); among more humans "
         "than it was trained with, K = that count shows it a crowd of the size it knows",
     )
-    p.add_argument("--safety-space", type=float, default=0.2, help="ORCA robot's safety space (m)")
+    p.add_argument("--safety-space", type=metres, default=0.2, help="ORCA robot's safety space (m)")
 
 
 def scenario_config(args) -> CrowdConfig:
@@ -111,7 +113,7 @@ def make_run_policy(args, cfg: CrowdConfig, spec: str | None = None):
         print(note, file=sys.stderr)
     trained = policy.trained_sensor
     if trained is not None:
-        from policy.perception.sensor import SensorConfig  # lazy: as detector_config
+        from policy.perception.sensor import SensorConfig  # lazy: the tracker's filterpy and scipy
 
         if not hasattr(args, "perception") or sensor_config(args) != SensorConfig.from_dict(trained):
             extra["trained_sensor"] = trained

@@ -1,14 +1,16 @@
 """Flags generated from config dataclasses: a setting's name, type, default and help are written once,
 in its config's field (`policy.util.settings.setting`), and its flag is made here, with its inverse
-(`command_line`) and the field -> flag map that the CLI's messages use."""
+(`command_line`); a config's refusal of a field is said as that flag (`user_message`)."""
 
 from __future__ import annotations
 
 import argparse
+import math
 import types
 import typing
 
-from policy.util.settings import flag_of, settings_of
+from policy.util.errors import SettingError, UserError
+from policy.util.settings import field_flag, flag_of, settings_of
 
 
 def count(text: str) -> int:
@@ -22,17 +24,18 @@ def count(text: str) -> int:
     return int(value)
 
 
-_TYPES = {int: count, float: float, str: str}
+def metres(text: str) -> float:
+    """argparse type of a distance flag: a finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected metres, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0 (m), got {text!r}")
+    return value
 
-# Configs name their fields in their errors (`tau: ...`, `DetectorConfig.max_range ...`); the user typed
-# a flag. Each generated flag enters here as its parser is built; these few are the fields behind
-# hand-written flags of evaluate, collect and deploy.
-FIELD_FLAGS = {
-    "safety_space": "--safety-space",
-    "CameraConfig.width": "--width",
-    "CameraConfig.height": "--height",
-    "DeployConfig.frames_per_step": "--frames-per-step",
-}
+
+_TYPES = {int: count, float: float, str: str}
 
 
 def _none_or(kind):
@@ -54,26 +57,23 @@ def _parser_of(kind):
 
 def add_settings(group, cls, defaults: dict | None = None) -> None:
     """A flag per setting of `cls`. A flag not given leaves its field out of the namespace, so that the
-    config's own default applies; `defaults`: a command's own defaults where they differ (shown in --help)."""
+    config's own default applies; `defaults`: a command's own defaults where they differ from the config's."""
     hints = typing.get_type_hints(cls)
     for f in settings_of(cls):
-        default = (defaults or {}).get(f.name, f.default)
-        meta, kind = f.metadata, hints[f.name]
-        flag = flag_of(f)
-        kw = {"dest": f.name, "default": argparse.SUPPRESS, "help": meta["help"]}
+        meta, kind, flag = f.metadata, hints[f.name], flag_of(f)
+        own = (defaults or {}).get(f.name, argparse.SUPPRESS)
+        kw = {"dest": f.name, "default": own, "help": meta["help"]}
         if kind is bool:
             kw["action"] = "store_false" if meta["negate"] else "store_true"
         else:
             kw.update(type=_parser_of(kind), choices=meta["choices"])
             if not meta["choices"]:
                 kw["metavar"] = flag[2:].replace("-", "_").upper()
+            default = f.default if own is argparse.SUPPRESS else own
             if default is not None:
                 shown = f"{default:g}" if isinstance(default, float) else str(default)
                 help = kw["help"] if "{default}" in kw["help"] else kw["help"] + " (default {default})"
                 kw["help"] = help.format(default=shown)
-        for name in (f.name, f"{cls.__name__}.{f.name}"):
-            if FIELD_FLAGS.setdefault(name, flag) != flag:
-                raise AssertionError(f"{cls.__name__}.{f.name}: flagged {flag} here, {FIELD_FLAGS[name]} elsewhere")
         group.add_argument(flag, **kw)
 
 
@@ -83,8 +83,8 @@ def given(args: argparse.Namespace, cls) -> dict:
 
 
 def given_flags(args: argparse.Namespace, cls) -> list[str]:
-    """The flags of `cls`'s settings that this command line gave."""
-    return [flag_of(f) for f in settings_of(cls) if hasattr(args, f.name)]
+    """The flags of `cls`'s settings that this command line set off the config's default."""
+    return [flag_of(f) for f in settings_of(cls) if getattr(args, f.name, f.default) != f.default]
 
 
 def command_line(cls, values: dict) -> list[str]:
@@ -101,9 +101,7 @@ def command_line(cls, values: dict) -> list[str]:
     return out
 
 
-def user_message(message: str) -> str:
-    """A config's error with its field said as its flag."""
-    for name, flag in FIELD_FLAGS.items():
-        if message.startswith(name) and not message[len(name) : len(name) + 1].isidentifier():
-            return flag + message[len(name) :]
-    return message
+def user_message(e: UserError) -> str:
+    """A user error's line: a config's refused field said as the flag that set it."""
+    flag = field_flag(e.config, e.field) if isinstance(e, SettingError) else None
+    return f"{flag}: {e.problem}" if flag else str(e)

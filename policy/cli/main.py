@@ -53,7 +53,7 @@ def _main(argv) -> int:
     except UserError as e:
         if os.environ.get("ST2ORL_DEBUG"):
             raise
-        print(f"{_name(args)}: error: {user_message(str(e))}", file=sys.stderr)
+        print(f"{_name(args)}: error: {user_message(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:
         print(f"{_name(args)}: interrupted" + (f"; {e}" if str(e) else ""), file=sys.stderr)

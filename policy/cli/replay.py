@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from policy.cli.flags import count
+from policy.cli.flags import count, metres
 from policy.crowd.config import SCENARIOS
 from policy.util.errors import UserError
 from turtlebot_sim.options import ROBOT_VELOCITIES
@@ -53,8 +53,6 @@ def cmd_replay(args):
             raise UserError(f"--out {args.out}: is the bag being replayed; give another folder")
     if args.json:
         check_output(args.json, (".json",))
-    if args.safety_space is not None and not (math.isfinite(args.safety_space) and args.safety_space >= 0):
-        raise UserError(f"--safety-space: must be a finite number >= 0 (m), got {args.safety_space}")
     if args.speed_scale is not None and not (math.isfinite(args.speed_scale) and args.speed_scale > 0):
         raise UserError(f"--speed-scale: must be a finite number > 0, got {args.speed_scale}")
     notes = " (replaced the previous bag)" if args.out and Path(args.out).is_dir() else "", replacing(args.json)
@@ -125,7 +123,7 @@ def add_commands(sub) -> None:
         default=None,
         help="the robot's velocity in the policy's state (default: the bag's, else commanded)",
     )
-    p.add_argument("--safety-space", type=float, default=None, help="orca: its safety space (default: the bag's)")
+    p.add_argument("--safety-space", type=metres, default=None, help="orca: its safety space (default: the bag's)")
     p.add_argument("--nearest", type=count, default=None, metavar="K", help="the K nearest humans (default: the bag's)")
     g = p.add_argument_group("topics (a bag from elsewhere)")
     g.add_argument("--odom", default="/odom", help="nav_msgs/Odometry: the robot's pose")

@@ -1,6 +1,7 @@
 """`st2orl train` and `st2orl sweep`: the offline and online trainers and grids of them.
 
-Its imports are lazy, as every command's (`policy.cli`)."""
+`st2orl train` reads --algo first and then only the flags of its family (`family_parser`), generated
+from the family's configs. Its imports are lazy, as every command's (`policy.cli`)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import functools
 import sys
 from pathlib import Path
 
-from policy.agents.methods import LEARNED, METHODS
+from policy.agents.methods import LEARNED, METHODS, trained
 from policy.cli.args import Parser, add_backend_args, add_threads_arg, executor
 from policy.cli.flags import add_settings, count, given
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY, CrowdConfig
@@ -33,7 +34,7 @@ def train_config(args):
     from policy.util.threads import DEFAULT_THREADS
 
     run = given(args, TrainConfig)
-    obs = ObsSpec(**{"frames": OFFLINE_FRAMES[args.algo], **given(args, ObsSpec)})
+    obs = ObsSpec(**given(args, ObsSpec))  # frames: the parser's default is the method's
     learner = given(args, IQLConfig)  # none for bc: its parser has no IQL flags
     if args.actor_lr_decay:
         learner["actor_lr_decay"] = run.get("updates", TrainConfig.updates)
@@ -86,7 +87,7 @@ def cmd_sweep(args):
     for spec in specs:  # every run's flags checked (and its dataset found) before the first starts
         _, unknown = family_parser(spec.algo).parse_known_args(spec.train_argv(sweep.root, sweep.data, threads)[1:])
         if unknown:
-            raise UserError(f"--axis: st2orl train has no {unknown[0]}")
+            raise UserError(f"--axis: {_not_a_flag(unknown, spec.algo)}")
         data = sweep.data / f"{spec.scenario}.h5"
         if METHODS[spec.algo].training == "offline" and not data.is_file():
             raise UserError(
@@ -108,12 +109,13 @@ FAMILIES = {"offline": "the offline methods", "value": "the value-network method
 def parse_train(args: list[str], namespace=None):
     """`st2orl train`'s arguments: --algo first, then the flags of its trainer family alone
     (`family_parser`), so that a flag of another family is unknown rather than refused by hand."""
-    peek = Parser(prog="st2orl train", add_help=False)
+    peek = Parser(prog="st2orl train", add_help=False, allow_abbrev=False)
     peek.add_argument("--algo", choices=LEARNED, default="st2orl")
     algo = peek.parse_known_args(args)[0].algo
-    namespace, unknown = family_parser(algo).parse_known_args(args, namespace)
+    parser = family_parser(algo)
+    namespace, unknown = parser.parse_known_args(args, namespace)
     if unknown:
-        peek.exit(2, f"st2orl train: error: {_not_a_flag(unknown, algo)} (see st2orl train --algo {algo} --help)\n")
+        parser.error(_not_a_flag(unknown, algo))
     return namespace, unknown
 
 
@@ -130,12 +132,12 @@ def _not_a_flag(unknown: list[str], algo: str) -> str:
 def family_parser(algo: str) -> Parser:
     """The parser of `st2orl train --algo ALGO`: the run's flags and those of ALGO's configs."""
     how = METHODS[algo].training
-    family = lambda h: [m for m in LEARNED if METHODS[m].training == h]  # noqa: E731
-    others = ", ".join(f"`st2orl train --algo {family(h)[0]} --help`" for h in FAMILIES if h != how)
+    others = ", ".join(f"`st2orl train --algo {trained(h)[0]} --help`" for h in FAMILIES if h != how)
     p = Parser(
         prog="st2orl train",
-        description=f"{FAMILIES[how]} ({', '.join(family(how))}); the other families' flags: {others}",
+        description=f"{FAMILIES[how]} ({', '.join(trained(how))}); the other families' flags: {others}",
     )
+    p.hint = f"st2orl train --algo {algo} --help"
     p.add_argument(
         "--algo",
         choices=LEARNED,
@@ -158,8 +160,9 @@ def family_parser(algo: str) -> Parser:
 
         g.add_argument("--scenario", choices=sorted(SCENARIOS), default="simple", help="the 2D world to train in")
         add_settings(g, PPOConfig if how == "ppo" else ValueRLConfig)
+        g.add_argument("--device", choices=("cpu",), default="cpu", help="the online methods train on the CPU")
     add_threads_arg(p)
-    p.set_defaults(func=cmd_train, command="train")
+    p.set_defaults(func=cmd_train)
     return p
 
 

@@ -7,7 +7,7 @@ import json
 import math
 from dataclasses import dataclass
 
-from policy.util.errors import UserError
+from policy.util.errors import SettingError, UserError
 from policy.util.settings import setting
 
 SCENARIOS = {"simple": 6, "complex": 9}  # scenario -> default number of humans (paper, Sec. IV-A)
@@ -53,22 +53,28 @@ class CrowdConfig:
 
     def __post_init__(self):
         if self.scenario not in SCENARIOS:
-            raise UserError(f"scenario: unknown {self.scenario!r}; choose one of {sorted(SCENARIOS)}")
+            raise SettingError(CrowdConfig, "scenario", f"unknown {self.scenario!r}; choose one of {sorted(SCENARIOS)}")
         if self.human_model not in HUMAN_MODELS:
-            raise UserError(f"human_model: unknown {self.human_model!r}; choose one of {', '.join(HUMAN_MODELS)}")
+            raise SettingError(
+                CrowdConfig, "human_model", f"unknown {self.human_model!r}; choose one of {', '.join(HUMAN_MODELS)}"
+            )
         if self.human_num is None:
             object.__setattr__(self, "human_num", SCENARIOS[self.scenario])
         if not isinstance(self.human_num, int) or self.human_num < 1:
-            raise UserError(f"human_num: must be an integer >= 1, got {self.human_num!r}")
+            raise SettingError(CrowdConfig, "human_num", f"must be an integer >= 1, got {self.human_num!r}")
         if self.human_num > MAX_HUMANS:
-            raise UserError(
-                f"human_num: at most {MAX_HUMANS} (placing N humans costs ~N^2 draws: minutes per case at "
-                f"{MAX_HUMANS}), got {self.human_num}"
+            raise SettingError(
+                CrowdConfig,
+                "human_num",
+                f"at most {MAX_HUMANS} (placing N humans costs ~N^2 draws: minutes per case at "
+                f"{MAX_HUMANS}), got {self.human_num}",
             )
         if self.human_model == "sfm" and self.human_num > SFM_MAX_HUMANS:
-            raise UserError(
-                f"--humans: the social-force crowd takes at most {SFM_MAX_HUMANS} (its pair matrices grow as "
-                f"humans^3: {self.human_num} would need GiBs), got {self.human_num}"
+            raise SettingError(
+                CrowdConfig,
+                "human_num",
+                f"the social-force crowd takes at most {SFM_MAX_HUMANS} (its pair matrices grow as "
+                f"humans^3: {self.human_num} would need GiBs), got {self.human_num}",
             )
         for name in (
             "dt",
@@ -83,11 +89,11 @@ class CrowdConfig:
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise UserError(f"{name}: must be a finite number > 0, got {value!r}")
+                raise SettingError(CrowdConfig, name, f"must be a finite number > 0, got {value!r}")
         if not (math.isfinite(self.discomfort_dist) and self.discomfort_dist >= 0):
-            raise UserError(f"discomfort_dist: must be >= 0, got {self.discomfort_dist!r}")
+            raise SettingError(CrowdConfig, "discomfort_dist", f"must be >= 0, got {self.discomfort_dist!r}")
         if self.max_neighbors < 1:
-            raise UserError(f"max_neighbors: must be >= 1, got {self.max_neighbors!r}")
+            raise SettingError(CrowdConfig, "max_neighbors", f"must be >= 1, got {self.max_neighbors!r}")
 
     @property
     def max_steps(self) -> int:
@@ -109,7 +115,7 @@ class CrowdConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - known
         if unknown:
-            raise UserError(f"config: unknown fields {sorted(unknown)}")
+            raise UserError(f"CrowdConfig: unknown fields {sorted(unknown)}")
         return cls(**d)
 
     def replace(self, **changes) -> CrowdConfig:

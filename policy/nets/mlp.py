@@ -46,7 +46,7 @@ class MLPEncoder(nn.Module):
     to the heads' MLPs. Non-empty hidden adds ReLU layers here.
     """
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs):  # MLPConfig's fields: a checkpoint's spec rebuilds the encoder
         super().__init__()
         cfg = MLPConfig(**kwargs)
         n_humans, n_features, robot_dim, hidden = cfg.n_humans, cfg.n_features, cfg.robot_dim, list(cfg.hidden)

@@ -19,7 +19,7 @@ it against F.scaled_dot_product_attention on the same Q/K/V).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, astuple, dataclass
+from dataclasses import asdict, dataclass
 from typing import ClassVar
 
 import torch
@@ -158,10 +158,11 @@ class ST2Encoder(nn.Module):
     the pooled part is 0.
     """
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs):  # ST2Config's fields: a checkpoint's spec rebuilds the encoder
         super().__init__()
         cfg = ST2Config(**kwargs)
-        n_features, robot_dim, d, heads, d_ff, frames, temporal_pos, mask_col = astuple(cfg)
+        n_features, robot_dim, d, heads, d_ff = cfg.n_features, cfg.robot_dim, cfg.d, cfg.heads, cfg.d_ff
+        frames, temporal_pos, mask_col = cfg.frames, cfg.temporal_pos, cfg.mask_col
         self.config = cfg.kwargs()
         self.mask_col = mask_col
         self.robot_dim, self.out_dim = robot_dim, d + robot_dim

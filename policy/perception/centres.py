@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policy.util.errors import UserError, is_number
+from policy.util.errors import SettingError, is_number
 from policy.util.settings import setting
 
 
@@ -25,7 +25,7 @@ class DetectorConfig:
             ("max_range", self.max_range is None or (is_number(self.max_range) and self.max_range > 0), "None or > 0"),
         ):
             if not ok:
-                raise UserError(f"DetectorConfig.{name} must be {allowed}, got {getattr(self, name)!r}")
+                raise SettingError(DetectorConfig, name, f"must be {allowed}, got {getattr(self, name)!r}")
 
 
 def detect(true_xy: np.ndarray, robot_xy: np.ndarray, config: DetectorConfig, rng: np.random.Generator) -> np.ndarray:

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from policy.util.errors import UserError
+from policy.util.errors import SettingError, UserError
 from policy.util.settings import setting
 
 BODIES = ("legs", "disc")  # what of a human the laser sees: two shins at scan height, or the 0.3 m body disc
@@ -62,25 +62,27 @@ class LaserConfig:
     def __post_init__(self):
         b = self.beams
         if not (isinstance(b, (int, np.integer)) and not isinstance(b, bool) and MIN_BEAMS <= b <= MAX_BEAMS):
-            raise UserError(
-                f"LaserConfig.beams: must be an integer in {MIN_BEAMS}..{MAX_BEAMS} (45 to 0.1 deg apart), got {b!r}"
+            raise SettingError(
+                LaserConfig, "beams", f"must be an integer in {MIN_BEAMS}..{MAX_BEAMS} (45 to 0.1 deg apart), got {b!r}"
             )
         if not (_is_number(self.rate_hz) and self.rate_hz > 0):
-            raise UserError(f"LaserConfig.rate_hz: must be a finite number of scans/s > 0, got {self.rate_hz!r}")
+            raise SettingError(LaserConfig, "rate_hz", f"must be a finite number of scans/s > 0, got {self.rate_hz!r}")
         if not (_is_number(self.range_min) and self.range_min >= 0):
-            raise UserError(f"LaserConfig.range_min: must be a finite number >= 0 (m), got {self.range_min!r}")
+            raise SettingError(LaserConfig, "range_min", f"must be a finite number >= 0 (m), got {self.range_min!r}")
         rmax = self.range_max
         if rmax is not None and not (_is_number(rmax) and rmax > self.range_min):
-            raise UserError(
-                f"LaserConfig.range_max: must be a finite number > the minimum range {self.range_min} m, "
-                f"or none for an unlimited laser, got {rmax!r}"
+            raise SettingError(
+                LaserConfig,
+                "range_max",
+                f"must be a finite number > the minimum range {self.range_min} m, "
+                f"or none for an unlimited laser, got {rmax!r}",
             )
         if not isinstance(self.noise, (bool, np.bool_)):
-            raise UserError(f"LaserConfig.noise: must be true or false, got {self.noise!r}")
+            raise SettingError(LaserConfig, "noise", f"must be true or false, got {self.noise!r}")
         if self.body not in BODIES:
-            raise UserError(f"LaserConfig.body: unknown {self.body!r}; choose one of {', '.join(BODIES)}")
+            raise SettingError(LaserConfig, "body", f"unknown {self.body!r}; choose one of {', '.join(BODIES)}")
         if not (_is_number(self.height) and self.height > 0):
-            raise UserError(f"LaserConfig.height: must be a finite number > 0 (m), got {self.height!r}")
+            raise SettingError(LaserConfig, "height", f"must be a finite number > 0 (m), got {self.height!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -1,8 +1,5 @@
-"""Pedestrian perception and multi-target tracking for the TurtleBot harness.
-
-`detect` turns true pedestrian positions into what a range sensor plus leg
-detector would give: noisy positions, some missed, none beyond `max_range`,
-in random order (so the tracker has to associate, not index).
+"""Multi-target tracking of pedestrians from detections (`policy.perception.centres.detect`'s noisy
+centres, or the laser's people from `policy.perception.detector`), in every world.
 
 `Tracker` keeps one filter per track (filterpy; `TrackerConfig.model`, see
 `make_filter`: a constant-velocity or constant-acceleration Kalman filter, or

@@ -27,11 +27,11 @@ from policy.crowd.config import SEED_CAPACITY, CrowdConfig
 from policy.crowd.state import HUMAN_RADIUS_COL, to_goal_frame
 from policy.crowd.world import CrowdWorld
 from policy.data.dataset import OfflineDataset, dataset_header, load_dataset
-from policy.nets import MLPConfig, ST2Config, keep_freed_memory
+from policy.nets import MLPConfig, ST2Config, encoder_config, keep_freed_memory
 from policy.perception.sensor import SensorConfig
 from policy.runner.rollout import evaluate
 from policy.training.run import Run
-from policy.util.errors import UserError, check_count
+from policy.util.errors import SettingError, UserError, check_count
 from policy.util.settings import setting
 from policy.util.threads import DEFAULT_THREADS, check_threads, usable_cores, use_threads
 
@@ -50,7 +50,7 @@ class TrainConfig:
         500, "validation cases 0..N-1 (seeds 0..N-1, never a test case or a training episode) behind each selection"
     )
     save_every_s: float = 120.0
-    threads: int = DEFAULT_THREADS  # part of the run: the count changes the numbers in the last bits
+    threads: int = setting(DEFAULT_THREADS, flag="--threads")  # part of the run: it changes the last bits
     actor_ema: float = setting(
         0.0, "> 0: validate and ship an exponential moving average of the actor's weights with this decay (e.g. 0.999)"
     )
@@ -71,18 +71,23 @@ class TrainConfig:
     def __post_init__(self):
         if self.algo not in ALGOS:
             raise UserError(f"--algo: unknown {self.algo!r}; choose one of {', '.join(ALGOS)}")
-        check_count("updates", self.updates)
-        check_count("eval_every", self.eval_every)
-        check_count("seed", self.seed, 0)
+        if not isinstance(self.obs, ObsSpec):
+            raise TypeError(
+                f"TrainConfig.obs: an ObsSpec, got {type(self.obs).__name__} (ObsSpec.from_dict reads a dict)"
+            )
+        c = TrainConfig
+        check_count("updates", self.updates, config=c)
+        check_count("eval_every", self.eval_every, config=c)
+        check_count("seed", self.seed, 0, config=c)
         check_threads(self.threads)
         if not 0 <= self.actor_ema < 1:
-            raise UserError(f"actor_ema: a decay in [0, 1), got {self.actor_ema}")
+            raise SettingError(c, "actor_ema", f"a decay in [0, 1), got {self.actor_ema}")
         (BCConfig if self.algo == "bc" else IQLConfig)(**self.learner)  # its checks, before any file is made
         if self.augment not in AUGMENTS:
-            raise UserError(f"augment: unknown {self.augment!r}; choose one of {', '.join(AUGMENTS)}")
+            raise SettingError(c, "augment", f"unknown {self.augment!r}; choose one of {', '.join(AUGMENTS)}")
         if self.also_true and not self.obs.mask_unseen:
-            raise UserError("also_true: mixes the true stacks into perceived training; add --perceived")
-        check_count("eval_cases", self.eval_cases, 1, SEED_CAPACITY["val"])
+            raise SettingError(c, "also_true", "mixes the true stacks into perceived training; add --perceived")
+        check_count("eval_cases", self.eval_cases, 1, SEED_CAPACITY["val"], config=c)
 
 
 def make_learner(cfg: TrainConfig, env: CrowdConfig):
@@ -90,9 +95,10 @@ def make_learner(cfg: TrainConfig, env: CrowdConfig):
     On perceived stacks (`mask_unseen`) the ST2 encoders ignore the rows not seen."""
     spec = cfg.obs
     encoder = MLPConfig(n_humans=env.human_num, robot_dim=0) if cfg.algo == "iql" else ST2Config(frames=spec.frames)
-    learner = (BCConfig if cfg.algo == "bc" else IQLConfig)(**{"encoder": encoder, **cfg.learner})
-    if spec.mask_unseen and isinstance(learner.encoder, ST2Config):
-        learner.encoder = replace(learner.encoder, mask_col=HUMAN_RADIUS_COL)
+    encoder = encoder_config(cfg.learner.get("encoder", encoder))  # a learner override replaces it whole
+    if spec.mask_unseen and isinstance(encoder, ST2Config):
+        encoder = replace(encoder, mask_col=HUMAN_RADIUS_COL)
+    learner = (BCConfig if cfg.algo == "bc" else IQLConfig)(**{**cfg.learner, "encoder": encoder})
     return BC(learner) if cfg.algo == "bc" else IQL(learner, env)
 
 
@@ -217,6 +223,7 @@ def train(
         budget=("update", cfg.updates, "--updates"),
         save_every_s=cfg.save_every_s,
         map_location=device,
+        configs=(TrainConfig, ObsSpec, BCConfig if cfg.algo == "bc" else IQLConfig),
     )
     with run:
         return _train(cfg, datasets, paths, digests, run, device, progress)

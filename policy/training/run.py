@@ -26,6 +26,7 @@ from policy.util.errors import UserError, load_failure
 from policy.util.interrupt import CtrlC
 from policy.util.io import atomic_write, run_folder, torch_save
 from policy.util.progress import progress_bar
+from policy.util.settings import field_flag
 
 
 def validation_row(m: dict) -> dict:
@@ -46,24 +47,27 @@ def _leaves(d: dict, prefix: tuple = ()) -> dict:
     return out
 
 
-def _flag(path: tuple) -> str:
-    """The flag behind a leaf of a run's identity: its last key as a flag, but for the world and data."""
+def _flag(path: tuple, configs: tuple) -> str:
+    """The flag behind a leaf of a run's identity: the flag of the field of `configs` it names, but for the
+    world and data (a field without a flag is said by its name)."""
     if path[0] == "env_config":
         return "--scenario (the world's config: " + ".".join(path[1:]) + ")"
     if path[-1] == "dataset_sha256":
         return "--dataset (its SHA-256)"
-    return "--" + str(path[-1]).replace("_", "-")
+    flags = (field_flag(c, str(path[-1])) for c in configs)
+    return next((f for f in flags if f), str(path[-1]))
 
 
 def _short(v):
     return v[:12] + "..." if isinstance(v, str) and len(v) == 64 else v
 
 
-def identity_diff(theirs: dict, mine: dict) -> str:
-    """'--beta: 100 there, 30 now, ...' for every leaf that differs."""
+def identity_diff(theirs: dict, mine: dict, configs: tuple = ()) -> str:
+    """'--beta: 100 there, 30 now, ...' for every leaf that differs; `configs`: the classes whose fields
+    the identity holds, for their flags."""
     a, b = _leaves(theirs), _leaves(mine)
     return ", ".join(
-        f"{_flag(k)}: {_short(a.get(k))!r} there, {_short(b.get(k))!r} now"
+        f"{_flag(k, configs)}: {_short(a.get(k))!r} there, {_short(b.get(k))!r} now"
         for k in sorted(a.keys() | b.keys(), key=str)
         if a.get(k) != b.get(k)
     )
@@ -89,8 +93,9 @@ class Run:
         budget: tuple[str, int, str],
         save_every_s: float = 120.0,
         map_location: str = "cpu",
+        configs: tuple = (),
     ):
-        self.out, self.resume, self.force = Path(out), resume, force
+        self.out, self.resume, self.force, self.configs = Path(out), resume, force, configs
         self.version, self.key, self.identity = version, key, identity
         self.budget, self.save_every_s, self.map_location = budget, save_every_s, map_location
         self.state = {**counters, "best": -1.0, "wall_s": 0.0, "log": [], "pending": None}
@@ -132,7 +137,7 @@ class Run:
             )
         counter, limit, flag = self.budget
         if saved["run"] != self.identity:
-            diff = identity_diff(saved["run"], self.identity)
+            diff = identity_diff(saved["run"], self.identity, self.configs)
             raise UserError(
                 f"--resume: {self.file} was made with another training config ({diff}); "
                 f"pass the same flags ({flag} may grow), or --force to start over"
@@ -217,5 +222,6 @@ def online_run(out, cfg, env, *, key: str, budget: tuple[str, str, str], counter
         counters=counters,
         budget=(counter, getattr(cfg, field), flag),
         save_every_s=cfg.save_every_s,
+        configs=(type(cfg),),
         **kw,
     )

@@ -22,11 +22,22 @@ def is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def check_count(flag: str, value: int, low: int = 1, high: int | None = None) -> None:
-    """One line naming `flag` unless low <= value (<= high)."""
+class SettingError(UserError):
+    """A config field's value refused. It carries the config class and the field, so that the command line
+    can say the field as the flag it typed (`policy.cli.flags.user_message`); its text names Class.field."""
+
+    def __init__(self, config: type, field: str, problem: str):
+        super().__init__(f"{config.__name__}.{field}: {problem}")
+        self.config, self.field, self.problem = config, field, problem
+
+
+def check_count(name: str, value: int, low: int = 1, high: int | None = None, config: type | None = None) -> None:
+    """One line naming `name` (a flag, or `config`'s field) unless low <= value (<= high)."""
     if value < low or (high is not None and value > high):
         bound = f">= {low}" if high is None else f"in {low}..{high}"
-        raise UserError(f"{flag}: must be {bound}, got {value}")
+        if config is not None:
+            raise SettingError(config, name, f"must be {bound}, got {value}")
+        raise UserError(f"{name}: must be {bound}, got {value}")
 
 
 def load_failure(e: Exception) -> str:

@@ -136,6 +136,6 @@ def test_the_sampler_mirrors_about_half_the_rows_and_their_actions(tmp_path):
     try:
         TrainConfig(augment="flip")
     except UserError as e:
-        assert str(e).startswith("augment: unknown 'flip'")  # the field; the CLI says it as --augment
+        assert str(e).startswith("TrainConfig.augment: unknown 'flip'")  # the field; the CLI says it as --augment
     else:
         raise AssertionError("an unknown augmentation was accepted")

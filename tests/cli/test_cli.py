@@ -73,7 +73,7 @@ def test_cli_typo_is_one_line_exit_2():
         (["render", "--policy", "orca", "bc", "--lookahead", "cv", "--out", "x.png"], "--lookahead: only the value"),
         (["deploy", "--policy", "orca", "--lookahead", "cv", "--episodes", "1"], "--lookahead: only the value"),
         (["train", "--algo", "bc", "--dataset", "d.h5", "--out", "r", "--threads", "0"], "--threads: 1.."),
-        (["deploy", "--episodes", "1", "--video", "v.mp4", "--width", "641"], "--width must be an even number"),
+        (["deploy", "--episodes", "1", "--video", "v.mp4", "--width", "641"], "--width: must be an even number"),
         (["deploy", "--episodes", "1", "--video", "v.mp4", "--height", "100000"], "in 16..4096"),
         (["evaluate", "--miss-prob", "0.1", "--episodes", "1"], "--miss-prob: a setting of the tracker's sensor"),
         (["evaluate", "--humans", "0", "--episodes", "1"], "--humans: must be an integer >= 1"),
@@ -85,7 +85,7 @@ def test_cli_typo_is_one_line_exit_2():
         (["deploy", "--max-range", "3.5", "--episodes", "1"], "--max-range: a setting of the tracker's sensor"),
         (["collect", "--max-range", "3.5", "--out", "c.h5"], "--max-range: a setting of the tracker's sensor"),
         (["train", "--dataset", "d.h5", "--out", "r", "--also-true"], "--also-true: mixes the true stacks"),
-        (["evaluate", "--perception", "tracker", "--miss-prob", "2", "--episodes", "1"], "--miss-prob must be in"),
+        (["evaluate", "--perception", "tracker", "--miss-prob", "2", "--episodes", "1"], "--miss-prob: must be in"),
         (["evaluate", "--laser-range", "3", "--episodes", "1"], "--laser-range: a setting of the laser"),
         (["render", "--perception", "tracker", "--laser-body", "disc"], "--laser-body: a setting of the laser"),
         (["evaluate", "--perception", "laser", "--laser-beams", "4", "--episodes", "1"], "--laser-beams: must be"),
@@ -100,7 +100,11 @@ def test_cli_typo_is_one_line_exit_2():
     ],
 )
 def test_user_errors_are_one_line(argv, needle, capsys):
-    assert main(argv) == 2
+    try:
+        rc = main(argv)
+    except SystemExit as e:  # argparse's own (a flag's type)
+        rc = e.code
+    assert rc == 2
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
 

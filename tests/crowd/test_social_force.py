@@ -231,6 +231,6 @@ def test_the_crowd_steps_with_the_forces_the_parity_test_checks():
 
 
 def test_a_social_force_crowd_too_large_for_its_matrices_is_refused_in_one_line():
-    with pytest.raises(UserError, match="--humans: the social-force crowd takes at most 200"):
+    with pytest.raises(UserError, match="CrowdConfig.human_num: the social-force crowd takes at most 200"):
         CrowdConfig(human_model="sfm", human_num=1000)
     CrowdConfig(human_model="orca", human_num=1000)  # ORCA's crowd has no such matrices

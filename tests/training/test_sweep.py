@@ -44,7 +44,7 @@ def test_interval_is_the_t_interval():
     [
         (["--axis", "tau"], "expected FLAG=V1[,V2...]"),
         (["--axis", "seed=1,2"], "the sweep sets --seed itself"),
-        (["--axis", "taux=1"], "st2orl train has no --taux"),
+        (["--axis", "taux=1"], "--axis: --taux: not a flag of --algo bc"),
         (["--data", "/no/such"], "does not exist; make it with st2orl collect"),
         (["--seeds", "0", "0"], "repeat a value"),
     ],

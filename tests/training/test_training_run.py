@@ -65,19 +65,33 @@ def test_a_signal_inside_a_validation_saves_and_the_resume_repeats_it(tmp_path):
 
 def test_resume_refusals_name_the_flag_and_the_budget(tmp_path):
     _toy(tmp_path / "a", 4)
-    with pytest.raises(UserError, match=r"--seed: 0 there, 1 now"):
+    with pytest.raises(UserError, match=r"seed: 0 there, 1 now"):
         _toy(tmp_path / "a", 4, resume=True, seed=1)
     with pytest.raises(UserError, match=r"is at step 4, past --steps 2"):
         _toy(tmp_path / "a", 2, resume=True)
 
 
 def test_identity_diff_names_world_and_dataset():
+    from policy.agents.features import ObsSpec
+    from policy.algos.iql import IQLConfig
+    from policy.algos.value_rl import ValueRLConfig
+    from policy.training.offline import TrainConfig
+
     a = {"train": {"learner": {"beta": 100}}, "dataset_sha256": "a" * 64, "env_config": {"human_num": 6}}
     b = {"train": {"learner": {"beta": 30}}, "dataset_sha256": "b" * 64, "env_config": {"human_num": 9}}
-    text = identity_diff(a, b)
+    text = identity_diff(a, b, (TrainConfig, ObsSpec, IQLConfig))
     assert "--beta: 100 there, 30 now" in text
     assert "--dataset (its SHA-256): 'aaaaaaaaaaaa...' there" in text
     assert "--scenario (the world's config: human_num): 6 there, 9 now" in text
+    # a field whose flag is not its name is said as its flag; one without a flag by its name
+    obs = identity_diff(
+        {"train": {"obs": {"ego_history": True}}}, {"train": {"obs": {"ego_history": False}}}, (ObsSpec,)
+    )
+    assert obs == "--raw-history: True there, False now"
+    value = identity_diff(
+        {"sarl": {"rl_episodes": 5, "il_lr": 0.01}}, {"sarl": {"rl_episodes": 6, "il_lr": 0.1}}, (ValueRLConfig,)
+    )
+    assert value == "il_lr: 0.01 there, 0.1 now, --episodes: 5 there, 6 now"
 
 
 def test_offline_training_cut_inside_a_validation_resumes_to_the_same_run(tmp_path, monkeypatch):
