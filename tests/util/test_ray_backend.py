@@ -186,7 +186,9 @@ def test_a_signal_reaches_a_ray_sweeps_trainings(tmp_path):
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
-    assert code == 130 and took < 3.0, ((tmp_path / "err").read_text()[-300:], took)  # 2 s, plus Ray's shutdown
+    # about 2 s idle, plus Ray's shutdown; the bound leaves room for a loaded machine (it failed at 3 s
+    # beside the suite's other worker and a benchmark), and a sweep that ignores the signal never exits
+    assert code == 130 and took < 10.0, ((tmp_path / "err").read_text()[-300:], took)
     time.sleep(1.0)
     left = subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True, text=True).stdout.split()
     assert not left, f"Ray processes outlived the sweep: {left}"  # its agents did, for a minute
