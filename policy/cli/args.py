@@ -8,6 +8,8 @@ import sys
 from policy.agents.methods import SHIPPED
 from policy.cli.flags import add_settings, command_line, count, given, given_flags, metres
 from policy.crowd.config import PERCEPTIONS, SCENARIOS, CrowdConfig
+from policy.perception.centres import DetectorConfig  # numpy only: the sensor flags are generated from it
+from policy.perception.laser import LaserConfig
 from policy.util.errors import UserError
 from policy.util.executor import BACKENDS, Executor
 
@@ -169,9 +171,6 @@ def add_perception_arg(p, what: str = "") -> None:
 def add_detector_args(p) -> None:
     """The sensor of tracker perception (`policy.perception.centres.DetectorConfig`) and the laser's
     (`policy.perception.laser.LaserConfig`), their flags generated from the two configs."""
-    from policy.perception.centres import DetectorConfig
-    from policy.perception.laser import LaserConfig
-
     add_settings(p, DetectorConfig)
     add_settings(
         p.add_argument_group("laser perception (the LDS-01: 360 beams, 0.12-3.5 m, 10 mm / 3.5 % noise)"), LaserConfig
@@ -179,29 +178,20 @@ def add_detector_args(p) -> None:
 
 
 def detector_flags(args) -> list[str]:
-    """The sensor flags (tracker and laser) this command line gave."""
-    from policy.perception.centres import DetectorConfig
-    from policy.perception.laser import LaserConfig
-
+    """The sensor flags (tracker and laser) this command line set off their defaults."""
     return given_flags(args, DetectorConfig) + given_flags(args, LaserConfig)
 
 
 def detector_config(args):
-    from policy.perception.centres import DetectorConfig
-
     return DetectorConfig(**given(args, DetectorConfig))
 
 
 def laser_config(args):
-    from policy.perception.laser import LaserConfig
-
     return LaserConfig(**given(args, LaserConfig))
 
 
 def sensor_config(args):
     """The run's `SensorConfig` from --perception and its sensor's flags."""
-    from policy.perception.centres import DetectorConfig
-    from policy.perception.laser import LaserConfig
     from policy.perception.sensor import SensorConfig  # lazy: the tracker's filterpy and scipy (over a second)
 
     centre, laser = given_flags(args, DetectorConfig), given_flags(args, LaserConfig)
@@ -216,8 +206,6 @@ def sensor_config(args):
 
 def sensor_flags(sensor: dict | None) -> list[str]:
     """The command-line flags of a `SensorConfig.to_dict()` (none for the truth): `sensor_config`'s inverse."""
-    from policy.perception.centres import DetectorConfig
-    from policy.perception.laser import LaserConfig
 
     if not sensor or sensor["perception"] == "truth":
         return []

@@ -33,10 +33,7 @@ from policy.cli.flags import add_settings, count, given
 from policy.crowd.config import SCENARIOS, SEED_CAPACITY
 from policy.util.errors import UserError, check_count
 from policy.util.threads import usable_cores
-from turtlebot_sim.options import (
-    CAMERA_NAMES,
-    DEFAULT_OFFSET,
-)
+from turtlebot_sim.options import CAMERA_NAMES, DEFAULT_OFFSET
 from turtlebot_sim.quiet import import_pybullet_quietly
 
 
