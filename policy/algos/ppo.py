@@ -35,7 +35,7 @@ from policy.crowd.state import from_goal_frame, joint_state
 from policy.crowd.world import CrowdWorld
 from policy.nets.dsrnn import DSRNN
 from policy.runner.rollout import batch_states
-from policy.util.errors import UserError, check_count
+from policy.util.errors import UserError, check_counts
 from policy.util.settings import setting
 
 REWARDS = ("paper", "dsrnn")
@@ -66,15 +66,7 @@ class PPOConfig:
     net: dict = field(default_factory=dict)  # DSRNN kwargs beyond human_num
 
     def __post_init__(self):
-        for name, value, low in (
-            ("env_steps", self.env_steps, 1),
-            ("eval_every", self.eval_every, 1),
-            ("n_envs", self.n_envs, 1),
-            ("n_steps", self.n_steps, 1),
-            ("epochs", self.epochs, 1),
-            ("minibatches", self.minibatches, 1),
-        ):
-            check_count(name, value, low, config=PPOConfig)
+        check_counts(self, env_steps=1, eval_every=1, n_envs=1, n_steps=1, epochs=1, minibatches=1)
         if self.minibatches > self.n_envs:
             raise UserError(f"minibatches ({self.minibatches}) cannot exceed n_envs ({self.n_envs})")
         check_online(self)

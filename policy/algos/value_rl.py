@@ -28,7 +28,7 @@ from policy.crowd.config import CrowdConfig
 from policy.crowd.reward import COLLISION, GAMMA_HELP, SUCCESS, step_discount
 from policy.crowd.state import CrowdState, joint_state
 from policy.nets import VALUE_NETS
-from policy.util.errors import SettingError, UserError, check_count
+from policy.util.errors import SettingError, UserError, check_counts
 from policy.util.settings import setting
 
 
@@ -68,14 +68,7 @@ class ValueRLConfig:
             raise SettingError(
                 ValueRLConfig, "lookahead", f"unknown {self.lookahead!r}; choose one of {', '.join(LOOKAHEADS)}"
             )
-        for name, value, low in (
-            ("il_episodes", self.il_episodes, 1),
-            ("rl_episodes", self.rl_episodes, 0),
-            ("train_batches", self.train_batches, 1),
-            ("il_epochs", self.il_epochs, 1),
-            ("eval_every", self.eval_every, 1),
-        ):
-            check_count(name, value, low, config=ValueRLConfig)
+        check_counts(self, il_episodes=1, rl_episodes=0, train_batches=1, il_epochs=1, eval_every=1)
         check_online(self)
 
     def epsilon(self, episode: int) -> float:

@@ -206,7 +206,6 @@ def sensor_config(args):
 
 def sensor_flags(sensor: dict | None) -> list[str]:
     """The command-line flags of a `SensorConfig.to_dict()` (none for the truth): `sensor_config`'s inverse."""
-
     if not sensor or sensor["perception"] == "truth":
         return []
     if sensor["perception"] == "laser":

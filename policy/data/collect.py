@@ -240,8 +240,20 @@ def collect(
         sensor = None  # the true stacks are the file's own
     with output_lock(out, "collection"):
         workers = usable_workers(workers, transitions, batch, executor)
-        settings = (noise_std, safety_space, sensor, workers, progress, episodes_per_part, batch, executor)
-        return _collect_locked(CollectJob(cfg, transitions, seed, *settings), out, resume, force)
+        job = CollectJob(
+            cfg=cfg,
+            transitions=transitions,
+            seed=seed,
+            noise_std=noise_std,
+            safety_space=safety_space,
+            sensor=sensor,
+            workers=workers,
+            progress=progress,
+            episodes_per_part=episodes_per_part,
+            batch=batch,
+            executor=executor,
+        )
+        return _collect_locked(job, out, resume, force)
 
 
 def usable_workers(workers: int, transitions: int, batch: int, executor: Executor = LOCAL) -> int:

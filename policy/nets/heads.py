@@ -16,6 +16,7 @@ from policy.nets.mlp import MLPConfig, MLPEncoder, mlp
 from policy.nets.st2 import ST2Config, ST2Encoder
 
 ENCODERS = {"st2": ST2Encoder, "mlp": MLPEncoder}
+CONFIGS = {c.kind: c for c in (ST2Config, MLPConfig)}  # each encoder's settings, by the same kind
 EncoderConfig = ST2Config | MLPConfig
 EncoderSpec = EncoderConfig | dict | None  # a config, a checkpoint's {"kind": ..., **kwargs}, or None: ST2's defaults
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # CORL's IQL
@@ -24,13 +25,13 @@ LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # CORL's IQL
 def encoder_config(spec: EncoderSpec) -> EncoderConfig:
     """A typed encoder config from itself, a spec {"kind": ..., **kwargs} (a checkpoint's, a learner's
     override) or None (ST2's defaults)."""
-    if spec is None or isinstance(spec, (ST2Config, MLPConfig)):
+    if spec is None or isinstance(spec, tuple(CONFIGS.values())):
         return spec or ST2Config()
     kwargs = dict(spec)
     kind = kwargs.pop("kind", "st2")
-    if kind not in ENCODERS:
-        raise ValueError(f"encoder kind {kind!r}: choose one of {', '.join(ENCODERS)}")
-    return {"st2": ST2Config, "mlp": MLPConfig}[kind](**kwargs)
+    if kind not in CONFIGS:
+        raise ValueError(f"encoder kind {kind!r}: choose one of {', '.join(CONFIGS)}")
+    return CONFIGS[kind](**kwargs)
 
 
 def build_encoder(kind: str, **kwargs) -> nn.Module:

@@ -49,7 +49,7 @@ from functools import lru_cache
 import numpy as np
 
 from policy.perception.laser import BODIES, LegConfig, beam_angles
-from policy.util.errors import UserError
+from policy.util.errors import UserError, is_number
 
 FITS = ("edges", "points")
 # Discs are fused closer than 1.5 radii, not 2: the fit of a half-hidden disc may land up to about a radius off,
@@ -87,11 +87,11 @@ class ScanDetectorConfig:
             _check_positive(name, getattr(self, name))
         if self.max_leg_chord is not None:
             _check_positive("max_leg_chord", self.max_leg_chord)
-        if not (_is_number(self.lone_leg_offset) and 0 <= self.lone_leg_offset <= 1):
+        if not (is_number(self.lone_leg_offset) and 0 <= self.lone_leg_offset <= 1):
             raise UserError(f"lone_leg_offset: must be in [0, 1] m, got {self.lone_leg_offset!r}")
         for name in ("jump_fraction", "single_leg_weight", "min_confidence"):
             value = getattr(self, name)
-            if not (_is_number(value) and 0 <= value <= 1):
+            if not (is_number(value) and 0 <= value <= 1):
                 raise UserError(f"{name}: must be in [0, 1], got {value!r}")
         if self.fit not in FITS:
             raise UserError(f"fit: unknown {self.fit!r}; choose one of {', '.join(FITS)}")
@@ -110,12 +110,8 @@ class ScanDetectorConfig:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-
-
 def _check_positive(name: str, value) -> None:
-    if not (_is_number(value) and math.isfinite(value) and value > 0):
+    if not (is_number(value) and value > 0):
         raise UserError(f"{name}: must be a finite number > 0, got {value!r}")
 
 

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from policy.util.errors import SettingError, UserError
+from policy.util.errors import SettingError, UserError, is_number
 from policy.util.settings import setting
 
 BODIES = ("legs", "disc")  # what of a human the laser sees: two shins at scan height, or the 0.3 m body disc
@@ -65,12 +65,12 @@ class LaserConfig:
             raise SettingError(
                 LaserConfig, "beams", f"must be an integer in {MIN_BEAMS}..{MAX_BEAMS} (45 to 0.1 deg apart), got {b!r}"
             )
-        if not (_is_number(self.rate_hz) and self.rate_hz > 0):
+        if not (is_number(self.rate_hz) and self.rate_hz > 0):
             raise SettingError(LaserConfig, "rate_hz", f"must be a finite number of scans/s > 0, got {self.rate_hz!r}")
-        if not (_is_number(self.range_min) and self.range_min >= 0):
+        if not (is_number(self.range_min) and self.range_min >= 0):
             raise SettingError(LaserConfig, "range_min", f"must be a finite number >= 0 (m), got {self.range_min!r}")
         rmax = self.range_max
-        if rmax is not None and not (_is_number(rmax) and rmax > self.range_min):
+        if rmax is not None and not (is_number(rmax) and rmax > self.range_min):
             raise SettingError(
                 LaserConfig,
                 "range_max",
@@ -81,15 +81,11 @@ class LaserConfig:
             raise SettingError(LaserConfig, "noise", f"must be true or false, got {self.noise!r}")
         if self.body not in BODIES:
             raise SettingError(LaserConfig, "body", f"unknown {self.body!r}; choose one of {', '.join(BODIES)}")
-        if not (_is_number(self.height) and self.height > 0):
+        if not (is_number(self.height) and self.height > 0):
             raise SettingError(LaserConfig, "height", f"must be a finite number > 0 (m), got {self.height!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 # --- the scan -------------------------------------------------------------------------------------
@@ -247,14 +243,14 @@ class LegConfig:
     def __post_init__(self):
         for name in ("radius", "walk_ratio"):
             v = getattr(self, name)
-            if not (_is_number(v) and v > 0):
+            if not (is_number(v) and v > 0):
                 raise UserError(f"LegConfig.{name}: must be a finite number > 0, got {v!r}")
-        if not (_is_number(self.step_width) and self.step_width >= 2 * self.radius):
+        if not (is_number(self.step_width) and self.step_width >= 2 * self.radius):
             raise UserError(
                 f"LegConfig.step_width: must be >= 2 x radius ({2 * self.radius} m: standing legs do not overlap), "
                 f"got {self.step_width!r}"
             )
-        if not (_is_number(self.still_speed) and self.still_speed >= 0):
+        if not (is_number(self.still_speed) and self.still_speed >= 0):
             raise UserError(f"LegConfig.still_speed: must be a finite number >= 0, got {self.still_speed!r}")
 
     def step_length(self, speed):

@@ -50,12 +50,12 @@ import numpy as np
 from filterpy.kalman import IMMEstimator, KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
-from policy.util.errors import UserError, is_number
+from policy.util.errors import SettingError, is_number
 
 
-def _check(cls: str, name: str, value, ok: bool, allowed: str) -> None:
+def _check(cls: type, name: str, value, ok: bool, allowed: str) -> None:
     if not ok:
-        raise UserError(f"{cls}.{name} must be {allowed}, got {value!r}")
+        raise SettingError(cls, name, f"must be {allowed}, got {value!r}")
 
 
 def _int(x) -> bool:
@@ -88,7 +88,7 @@ class TrackerConfig:
     placeholder_distance: float = 10.0  # m, see module docstring
 
     def __post_init__(self):
-        c = "TrackerConfig"
+        c = TrackerConfig
         _check(c, "model", self.model, self.model in MODELS, f"one of {', '.join(MODELS)}")
         for name in ("dt", "process_noise", "meas_sigma", "init_vel_sigma", "gate", "placeholder_distance"):
             v = getattr(self, name)
@@ -270,8 +270,8 @@ class Tracker:
     """Gated-Hungarian multi-target tracker with stable output slots."""
 
     def __init__(self, num_slots: int, radius: float, config: TrackerConfig = TrackerConfig()):
-        _check("Tracker", "num_slots", num_slots, _int(num_slots) and num_slots >= 1, "an int >= 1")
-        _check("Tracker", "radius", radius, is_number(radius) and radius > 0, "> 0")
+        _check(Tracker, "num_slots", num_slots, _int(num_slots) and num_slots >= 1, "an int >= 1")
+        _check(Tracker, "radius", radius, is_number(radius) and radius > 0, "> 0")
         self.num_slots, self.radius, self.config = int(num_slots), float(radius), config
         self._R = config.meas_sigma**2 * np.eye(2)
         # One filter per slot, allocated once and re-initialised on birth.

@@ -31,7 +31,7 @@ from policy.nets import MLPConfig, ST2Config, encoder_config, keep_freed_memory
 from policy.perception.sensor import SensorConfig
 from policy.runner.rollout import evaluate
 from policy.training.run import Run
-from policy.util.errors import SettingError, UserError, check_count
+from policy.util.errors import SettingError, UserError, check_count, check_counts
 from policy.util.settings import setting
 from policy.util.threads import DEFAULT_THREADS, check_threads, usable_cores, use_threads
 
@@ -76,9 +76,7 @@ class TrainConfig:
                 f"TrainConfig.obs: an ObsSpec, got {type(self.obs).__name__} (ObsSpec.from_dict reads a dict)"
             )
         c = TrainConfig
-        check_count("updates", self.updates, config=c)
-        check_count("eval_every", self.eval_every, config=c)
-        check_count("seed", self.seed, 0, config=c)
+        check_counts(self, updates=1, eval_every=1, seed=0)
         check_threads(self.threads)
         if not 0 <= self.actor_ema < 1:
             raise SettingError(c, "actor_ema", f"a decay in [0, 1), got {self.actor_ema}")

@@ -2,6 +2,7 @@
 exception is a bug and keeps its traceback."""
 
 import math
+import numbers
 import pickle
 import re
 
@@ -18,8 +19,9 @@ class DatasetError(UserError):
 
 
 def is_number(x) -> bool:
-    """A finite int or float, not a bool: what a number read from a file or a flag must be."""
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    """A finite real number (an int, a float or a numpy scalar), not a bool: what a number read from a file, a
+    flag or a config must be."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
 
 
 class SettingError(UserError):
@@ -38,6 +40,12 @@ def check_count(name: str, value: int, low: int = 1, high: int | None = None, co
         if config is not None:
             raise SettingError(config, name, f"must be {bound}, got {value}")
         raise UserError(f"{name}: must be {bound}, got {value}")
+
+
+def check_counts(config, **lows: int) -> None:
+    """`check_count` of each field of the `config` instance named in `lows`, against its lower bound."""
+    for name, low in lows.items():
+        check_count(name, getattr(config, name), low, config=type(config))
 
 
 def load_failure(e: Exception) -> str:
