@@ -194,4 +194,5 @@ def test_a_signal_reaches_a_ray_sweeps_trainings(tmp_path):
     assert not left, f"Ray processes outlived the sweep: {left}"  # its agents did, for a minute
     for r in runs:
         assert "state" in torch.load(r / "resume.pt", weights_only=True) and not (r / "run.lock").exists()
-        assert "saved at update" in (r.parent / f"{r.name}.out").read_text()
+        out = (r.parent / f"{r.name}.out").read_text()  # stopped between updates or inside a validation
+        assert "interrupted; saved " in out and "continue with --resume" in out, out[-300:]
